@@ -1,0 +1,230 @@
+"""``CrowdNav-v0``: one controlled agent (agent 0) among a crowd.
+
+Observation: agent 0's flattened joint state (eq. 4-5), float32, length 6 + 8 * slots.
+Action: an index into the candidate velocity set (``Discrete(k)``, default) or a
+goal-frame velocity in units of v_pref (``Box([-1, 1]^2)``).
+Reward: R_col + R_norm for agent 0 (Python float), parts in ``info``.
+``terminated`` when agent 0 reaches its goal or collides; ``truncated`` at the time limit.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crowdnav_gym import actions as act
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.crowd import Crowd, make_crowd
+from crowdnav_gym.joint_state import (
+    BON,
+    DG,
+    EGO_DIM,
+    OR,
+    OTHER_DIM,
+    PHI,
+    PSI,
+    VPREF,
+    R,
+    world_joint_states,
+)
+from crowdnav_gym.norms import violations
+from crowdnav_gym.rewards import collision_reward
+from crowdnav_gym.scenarios import Case, case_from_config
+from crowdnav_gym.world import Trajectory, World
+
+_AGENT0 = np.zeros(1, dtype=np.intp)
+#: Bound of every joint-state entry (m, m/s); cases keep coordinates within
+#: crowdnav_gym.scenarios.MAX_COORD and speeds within MAX_SPEED, far inside it.
+OBS_BOUND = 1e4
+
+
+def observation_space(config: CrowdNavConfig) -> spaces.Box:
+    """The Box of flattened joint states: angles in [-pi, pi], b_on in [0, 1],
+    distances, radii and speeds non-negative, everything within +-OBS_BOUND."""
+    low = np.full(config.obs_dim, -OBS_BOUND, dtype=np.float32)
+    high = np.full(config.obs_dim, OBS_BOUND, dtype=np.float32)
+    for i in (DG, VPREF, R):
+        low[i] = 0.0
+    low[PSI], high[PSI] = -math.pi, math.pi
+    for k in range(config.num_slots):
+        base = EGO_DIM + OTHER_DIM * k
+        low[base + OR] = 0.0
+        low[base + 5] = 0.0  # d~a
+        low[base + PHI], high[base + PHI] = -math.pi, math.pi
+        low[base + BON], high[base + BON] = 0.0, 1.0
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+class CrowdNavEnv(gym.Env):
+    """Socially aware navigation among a crowd (Chen et al., IROS 2017).
+
+    Construct with a :class:`CrowdNavConfig` (``config=``) or its fields as keyword
+    arguments; ``case=`` fixes the scene (a :class:`crowdnav_gym.scenarios.Case`) for
+    every reset, and ``reset(options={"case": case})`` sets it for one episode.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        config: CrowdNavConfig | None = None,
+        render_mode: str | None = None,
+        case: Case | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if config is not None and kwargs:
+            config = config.replace(**kwargs)
+        elif config is None:
+            config = CrowdNavConfig.from_kwargs(**kwargs)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode {render_mode!r}; allowed: None | 'rgb_array'")
+        if case is not None and not isinstance(case, Case):
+            raise ValueError(f"case: {type(case).__name__}; allowed: crowdnav_gym.Case")
+        self.config = config
+        self.render_mode = render_mode
+        self.fixed_case = case
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / config.dt)}
+        self.crowd: Crowd = make_crowd(config.crowd)
+        self.observation_space = observation_space(config)
+        if config.action_type == "discrete":
+            self.action_space = spaces.Discrete(act.num_actions(config))
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._unit_actions = act.unit_actions(config)
+        self.world: World | None = None
+        self._renderer = None
+
+    # -- Gymnasium API -------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        case = (options or {}).get("case", self.fixed_case)
+        if case is None:
+            case = case_from_config(self.np_random, self.config)
+        elif not isinstance(case, Case):
+            raise ValueError(f"options['case']: {type(case).__name__}; allowed: Case")
+        self.world = World(self.config, case)
+        self.crowd.reset(self.world, self.np_random)
+        obs = self._observe()
+        return obs, self._info(obs, None, 0.0, 0.0, None)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        w = self.world
+        if w is None:
+            raise RuntimeError("step() before reset(): call env.reset() first")
+        if not w.active[0]:
+            raise RuntimeError("step() after the episode ended: call env.reset()")
+        vel = np.zeros((w.n, 2))
+        vel[0] = self.action_velocity(action)
+        others = np.flatnonzero(w.active[1:]) + 1
+        if len(others):
+            vel[others] = self.crowd.velocities(w, others)
+        events = w.step(vel)
+        obs = self._observe()
+        r_col = float(collision_reward(events.min_gap[:1], events.reached[:1], self.config)[0])
+        kind, r_norm = self._norm_term(obs)
+        terminated = bool(w.reached[0] or w.collided[0])
+        truncated = (not terminated) and w.timed_out
+        event = (
+            "collision"
+            if w.collided[0]
+            else "goal"
+            if w.reached[0]
+            else ("timeout" if truncated else None)
+        )
+        info = self._info(obs, kind, r_col, r_norm, event)
+        info["min_gap"] = float(events.min_gap[0])
+        return obs, r_col + r_norm, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array" or self.world is None:
+            return None
+        if self._renderer is None:
+            from crowdnav_gym.render import FrameRenderer
+
+            self._renderer = FrameRenderer()
+        return self._renderer.draw(self.world)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- helpers -------------------------------------------------------------------
+    def action_velocity(self, action: Any) -> np.ndarray:
+        """World-frame velocity (m/s) of agent 0 for ``action``; bad actions raise."""
+        w = self.world
+        if self.config.action_type == "discrete":
+            ux, uy = self._unit_actions[_discrete_index(action, self.action_space.n)]
+        else:
+            ux, uy = act.clip_continuous(_continuous_action(action))[0]
+        # One agent: scalar math is several times faster than (1, 2) array ops here.
+        gx, gy = w.goal[0, 0] - w.pos[0, 0], w.goal[0, 1] - w.pos[0, 1]
+        theta = math.atan2(gy, gx) if gx * gx + gy * gy > 1e-18 else w.heading[0]
+        c, s, vp = math.cos(theta), math.sin(theta), w.v_pref[0]
+        return np.array([(c * ux - s * uy) * vp, (s * ux + c * uy) * vp])
+
+    def _observe(self) -> np.ndarray:
+        return world_joint_states(self.world, _AGENT0)[0].astype(np.float32)
+
+    def _norm_term(self, obs: np.ndarray) -> tuple[str | None, float]:
+        if self.config.norm == "none" or obs[EGO_DIM + BON] < 0.5:
+            return None, 0.0
+        ego, closest = obs[:EGO_DIM], obs[EGO_DIM : EGO_DIM + OTHER_DIM]
+        for kind, hit in violations(
+            ego.astype(np.float64), closest.astype(np.float64), self.config.norm
+        ).items():
+            if hit:
+                return kind, float(self.config.norm_penalty)
+        return None, 0.0
+
+    def _info(self, obs, kind, r_col, r_norm, event) -> dict[str, Any]:
+        w = self.world
+        return {
+            "positions": w.pos.copy(),
+            "velocities": w.vel.copy(),
+            "active": w.active.copy(),
+            "time": w.t,
+            "reward_col": r_col,
+            "reward_norm": r_norm,
+            "norm_violation": kind,
+            "event": event,
+        }
+
+    def trajectory(self) -> Trajectory:
+        """The current episode's record (positions, velocities, ... of every agent)."""
+        if self.world is None:
+            raise RuntimeError("trajectory() before reset()")
+        return self.world.trajectory()
+
+
+def _discrete_index(action: Any, n: int) -> int:
+    a = np.asarray(action)
+    if a.size != 1 or a.dtype.kind not in "iuf":
+        raise ValueError(f"action {action!r}: allowed: one integer in [0, {n})")
+    value = a.reshape(()).item()
+    if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
+        raise ValueError(f"action {action!r}: allowed: one integer in [0, {n})")
+    value = int(value)
+    if not 0 <= value < n:
+        raise ValueError(f"action {value}: out of range; allowed: integers in [0, {n})")
+    return value
+
+
+def _continuous_action(action: Any) -> np.ndarray:
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action {action!r}: allowed: 2 numbers in [-1, 1]") from None
+    if a.shape != (2,):
+        raise ValueError(f"action shape {a.shape}: allowed: (2,) in [-1, 1]")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action {a}: contains NaN or inf; allowed: finite, in [-1, 1]")
+    if np.any(np.abs(a) > 1.0 + 1e-6):
+        raise ValueError(f"action {a}: out of range; allowed: each component in [-1, 1]")
+    return a[None, :]

@@ -1,0 +1,46 @@
+"""Geometry shared by the world (numpy) and the lookahead (torch).
+
+The functions use only operators and methods that numpy arrays and torch tensors share,
+so one implementation serves the simulation and the batched value lookahead.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+Array = Any  # numpy.ndarray or torch.Tensor
+
+TWO_PI = 2.0 * math.pi
+
+
+def wrap_angle(a: Array) -> Array:
+    """Wrap angles (rad) into [-pi, pi)."""
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+def min_distance_over_step(dpx: Array, dpy: Array, dvx: Array, dvy: Array, dt: float) -> Array:
+    """Least centre distance (m) of two points moving linearly over one step.
+
+    ``dp`` is the relative position at the start of the step (m), ``dv`` the relative
+    velocity held over the step (m/s). The distance ``|dp + dv t|`` is minimised over
+    ``t in [0, dt]``, so a pass-through between the two sampled positions is caught.
+    """
+    vv = dvx * dvx + dvy * dvy
+    pv = dpx * dvx + dpy * dvy
+    # t* = -pv / vv clipped to [0, dt]; vv == 0 implies pv == 0, hence t* = 0.
+    t = (-pv / vv.clip(1e-18, None)).clip(0.0, dt)
+    x = dpx + dvx * t
+    y = dpy + dvy * t
+    return (x * x + y * y) ** 0.5
+
+
+def point_segment_distance(
+    px: Array, py: Array, dx: Array, dy: Array, gx: Array, gy: Array
+) -> Array:
+    """Distance (m) from point ``g`` to the segment from ``p`` to ``p + d``."""
+    dd = dx * dx + dy * dy
+    s = (((gx - px) * dx + (gy - py) * dy) / dd.clip(1e-18, None)).clip(0.0, 1.0)
+    x = px + dx * s - gx
+    y = py + dy * s - gy
+    return (x * x + y * y) ** 0.5

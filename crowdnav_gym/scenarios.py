@@ -1,0 +1,252 @@
+"""Test cases: the paper's random cases, its canonical symmetric cases, reflections.
+
+A :class:`Case` is the whole specification of a scene: starts and goals (m), radii (m)
+and preferred speeds (m/s) of every agent, agent 0 first. Generators take an explicit
+``numpy.random.Generator`` so the same seed gives the same case.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from crowdnav_gym.config import CrowdNavConfig
+
+#: Least surface gap between any two starts, and any two goals, of a generated case (m):
+#: the paper's desired minimum separation, so no case starts in collision or in contact.
+MIN_SPACING = 0.2
+#: Largest coordinate (m) and preferred speed (m/s) a case may hold: keeps every
+#: joint-state entry inside the env's declared observation space.
+MAX_COORD = 1e3
+MAX_SPEED = 100.0
+
+
+@dataclass(frozen=True)
+class Case:
+    """One scene: ``start`` and ``goal`` (n, 2) in m, ``radius`` (n,) in m,
+    ``v_pref`` (n,) in m/s. Agent 0 is the controlled agent."""
+
+    start: np.ndarray
+    goal: np.ndarray
+    radius: np.ndarray
+    v_pref: np.ndarray
+    name: str = "case"
+
+    def __post_init__(self) -> None:
+        arrays = {}
+        for key, shape in (("start", 2), ("goal", 2), ("radius", 1), ("v_pref", 1)):
+            try:
+                a = np.array(getattr(self, key), dtype=np.float64)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"case field {key!r}: not numeric ({err})") from None
+            if shape == 2 and (a.ndim != 2 or a.shape[1] != 2):
+                raise ValueError(f"case field {key!r}: shape {a.shape}; allowed: (n, 2)")
+            if shape == 1 and a.ndim != 1:
+                raise ValueError(f"case field {key!r}: shape {a.shape}; allowed: (n,)")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"case field {key!r}: contains NaN or inf; allowed: finite")
+            a.setflags(write=False)
+            arrays[key] = a
+        n = arrays["start"].shape[0]
+        if n < 1:
+            raise ValueError("case: no agents; allowed: at least 1")
+        for key, a in arrays.items():
+            if a.shape[0] != n:
+                raise ValueError(f"case field {key!r}: {a.shape[0]} agents, start has {n}")
+        for key in ("start", "goal"):
+            if np.any(np.abs(arrays[key]) > MAX_COORD):
+                raise ValueError(
+                    f"case field {key!r}: beyond +-{MAX_COORD} m; allowed: "
+                    f"coordinates within +-{MAX_COORD} m"
+                )
+        if np.any(arrays["radius"] <= 0) or np.any(arrays["radius"] > 10):
+            raise ValueError(f"case field 'radius': {arrays['radius']}; allowed: (0, 10] m")
+        if np.any(arrays["v_pref"] <= 0) or np.any(arrays["v_pref"] > MAX_SPEED):
+            raise ValueError(
+                f"case field 'v_pref': {arrays['v_pref']}; allowed: (0, {MAX_SPEED}] m/s"
+            )
+        for key, a in arrays.items():
+            object.__setattr__(self, key, a)
+
+    @property
+    def num_agents(self) -> int:
+        return int(self.start.shape[0])
+
+    def reflected(self) -> Case:
+        """The mirror image in the x-axis (y -> -y): swaps left- and right-handed paths."""
+        flip = np.array([1.0, -1.0])
+        return Case(
+            self.start * flip,
+            self.goal * flip,
+            self.radius,
+            self.v_pref,
+            name=self.name + "-reflected",
+        )
+
+
+def random_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConfig) -> Case:
+    """The paper's random test case (its generator is not published; this one is ours).
+
+    Radii ~ U(radius_range), preferred speeds ~ U(v_pref_range). Starts and goals are
+    drawn uniformly in a square of side ``area_size`` centred on the origin, by
+    rejection: every pair of starts and every pair of goals keeps a surface gap of at
+    least ``MIN_SPACING``, and every start lies at least ``min_travel`` from its goal.
+    """
+    half = config.area_size / 2.0
+    radius = rng.uniform(*config.radius_range, size=num_agents)
+    v_pref = rng.uniform(*config.v_pref_range, size=num_agents)
+    starts = np.zeros((num_agents, 2))
+    goals = np.zeros((num_agents, 2))
+    for i in range(num_agents):
+        for _ in range(10_000):
+            s = rng.uniform(-half, half, size=2)
+            g = rng.uniform(-half, half, size=2)
+            if np.hypot(*(g - s)) < config.min_travel:
+                continue
+            need = radius[:i] + radius[i] + MIN_SPACING
+            if np.all(np.hypot(*(starts[:i] - s).T) >= need) and np.all(
+                np.hypot(*(goals[:i] - g).T) >= need
+            ):
+                break
+        else:
+            raise ValueError(
+                f"cannot place {num_agents} agents in area_size={config.area_size} m with "
+                f"min_travel={config.min_travel} m; enlarge area_size or lower num_agents"
+            )
+        starts[i], goals[i] = s, g
+    return Case(starts, goals, radius, v_pref, name="random")
+
+
+def passing(
+    distance: float = 8.0,
+    offset: float = 0.0,
+    radius: tuple[float, float] = (0.3, 0.3),
+    v_pref: tuple[float, float] = (1.0, 1.0),
+) -> Case:
+    """Head-on swap along the x-axis; ``offset`` (m) shifts agent 1 laterally (+y)."""
+    h = distance / 2.0
+    start = [[-h, 0.0], [h, offset]]
+    goal = [[h, 0.0], [-h, offset]]
+    return Case(np.array(start), np.array(goal), np.array(radius), np.array(v_pref), "passing")
+
+
+def crossing(
+    distance: float = 8.0,
+    offset: float = 0.0,
+    radius: tuple[float, float] = (0.3, 0.3),
+    v_pref: tuple[float, float] = (1.0, 1.0),
+    from_right: bool = True,
+) -> Case:
+    """Perpendicular paths crossing at the origin; agent 1 comes from agent 0's right
+    (-y, moving +y) when ``from_right``, else from its left. ``offset`` (m) shifts agent 1
+    along x."""
+    h = distance / 2.0
+    sign = -1.0 if from_right else 1.0
+    start = [[-h, 0.0], [offset, sign * h]]
+    goal = [[h, 0.0], [offset, -sign * h]]
+    return Case(np.array(start), np.array(goal), np.array(radius), np.array(v_pref), "crossing")
+
+
+def overtaking(
+    distance: float = 8.0,
+    offset: float = 0.0,
+    radius: tuple[float, float] = (0.3, 0.3),
+    v_pref: tuple[float, float] = (1.0, 0.4),
+    lead: float = 1.5,
+) -> Case:
+    """Same direction, agent 0 faster and ``lead`` (m) behind agent 1; ``offset`` (m)
+    shifts agent 1 laterally."""
+    if v_pref[0] <= v_pref[1]:
+        raise ValueError(f"overtaking: v_pref {v_pref}; allowed: agent 0 faster than agent 1")
+    h = distance / 2.0
+    start = [[-h, 0.0], [-h + lead, offset]]
+    goal = [[h, 0.0], [h + lead, offset]]
+    return Case(np.array(start), np.array(goal), np.array(radius), np.array(v_pref), "overtaking")
+
+
+def circle(
+    num_agents: int,
+    radius_m: float = 4.0,
+    agent_radius: float = 0.3,
+    v_pref: float = 1.0,
+    noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> Case:
+    """Agents evenly spaced on a circle of ``radius_m`` (m), each bound for the
+    antipodal point. ``noise`` (m) jitters the starts (needs ``rng``)."""
+    angles = 2.0 * math.pi * np.arange(num_agents) / num_agents + math.pi
+    start = radius_m * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    goal = -start
+    start = start + _jitter(noise, rng, start.shape)
+    r = np.full(num_agents, agent_radius)
+    return Case(start, goal, r, np.full(num_agents, v_pref), name="circle")
+
+
+def swap(
+    num_agents: int,
+    distance: float = 8.0,
+    spacing: float = 1.2,
+    agent_radius: float = 0.3,
+    v_pref: float = 1.0,
+    noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> Case:
+    """Two columns facing each other ``distance`` (m) apart swap sides; agents of a
+    column are ``spacing`` (m) apart along y. Even agents start on the left."""
+    h = distance / 2.0
+    left = np.arange(num_agents) % 2 == 0
+    rows = np.arange(num_agents) // 2
+    n_rows = (num_agents + 1) // 2
+    y = (rows - (n_rows - 1) / 2.0) * spacing
+    x = np.where(left, -h, h)
+    start = np.stack([x, y], axis=1)
+    goal = np.stack([-x, y], axis=1)
+    start = start + _jitter(noise, rng, start.shape)
+    r = np.full(num_agents, agent_radius)
+    return Case(start, goal, r, np.full(num_agents, v_pref), name="swap")
+
+
+def _jitter(noise: float, rng: np.random.Generator | None, shape: tuple[int, ...]) -> np.ndarray:
+    if noise <= 0.0:
+        return np.zeros(shape)
+    if rng is None:
+        raise ValueError("noise > 0 needs an rng (numpy.random.Generator)")
+    return rng.normal(0.0, noise, size=shape)
+
+
+def case_from_config(rng: np.random.Generator, config: CrowdNavConfig) -> Case:
+    """Draw the configured scenario (random cases use ``rng``)."""
+    n = config.num_agents
+    if config.min_agents is not None and config.scenario == "random":
+        n = int(rng.integers(config.min_agents, config.num_agents + 1))
+    name = config.scenario
+    if name == "random":
+        return random_case(rng, n, config)
+    if name == "circle":
+        return circle(n, config.circle_radius, noise=config.scenario_noise, rng=rng)
+    if name == "swap":
+        return swap(n, 2 * config.circle_radius, noise=config.scenario_noise, rng=rng)
+    base = {"passing": passing, "crossing": crossing, "overtaking": overtaking}[name](
+        distance=2 * config.circle_radius
+    )
+    if config.scenario_noise > 0:
+        start = base.start + _jitter(config.scenario_noise, rng, base.start.shape)
+        base = Case(start, base.goal, base.radius, base.v_pref, base.name)
+    return base
+
+
+def test_set(
+    num_cases: int, num_agents: int, seed: int, config: CrowdNavConfig | None = None
+) -> list[Case]:
+    """``num_cases`` random cases followed by their reflections in the x-axis: the
+    paper's left-right balanced test set (2 * num_cases cases)."""
+    config = config or CrowdNavConfig(num_agents=max(num_agents, 1))
+    rng = np.random.default_rng(seed)
+    cases = [random_case(rng, num_agents, config) for _ in range(num_cases)]
+    return cases + [c.reflected() for c in cases]
+
+
+# pytest would otherwise collect ``test_set`` when a test module imports it by name.
+test_set.__test__ = False  # type: ignore[attr-defined]

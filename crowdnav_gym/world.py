@@ -1,0 +1,165 @@
+"""The simulated world: every agent as arrays, advanced one step at a time.
+
+Agents move holonomically at the commanded velocity (speed capped at v_pref) for one
+step of ``dt`` seconds. Collisions and goal arrival are judged along the whole step, so
+two agents that pass through each other between two sampled positions still collide.
+
+An agent that reaches its goal leaves the scene: it stops, and from then on it is no
+neighbour, no obstacle and collides with nobody. An agent that collides stops where it is
+and is likewise removed. Agents still moving at the time limit have timed out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.geometry import min_distance_over_step, point_segment_distance
+from crowdnav_gym.scenarios import Case
+
+
+@dataclass(frozen=True)
+class StepEvents:
+    """What happened to each agent during one step (arrays of length n)."""
+
+    min_gap: np.ndarray  # least surface gap to any other active agent over the step (m)
+    reached: np.ndarray  # arrived at the goal during this step
+    collided: np.ndarray  # collided during this step
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """A finished (or running) episode: arrays over time steps 0..T."""
+
+    time: np.ndarray  # (T+1,) s
+    position: np.ndarray  # (T+1, n, 2) m
+    velocity: np.ndarray  # (T+1, n, 2) m/s
+    heading: np.ndarray  # (T+1, n) rad
+    active: np.ndarray  # (T+1, n) bool
+    case: Case
+    reached: np.ndarray  # (n,) bool
+    collided: np.ndarray  # (n,) bool
+    time_to_goal: np.ndarray  # (n,) s, NaN where the goal was not reached
+    dt: float
+
+
+class World:
+    """All agents of one case as arrays; ``step`` advances them together."""
+
+    def __init__(self, config: CrowdNavConfig, case: Case) -> None:
+        self.config = config
+        self.case = case
+        self.dt = config.dt
+        n = case.num_agents
+        self.n = n
+        self.pos = case.start.copy()
+        self.vel = np.zeros((n, 2))
+        self.radius = case.radius.copy()
+        self.goal = case.goal.copy()
+        self.v_pref = case.v_pref.copy()
+        to_goal = self.goal - self.pos
+        self.heading = np.arctan2(to_goal[:, 1], to_goal[:, 0])
+        self.active = np.ones(n, dtype=bool)
+        self.reached = np.zeros(n, dtype=bool)
+        self.collided = np.zeros(n, dtype=bool)
+        self.time_to_goal = np.full(n, np.nan)
+        self.t = 0.0
+        self.steps = 0
+        self.time_limit = config.time_limit or self.default_time_limit(case)
+        self.last_gap = np.full(n, np.inf)
+        self._eye = np.eye(n, dtype=bool)
+        self._log: list[tuple[np.ndarray, ...]] = []
+        self._record()
+
+    @staticmethod
+    def default_time_limit(case: Case) -> float:
+        """Three times the slowest straight-line time to goal, plus 5 s."""
+        straight = np.hypot(*(case.goal - case.start).T) / case.v_pref
+        return float(3.0 * straight.max() + 5.0)
+
+    def _record(self) -> None:
+        self._log.append(
+            (self.pos.copy(), self.vel.copy(), self.heading.copy(), self.active.copy())
+        )
+
+    @property
+    def timed_out(self) -> bool:
+        """The time limit has passed (an agent still active then has timed out)."""
+        return self.t >= self.time_limit - 1e-9
+
+    def preferred_velocities(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """Straight toward the goal at v_pref, slowing so as to stop on it (m/s)."""
+        sel = slice(None) if idx is None else idx
+        d = self.goal[sel] - self.pos[sel]
+        dist = np.hypot(d[:, 0], d[:, 1])
+        speed = np.minimum(self.v_pref[sel], dist / self.dt)
+        return d * (speed / np.maximum(dist, 1e-12))[:, None]
+
+    def step(self, velocities: np.ndarray) -> StepEvents:
+        """Advance every active agent by ``dt`` at ``velocities`` ((n, 2), m/s).
+
+        Speeds above v_pref are scaled down to v_pref; inactive agents do not move.
+        """
+        v = np.array(velocities, dtype=np.float64)
+        if v.shape != (self.n, 2):
+            raise ValueError(f"velocities: shape {v.shape}; allowed: ({self.n}, 2)")
+        if not np.isfinite(v).all():
+            raise ValueError("velocities: contains NaN or inf; allowed: finite m/s")
+        speed = np.hypot(v[:, 0], v[:, 1])
+        scale = np.minimum(1.0, self.v_pref / np.maximum(speed, 1e-12))
+        v *= (scale * self.active)[:, None]
+
+        gap = self._min_gaps(v)
+        collided_now = self.active & (gap < 0.0)
+        d = v * self.dt
+        to_goal = point_segment_distance(
+            self.pos[:, 0], self.pos[:, 1], d[:, 0], d[:, 1], self.goal[:, 0], self.goal[:, 1]
+        )
+        reached_now = self.active & ~collided_now & (to_goal <= self.config.goal_tolerance)
+
+        self.pos += d
+        moving = speed * scale > 1e-9
+        self.heading[moving] = np.arctan2(v[moving, 1], v[moving, 0])
+        self.t = (self.steps + 1) * self.dt
+        self.steps += 1
+        self.time_to_goal[reached_now] = self.t
+        self.reached |= reached_now
+        self.collided |= collided_now
+        done = reached_now | collided_now
+        self.active &= ~done
+        v[done] = 0.0
+        self.vel = v
+        self.last_gap = gap
+        self._record()
+        return StepEvents(gap, reached_now, collided_now)
+
+    def _min_gaps(self, v: np.ndarray) -> np.ndarray:
+        """Least surface gap (m) of each agent to any other active agent over the step."""
+        p = self.pos
+        dpx = p[None, :, 0] - p[:, None, 0]
+        dpy = p[None, :, 1] - p[:, None, 1]
+        dvx = v[None, :, 0] - v[:, None, 0]
+        dvy = v[None, :, 1] - v[:, None, 1]
+        dist = min_distance_over_step(dpx, dpy, dvx, dvy, self.dt)
+        gap = dist - (self.radius[None, :] + self.radius[:, None])
+        pair = self.active[None, :] & self.active[:, None] & ~self._eye
+        gap = np.where(pair, gap, np.inf)
+        return gap.min(axis=1) if self.n > 1 else np.full(self.n, np.inf)
+
+    def trajectory(self) -> Trajectory:
+        """The record of every step so far."""
+        pos, vel, heading, active = (np.array(x) for x in zip(*self._log, strict=True))
+        return Trajectory(
+            time=np.arange(len(self._log)) * self.dt,
+            position=pos,
+            velocity=vel,
+            heading=heading,
+            active=active,
+            case=self.case,
+            reached=self.reached.copy(),
+            collided=self.collided.copy(),
+            time_to_goal=self.time_to_goal.copy(),
+            dt=self.dt,
+        )

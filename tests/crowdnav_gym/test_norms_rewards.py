@@ -1,0 +1,117 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.norms import in_norm_set, mirror, violations
+from crowdnav_gym.rewards import collision_reward, norm_reward
+
+
+def ego(d_g=6.0, vx=1.0, vy=0.0, psi=0.0):
+    return np.array([d_g, 1.0, vx, vy, psi, 0.3])
+
+
+def other(px, py, vx=-1.0, vy=0.0, phi=math.pi, d_a=None, bon=1.0):
+    d_a = math.hypot(px, py) if d_a is None else d_a
+    return np.array([px, py, vx, vy, 0.3, d_a, phi, bon])
+
+
+# One configuration inside each right-handed set, and one just outside on each bound.
+PASSING_IN = other(2.5, -1.0)
+OVERTAKE_IN = other(1.5, 0.5, vx=0.5, phi=0.0)
+CROSS_IN = other(1.0, 1.0, vx=0.0, vy=-1.0, phi=-math.pi / 2)
+
+
+def hits(e, o, norm="right"):
+    return {k: bool(v) for k, v in violations(e, o, norm).items()}
+
+
+def test_each_region_fires_inside():
+    assert hits(ego(), PASSING_IN) == {"passing": True, "overtaking": False, "crossing": False}
+    assert hits(ego(), OVERTAKE_IN)["overtaking"]
+    assert hits(ego(), CROSS_IN)["crossing"]
+
+
+@pytest.mark.parametrize(
+    ("e", "o", "kind"),
+    [
+        (ego(d_g=2.99), PASSING_IN, "passing"),
+        (ego(), other(0.99, -1.0), "passing"),
+        (ego(), other(4.01, -1.0), "passing"),
+        (ego(), other(2.5, 0.01), "passing"),
+        (ego(), other(2.5, -2.01), "passing"),
+        (ego(), other(2.5, -1.0, phi=3 * math.pi / 4 - 0.01), "passing"),
+        (ego(), other(2.5, -1.0, bon=0.0), "passing"),
+        (ego(), other(-0.01, 0.5, vx=0.5, phi=0.0), "overtaking"),
+        (ego(), other(3.01, 0.5, vx=0.5, phi=0.0), "overtaking"),
+        (ego(), other(1.5, -0.01, vx=0.5, phi=0.0), "overtaking"),
+        (ego(), other(1.5, 1.01, vx=0.5, phi=0.0), "overtaking"),
+        (ego(), other(1.5, 0.5, vx=1.01, phi=0.0), "overtaking"),  # not faster
+        (ego(), other(1.5, 0.5, vx=0.5, phi=math.pi / 4 + 0.01), "overtaking"),
+        (ego(), other(1.0, 1.0, vx=0.0, vy=-1.0, phi=-math.pi / 2, d_a=2.01), "crossing"),
+        (ego(), other(1.0, 1.0, vx=0.0, vy=-1.0, phi=-math.pi / 4 + 0.01), "crossing"),
+        (ego(), other(1.0, 1.0, vx=0.0, vy=-1.0, phi=-3 * math.pi / 4 - 0.01), "crossing"),
+        (ego(vx=-1.0), other(1.0, 1.0, vx=0.0, vy=-1.0, phi=-math.pi / 2), "crossing"),
+    ],
+)
+def test_region_does_not_fire_just_outside(e, o, kind):
+    assert not hits(e, o)[kind]
+
+
+def test_agent_crossing_from_the_right_is_penalised_by_the_left_norm_only():
+    from_right = other(1.0, -1.0, vx=0.0, vy=1.0, phi=math.pi / 2)
+    assert hits(ego(), from_right, "left")["crossing"]
+    assert not hits(ego(), from_right, "right")["crossing"]
+
+
+finite = st.floats(-5, 5, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(finite, min_size=14, max_size=14), st.booleans())
+def test_left_is_the_mirror_image_of_right(vals, bon):
+    e = np.array([abs(vals[0]) + 3.0, 1.0, vals[2], vals[3], vals[4] / 2, 0.3])
+    o = np.array([*vals[6:12], vals[12] / 2, float(bon)])
+    left = violations(e, o, "left")
+    right_of_mirror = violations(*mirror(e, o), "right")
+    assert {k: bool(v) for k, v in left.items()} == {k: bool(v) for k, v in right_of_mirror.items()}
+    # and the mirror of the mirror is the identity
+    e2, o2 = mirror(*mirror(e, o))
+    assert np.allclose(e2, e) and np.allclose(o2, o)
+
+
+def test_norm_none_never_penalises():
+    assert not in_norm_set(ego(), PASSING_IN, "none")
+    assert norm_reward(ego(), PASSING_IN, CrowdNavConfig(norm="none")) == 0.0
+    assert norm_reward(ego(), PASSING_IN, CrowdNavConfig(norm="right", norm_penalty=-0.3)) == -0.3
+
+
+def test_norms_work_batched_in_torch_too():
+    torch = pytest.importorskip("torch")
+    e = torch.tensor(np.stack([ego(), ego()]))
+    o = torch.tensor(np.stack([PASSING_IN, other(2.5, 1.0)]))
+    assert in_norm_set(e, o, "right").tolist() == [True, False]
+    assert in_norm_set(e, o, "left").tolist() == [False, True]
+
+
+@pytest.mark.parametrize(
+    ("gap", "reached", "expected"),
+    [
+        (-0.001, False, -0.25),
+        (-0.5, True, -0.25),  # a collision outweighs arrival
+        (0.0, False, -0.1),
+        (0.1, False, -0.15),
+        (0.1999, False, -0.1 - 0.1999 / 2),
+        (0.2, False, 0.0),
+        (5.0, False, 0.0),
+        (np.inf, False, 0.0),
+        (np.inf, True, 1.0),
+        (0.1, True, 1.0),
+    ],
+)
+def test_collision_reward_at_the_boundaries(gap, reached, expected):
+    r = collision_reward(np.array([gap]), np.array([reached]), CrowdNavConfig())
+    assert r[0] == pytest.approx(expected)

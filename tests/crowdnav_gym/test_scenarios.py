@@ -1,0 +1,98 @@
+import numpy as np
+import pytest
+
+from crowdnav_gym import scenarios as sc
+from crowdnav_gym.config import CrowdNavConfig
+
+
+def _gaps(points, radius):
+    n = len(points)
+    d = np.hypot(*(points[:, None] - points[None]).transpose(2, 0, 1))
+    g = d - radius[:, None] - radius[None]
+    return g[~np.eye(n, dtype=bool)]
+
+
+@pytest.mark.parametrize("n", [2, 4, 10])
+def test_random_cases_are_spaced_and_in_range(n):
+    cfg = CrowdNavConfig(num_agents=n)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        c = sc.random_case(rng, n, cfg)
+        assert c.num_agents == n
+        assert np.all((c.radius >= 0.2) & (c.radius <= 0.5))
+        assert np.all((c.v_pref >= 0.3) & (c.v_pref <= 1.8))
+        assert np.all(np.abs(c.start) <= 5.0) and np.all(np.abs(c.goal) <= 5.0)
+        assert np.all(np.hypot(*(c.goal - c.start).T) >= cfg.min_travel)
+        assert np.all(_gaps(c.start, c.radius) >= sc.MIN_SPACING - 1e-12)
+        assert np.all(_gaps(c.goal, c.radius) >= sc.MIN_SPACING - 1e-12)
+
+
+def test_random_cases_are_seeded():
+    cfg = CrowdNavConfig()
+    a = sc.random_case(np.random.default_rng(7), 4, cfg)
+    b = sc.random_case(np.random.default_rng(7), 4, cfg)
+    c = sc.random_case(np.random.default_rng(8), 4, cfg)
+    assert np.array_equal(a.start, b.start) and np.array_equal(a.goal, b.goal)
+    assert not np.array_equal(a.start, c.start)
+
+
+def test_impossible_packing_raises_clearly():
+    cfg = CrowdNavConfig(num_agents=200, area_size=2.0, min_travel=0.5)
+    with pytest.raises(ValueError, match="cannot place"):
+        sc.random_case(np.random.default_rng(0), 200, cfg)
+
+
+def test_reflection_mirrors_y_only_and_is_an_involution():
+    c = sc.random_case(np.random.default_rng(1), 3, CrowdNavConfig(num_agents=3))
+    r = c.reflected()
+    assert np.array_equal(r.start[:, 0], c.start[:, 0])
+    assert np.array_equal(r.start[:, 1], -c.start[:, 1])
+    assert np.array_equal(r.goal[:, 1], -c.goal[:, 1])
+    assert np.array_equal(r.reflected().start, c.start)
+
+
+def test_test_set_is_cases_plus_reflections():
+    cases = sc.test_set(5, 2, seed=0)
+    assert len(cases) == 10
+    for a, b in zip(cases[:5], cases[5:], strict=True):
+        assert np.array_equal(b.start, a.reflected().start)
+
+
+def test_canonical_cases_geometry():
+    p = sc.passing(distance=8.0, offset=0.2)
+    assert np.allclose(p.start, [[-4, 0], [4, 0.2]]) and np.allclose(p.goal, [[4, 0], [-4, 0.2]])
+    c = sc.crossing(from_right=True)
+    assert c.start[1, 1] < 0 < c.goal[1, 1]
+    o = sc.overtaking()
+    assert o.v_pref[0] > o.v_pref[1] and o.start[1, 0] > o.start[0, 0]
+    with pytest.raises(ValueError, match="faster"):
+        sc.overtaking(v_pref=(0.5, 1.0))
+    ci = sc.circle(6, radius_m=3.0)
+    assert np.allclose(np.hypot(*ci.start.T), 3.0) and np.allclose(ci.goal, -ci.start)
+    sw = sc.swap(4)
+    assert np.allclose(sw.goal[:, 0], -sw.start[:, 0])
+    assert np.allclose(sw.goal[:, 1], sw.start[:, 1])
+
+
+def test_noise_needs_rng_and_changes_starts():
+    with pytest.raises(ValueError, match="rng"):
+        sc.circle(4, noise=0.1)
+    a = sc.circle(4, noise=0.1, rng=np.random.default_rng(0))
+    assert not np.allclose(a.start, sc.circle(4).start)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"start": [[0, 0]], "goal": [[1, 1], [2, 2]], "radius": [0.3], "v_pref": [1]}, "agents"),
+        ({"start": [[0, 0, 0]], "goal": [[1, 1]], "radius": [0.3], "v_pref": [1]}, "shape"),
+        ({"start": [[np.nan, 0]], "goal": [[1, 1]], "radius": [0.3], "v_pref": [1]}, "NaN"),
+        ({"start": [[0, 0]], "goal": [[1, 1]], "radius": [-0.3], "v_pref": [1]}, "radius"),
+        ({"start": [[0, 0]], "goal": [[1, 1]], "radius": [0.3], "v_pref": [0]}, "v_pref"),
+        ({"start": [[0, 0]], "goal": [[1e6, 1]], "radius": [0.3], "v_pref": [1]}, "goal"),
+        ({"start": "abc", "goal": [[1, 1]], "radius": [0.3], "v_pref": [1]}, "start"),
+    ],
+)
+def test_bad_explicit_case_raises(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        sc.Case(**kwargs)
