@@ -188,6 +188,15 @@ class CrowdNavConfig:
 
         return EGO_DIM + OTHER_DIM * self.num_slots
 
+    def to_dict(self) -> dict[str, Any]:
+        """Plain (JSON-able) fields; a crowd object is recorded as its default name."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        if not isinstance(out["crowd"], str):
+            out["crowd"] = "orca"
+        for key in ("radius_range", "v_pref_range", "action_speeds"):
+            out[key] = list(out[key])
+        return out
+
     def replace(self, **changes: Any) -> CrowdNavConfig:
         """A copy with ``changes`` applied (and validated)."""
         return replace(self, **changes)

@@ -138,3 +138,18 @@ def split(js):
     (numpy arrays or torch tensors)."""
     k = (js.shape[-1] - EGO_DIM) // OTHER_DIM
     return js[..., :EGO_DIM], js[..., EGO_DIM:].reshape(*js.shape[:-1], k, OTHER_DIM)
+
+
+def mirror_joint_states(js: np.ndarray) -> np.ndarray:
+    """Joint states (..., 6 + 8K) of the scene reflected in the x-axis: every lateral
+    coordinate and every angle changes sign (wrapped back into [-pi, pi))."""
+    out = np.array(js, dtype=np.float64, copy=True)
+    k = (out.shape[-1] - EGO_DIM) // OTHER_DIM
+    out[..., VY] = -out[..., VY]
+    out[..., PSI] = wrap_angle(-out[..., PSI])
+    nb = out[..., EGO_DIM:].reshape(*out.shape[:-1], k, OTHER_DIM)
+    nb[..., PY] = -nb[..., PY]
+    nb[..., OVY] = -nb[..., OVY]
+    nb[..., PHI] = wrap_angle(-nb[..., PHI])
+    out[..., EGO_DIM:] = nb.reshape(*out.shape[:-1], k * OTHER_DIM)
+    return out

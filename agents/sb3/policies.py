@@ -1,0 +1,100 @@
+"""A Stable-Baselines3 policy wrapping the value network and its one-step lookahead."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+
+from agents.networks import CADRLValueNet, SymmetricValueNet
+from agents.value_policy import CADRLPolicy, SACADRLPolicy, ValuePolicy
+from crowdnav_gym.actions import num_actions
+from crowdnav_gym.config import CrowdNavConfig
+
+NETWORKS = ("symmetric", "cadrl")
+
+
+class ValueNetPolicy(BasePolicy):
+    """SB3 policy whose action is the argmax of R(s, u) + gamma^(dt v_pref) V(s_next).
+
+    ``network="symmetric"`` is SA-CADRL's multiagent network (Fig. 4); ``"cadrl"`` the
+    two-agent CADRL network with minimax over neighbours. ``config`` (a
+    :class:`CrowdNavConfig` or its dict) gives the action set, time step and rewards the
+    lookahead uses; it must describe the same env the policy acts in. Holds the target
+    network V' beside V, as SB3's DQN holds ``q_net_target``.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Any = None,
+        network: str = "symmetric",
+        net_kwargs: dict[str, Any] | None = None,
+        config: CrowdNavConfig | dict[str, Any] | None = None,
+        optimizer_class: type[torch.optim.Optimizer] = torch.optim.RMSprop,
+        optimizer_kwargs: dict[str, Any] | None = None,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+        )
+        if network not in NETWORKS:
+            raise ValueError(f"network {network!r}; allowed: {' | '.join(NETWORKS)}")
+        if isinstance(config, dict):
+            config = CrowdNavConfig.from_kwargs(**config)
+        self.config = config or CrowdNavConfig()
+        if not isinstance(action_space, spaces.Discrete) or action_space.n != num_actions(
+            self.config
+        ):
+            raise ValueError(
+                f"ValueNetPolicy needs the env's Discrete candidate set; got {action_space}"
+            )
+        if observation_space.shape != (self.config.obs_dim,):
+            raise ValueError(
+                f"observation space {observation_space.shape} does not match the config's "
+                f"joint state ({self.config.obs_dim},)"
+            )
+        self.network = network
+        self.net_kwargs = dict(net_kwargs or {})
+        if network == "symmetric":
+            self.value_net = SymmetricValueNet(num_slots=self.config.num_slots, **self.net_kwargs)
+            self.agent_policy: ValuePolicy = SACADRLPolicy(self.value_net, self.config)
+        else:
+            self.value_net = CADRLValueNet(**self.net_kwargs)
+            self.agent_policy = CADRLPolicy(self.value_net, self.config)
+        self.value_net_target = copy.deepcopy(self.value_net)
+        self.value_net_target.requires_grad_(False)
+        lr = lr_schedule(1.0) if callable(lr_schedule) else 1e-3
+        self.optimizer = self.optimizer_class(
+            self.value_net.parameters(), lr=lr, **self.optimizer_kwargs
+        )
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        return self._predict(obs, deterministic)
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        """Greedy actions (B,) of joint states (B, D); exploration is the algorithm's."""
+        with torch.no_grad():
+            q = self.agent_policy.action_values(observation.float().cpu())
+        return q.argmax(dim=1)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            network=self.network,
+            net_kwargs=self.net_kwargs,
+            config=self.config.to_dict(),
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+        )
+        return data
+
+    def sync_target(self) -> None:
+        """V' <- V."""
+        self.value_net_target.load_state_dict(self.value_net.state_dict())

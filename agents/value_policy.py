@@ -1,0 +1,98 @@
+"""Policies that act by one-step lookahead on a learned value network (eq. 3).
+
+:class:`SACADRLPolicy` scores every candidate action with the symmetric multiagent
+network (all neighbours at once); :class:`CADRLPolicy` scores it with the two-agent
+CADRL network against each neighbour separately and keeps the worst (minimax), as CADRL
+scales to n > 2 agents. Both act for any number of agents in one batched forward pass.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from agents.base import Policy
+from agents.lookahead import Lookahead
+from agents.networks import CADRLValueNet, SymmetricValueNet
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.joint_state import BON, EGO_DIM, OTHER_DIM
+
+
+class ValuePolicy(Policy):
+    """Greedy (or epsilon-greedy) in R(s, u) + gamma^(dt v_pref) V(s_next)."""
+
+    def __init__(
+        self, net: torch.nn.Module, config: CrowdNavConfig | None = None, name: str = "value"
+    ) -> None:
+        super().__init__(config)
+        self.net = net
+        self.name = name
+        self.lookahead = Lookahead(self.config)
+        self.epsilon = 0.0
+        self.rng = np.random.default_rng(0)
+        self.action_mask: np.ndarray | None = None
+
+    @torch.no_grad()
+    def action_values(self, obs: np.ndarray) -> torch.Tensor:
+        """(B, A) action values of joint states (B, D)."""
+        return self.lookahead.action_values(self.net, torch.as_tensor(obs, dtype=torch.float32))
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        q = self.action_values(obs).numpy()
+        greedy = q.argmax(axis=1)
+        if self.epsilon > 0.0:
+            explore = self.rng.random(len(greedy)) < self.epsilon
+            greedy = np.where(explore, self.rng.integers(0, q.shape[1], len(greedy)), greedy)
+        return greedy
+
+
+class SACADRLPolicy(ValuePolicy):
+    """SA-CADRL: lookahead on the symmetric multiagent value network (Fig. 4)."""
+
+    def __init__(
+        self,
+        net: SymmetricValueNet | None = None,
+        config: CrowdNavConfig | None = None,
+        name: str = "sa-cadrl",
+    ) -> None:
+        config = config or CrowdNavConfig()
+        net = net if net is not None else SymmetricValueNet(num_slots=config.num_slots)
+        if net.num_slots != config.num_slots:
+            raise ValueError(
+                f"{name}: network built for {net.num_slots} neighbour slots, env config has "
+                f"num_slots={config.num_slots}; make the env with num_slots={net.num_slots}"
+            )
+        super().__init__(net, config, name)
+
+
+class CADRLPolicy(ValuePolicy):
+    """CADRL: two-agent network, minimax over neighbours for n > 2 (ICRA 2017).
+
+    For each action, the value against each real neighbour is computed as if that
+    neighbour were alone; the action whose worst neighbour value is best is chosen.
+    """
+
+    def __init__(
+        self,
+        net: CADRLValueNet | None = None,
+        config: CrowdNavConfig | None = None,
+        name: str = "cadrl",
+    ) -> None:
+        config = config or CrowdNavConfig()
+        super().__init__(net if net is not None else CADRLValueNet(), config, name)
+        self.pair_lookahead = Lookahead(self.config.replace(num_slots=1))
+
+    @torch.no_grad()
+    def action_values(self, obs: np.ndarray) -> torch.Tensor:
+        js = torch.as_tensor(obs, dtype=torch.float32)
+        b, k = js.shape[0], self.config.num_slots
+        nb = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM)
+        pairs = torch.cat([js[:, None, :EGO_DIM].expand(b, k, EGO_DIM), nb], dim=-1)
+        q = self.pair_lookahead.action_values(self.net, pairs.reshape(b * k, -1))
+        q = q.reshape(b, k, -1)
+        # Virtual slots copy the closest neighbour, so they never change the minimum;
+        # an agent with no real neighbour keeps slot 0 (far virtual agents).
+        real = nb[..., BON] > 0.5
+        real[:, 0] = True
+        q = torch.where(real[..., None], q, torch.full_like(q, float("inf")))
+        return q.min(dim=1).values
