@@ -1,19 +1,26 @@
-"""One-step lookahead of eq. 3, batched in torch over agents and candidate actions.
+"""One-step lookahead of eq. 3, batched over agents and candidate actions.
 
-For a batch of joint states (B, 6 + 8K) and the env's k candidate actions, one call
-builds every next joint state (B, k, 6 + 8K), the reward of the step R_col + R_norm
+For a batch of joint states (B, 6 + 8K) and the env's A candidate actions, one call
+builds every next joint state (B, A, 6 + 8K), the reward of the step R_col + R_norm
 (with the least surface gap over the step, judged as the world judges it) and the
 discount gamma^(dt * v_pref); the value of an action is then
 ``reward + discount * V(next state)``, with no future value after arrival or collision.
 
 Neighbours are propagated at their observed velocity (the paper's constant-velocity
 model of the others for the lookahead); virtual agents stay virtual.
+
+The same code runs on torch tensors (differentiable, any device) or on numpy arrays.
+Policies use numpy for the geometry and torch for the network: for the small batches
+of a query, numpy's per-operation cost is several times lower than torch's, and the
+float64 geometry reproduces the env's next observation exactly.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
+import numpy as np
 import torch
 
 from crowdnav_gym.actions import unit_actions
@@ -41,6 +48,42 @@ from crowdnav_gym.rewards import collision_reward, norm_reward
 #: SA-CADRL labels its values (gamma^(t * v_pref / 0.5) with gamma = 0.97).
 GAMMA_PER_METRE = 0.97**2
 
+Array = Any
+
+
+class _Numpy:
+    atan2, cos, sin, where = np.arctan2, np.cos, np.sin, np.where
+
+    @staticmethod
+    def stack(xs, axis):
+        return np.stack(xs, axis=axis)
+
+    @staticmethod
+    def cat(xs, axis):
+        return np.concatenate(xs, axis=axis)
+
+    @staticmethod
+    def take_min_slot(blocks, dist):
+        idx = dist.argmin(axis=-1)[..., None, None]
+        return np.take_along_axis(blocks, idx, axis=-2)[..., 0, :]
+
+
+class _Torch:
+    atan2, cos, sin, where = torch.atan2, torch.cos, torch.sin, torch.where
+
+    @staticmethod
+    def stack(xs, axis):
+        return torch.stack(xs, dim=axis)
+
+    @staticmethod
+    def cat(xs, axis):
+        return torch.cat(xs, dim=axis)
+
+    @staticmethod
+    def take_min_slot(blocks, dist):
+        idx = dist.argmin(dim=-1)[..., None, None].expand(*dist.shape[:-1], 1, blocks.shape[-1])
+        return blocks.gather(-2, idx)[..., 0, :]
+
 
 @dataclass
 class Lookahead:
@@ -50,89 +93,87 @@ class Lookahead:
     gamma: float = GAMMA_PER_METRE
 
     def __post_init__(self) -> None:
-        self.actions = torch.as_tensor(unit_actions(self.config), dtype=torch.float32)
-        self.num_actions = self.actions.shape[0]
+        self.actions_np = unit_actions(self.config)
+        self.actions = torch.as_tensor(self.actions_np, dtype=torch.float32)
+        self.num_actions = self.actions_np.shape[0]
 
-    def step(
-        self, js: torch.Tensor, actions: torch.Tensor | None = None
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    def step(self, js: Array, actions: Array | None = None) -> tuple[Array, Array, Array, Array]:
         """Next joint states (B, A, D), rewards (B, A), discounts (B, A) and terminal
         flags (B, A) for joint states ``js`` (B, D) under unit-velocity ``actions`` (A, 2)
-        (goal frame, units of v_pref; default: the env's candidate set)."""
+        (goal frame, units of v_pref; default: the env's candidate set). numpy in,
+        numpy out; torch in, torch out."""
+        is_torch = isinstance(js, torch.Tensor)
+        xp = _Torch if is_torch else _Numpy
         cfg, dt = self.config, self.config.dt
-        u = self.actions if actions is None else actions
+        if actions is None:
+            actions = self.actions.to(js.dtype) if is_torch else self.actions_np
         b, d = js.shape
         k = (d - EGO_DIM) // OTHER_DIM
         ego = js[:, None, :EGO_DIM]  # (B, 1, 6)
         nb = js[:, None, EGO_DIM:].reshape(b, 1, k, OTHER_DIM)  # (B, 1, K, 8)
-        vp = ego[..., VPREF]
-        ux, uy = u[None, :, 0] * vp, u[None, :, 1] * vp  # (B, A) m/s, old goal frame
+        vp, dg, r = ego[..., VPREF], ego[..., DG], ego[..., R]
+        ux, uy = actions[:, 0] * vp, actions[:, 1] * vp  # (B, A) m/s in the old frame
         qx, qy = ux * dt, uy * dt
-        gx, gy = ego[..., DG] - qx, -qy
-        new_dg = (gx * gx + gy * gy) ** 0.5
-        theta = torch.atan2(gy, gx)  # new frame's angle in the old frame
-        c, s = torch.cos(theta), torch.sin(theta)
-
+        gx, gy = dg - qx, -qy
+        theta = xp.atan2(gy, gx)  # the new goal frame's angle in the old one
+        c, s = xp.cos(theta), xp.sin(theta)
         moving = (ux * ux + uy * uy) > 1e-12
-        heading = torch.where(moving, torch.atan2(uy, ux), ego[..., PSI].expand_as(ux))
-        new_ego = torch.stack(
+        heading = xp.where(moving, xp.atan2(uy, ux), ego[..., PSI] + 0.0 * ux)
+        full = 0.0 * ux  # (B, A) zeros, to broadcast (B, 1) columns
+        new_ego = xp.stack(
             [
-                new_dg,
-                vp.expand_as(ux),
+                (gx * gx + gy * gy) ** 0.5,
+                vp + full,
                 c * ux + s * uy,
                 c * uy - s * ux,
                 wrap_angle(heading - theta),
-                ego[..., R].expand_as(ux),
+                r + full,
             ],
-            dim=-1,
+            -1,
         )
 
-        px, py = nb[..., PX], nb[..., PY]  # (B, 1, K)
-        ovx, ovy = nb[..., OVX], nb[..., OVY]
-        rx = px + ovx * dt - qx[..., None]
-        ry = py + ovy * dt - qy[..., None]
-        cc, ss = c[..., None], s[..., None]
-        rx, ry, ovx_n, ovy_n = (
-            cc * rx + ss * ry,
-            cc * ry - ss * rx,
-            cc * ovx + ss * ovy,
-            cc * ovy - ss * ovx,
-        )
-        shape = rx.shape  # (B, A, K)
-        new_nb = torch.stack(
+        px, py, ovx, ovy = nb[..., PX], nb[..., PY], nb[..., OVX], nb[..., OVY]  # (B, 1, K)
+        cc, ss, qxx, qyy = c[..., None], s[..., None], qx[..., None], qy[..., None]
+        rx, ry = px + ovx * dt - qxx, py + ovy * dt - qyy  # (B, A, K), old frame
+        zk = 0.0 * rx
+        new_nb = xp.stack(
             [
-                rx,
-                ry,
-                ovx_n,
-                ovy_n,
-                nb[..., OR].expand(shape),
+                cc * rx + ss * ry,
+                cc * ry - ss * rx,
+                cc * ovx + ss * ovy,
+                cc * ovy - ss * ovx,
+                nb[..., OR] + zk,
                 (rx * rx + ry * ry) ** 0.5,
                 wrap_angle(nb[..., PHI] - theta[..., None]),
-                nb[..., BON].expand(shape),
+                nb[..., BON] + zk,
             ],
-            dim=-1,
+            -1,
         )
-        nxt = torch.cat([new_ego, new_nb.reshape(b, -1, k * OTHER_DIM)], dim=-1)
+        nxt = xp.cat([new_ego, new_nb.reshape(b, ux.shape[1], k * OTHER_DIM)], -1)
 
         # Least surface gap over the step to every real neighbour (old frame).
         dist = min_distance_over_step(px, py, ovx - ux[..., None], ovy - uy[..., None], dt)
-        gap = dist - nb[..., OR] - ego[..., R][..., None]
-        gap = torch.where(nb[..., BON] > 0.5, gap, torch.full_like(gap, float("inf")))
-        min_gap = gap.min(dim=-1).values
-        zero = torch.zeros_like(qx)
-        to_goal = point_segment_distance(zero, zero, qx, qy, ego[..., DG].expand_as(qx), zero)
-        reached = (to_goal <= cfg.goal_tolerance) & ~(min_gap < 0)
+        gap = xp.where(nb[..., BON] > 0.5, dist - nb[..., OR] - r[..., None], zk + np.inf)
+        min_gap = gap.min(-1)
+        min_gap = min_gap.values if is_torch else min_gap
+        to_goal = point_segment_distance(full, full, qx, qy, dg + full, full)
+        collided = min_gap < 0.0
+        reached = (to_goal <= cfg.goal_tolerance) & ~collided
         reward = collision_reward(min_gap, reached, cfg)
         if cfg.norm != "none":
-            closest = new_nb[..., DA].argmin(dim=-1)  # (B, A)
-            idx = closest[..., None, None].expand(b, shape[1], 1, OTHER_DIM)
-            reward = reward + norm_reward(new_ego, new_nb.gather(2, idx)[..., 0, :], cfg)
-        discount = self.gamma ** (dt * vp).expand_as(ux)
-        terminal = reached | (min_gap < 0)
-        return nxt, reward, discount, terminal
+            closest = xp.take_min_slot(new_nb, new_nb[..., DA])
+            reward = reward + norm_reward(new_ego, closest, cfg)
+        discount = self.gamma ** (dt * vp) + full
+        return nxt, reward, discount, reached | collided
 
-    def action_values(self, value_net: torch.nn.Module, js: torch.Tensor) -> torch.Tensor:
-        """R(s, u) + gamma^(dt v_pref) V(s_next) for every candidate action: (B, A)."""
+    def action_values(self, value_net: torch.nn.Module, js: Array) -> torch.Tensor:
+        """R(s, u) + gamma^(dt v_pref) V(s_next) for every candidate action: (B, A)
+        torch tensor (float32 for numpy input)."""
         nxt, reward, discount, terminal = self.step(js)
+        if not isinstance(js, torch.Tensor):
+            nxt = torch.from_numpy(nxt.astype(np.float32))
+            reward = torch.from_numpy(reward.astype(np.float32))
+            discount = torch.from_numpy(discount.astype(np.float32))
+            terminal = torch.from_numpy(terminal)
         v = value_net(nxt)
         return reward + torch.where(terminal, torch.zeros_like(v), discount * v)

@@ -30,12 +30,14 @@ class ValuePolicy(Policy):
         self.lookahead = Lookahead(self.config)
         self.epsilon = 0.0
         self.rng = np.random.default_rng(0)
-        self.action_mask: np.ndarray | None = None
 
-    @torch.no_grad()
-    def action_values(self, obs: np.ndarray) -> torch.Tensor:
-        """(B, A) action values of joint states (B, D)."""
-        return self.lookahead.action_values(self.net, torch.as_tensor(obs, dtype=torch.float32))
+    def action_values(self, obs) -> torch.Tensor:
+        """(B, A) action values of joint states (B, D), numpy or torch (differentiable
+        for torch input, with the geometry in torch too)."""
+        if isinstance(obs, torch.Tensor):
+            return self.lookahead.action_values(self.net, obs)
+        with torch.inference_mode():
+            return self.lookahead.action_values(self.net, obs)
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
         q = self.action_values(obs).numpy()
@@ -82,17 +84,21 @@ class CADRLPolicy(ValuePolicy):
         super().__init__(net if net is not None else CADRLValueNet(), config, name)
         self.pair_lookahead = Lookahead(self.config.replace(num_slots=1))
 
-    @torch.no_grad()
-    def action_values(self, obs: np.ndarray) -> torch.Tensor:
-        js = torch.as_tensor(obs, dtype=torch.float32)
-        b, k = js.shape[0], self.config.num_slots
-        nb = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM)
-        pairs = torch.cat([js[:, None, :EGO_DIM].expand(b, k, EGO_DIM), nb], dim=-1)
-        q = self.pair_lookahead.action_values(self.net, pairs.reshape(b * k, -1))
-        q = q.reshape(b, k, -1)
-        # Virtual slots copy the closest neighbour, so they never change the minimum;
-        # an agent with no real neighbour keeps slot 0 (far virtual agents).
-        real = nb[..., BON] > 0.5
-        real[:, 0] = True
-        q = torch.where(real[..., None], q, torch.full_like(q, float("inf")))
-        return q.min(dim=1).values
+    def action_values(self, obs) -> torch.Tensor:
+        is_torch = isinstance(obs, torch.Tensor)
+        b, k = obs.shape[0], self.config.num_slots
+        nb = obs[:, EGO_DIM:].reshape(b, k, OTHER_DIM)
+        ego = obs[:, None, :EGO_DIM]
+        if is_torch:
+            pairs = torch.cat([ego.expand(b, k, EGO_DIM), nb], dim=-1)
+        else:
+            pairs = np.concatenate([np.broadcast_to(ego, (b, k, EGO_DIM)), nb], axis=-1)
+        with torch.inference_mode(not is_torch):
+            q = self.pair_lookahead.action_values(self.net, pairs.reshape(b * k, -1))
+            q = q.reshape(b, k, -1)
+            # Virtual slots copy the closest neighbour, so they never change the minimum;
+            # an agent with no real neighbour keeps slot 0 (far virtual agents).
+            real = torch.as_tensor(nb[..., BON] > 0.5)
+            real[:, 0] = True
+            q = torch.where(real[..., None], q, torch.full_like(q, float("inf")))
+            return q.min(dim=1).values

@@ -2,10 +2,10 @@
 
 Discrete action ``a`` is a velocity in the agent's goal frame (x toward the goal):
 speed ``action_speeds[j] * v_pref`` at heading ``offsets[h]`` from the goal direction,
-ordered speed-major; the last action is stopping. The default set (5 speeds x 11
-headings within +-pi/3, plus stop: 56 actions) follows the lab's public CADRL, whose
-candidate set is headings within +-pi/3 of the goal direction at several speeds plus
-the zero action. The continuous option takes a velocity in the goal frame in units of
+ordered speed-major; the last action is stopping. The default set (5 speeds x 9
+headings within +-pi/3, plus stop: 46 actions) follows the lab's public CADRL, whose
+candidate set (about 47) is headings within +-pi/3 of the goal direction at several
+speeds plus the zero action. The continuous option takes a velocity in the goal frame in units of
 v_pref, in [-1, 1]^2, its norm clipped to 1.
 """
 

@@ -100,7 +100,7 @@ class CrowdNavConfig:
             0.2, 0.4, 0.6, 0.8, 1.0).
         action_headings: headings of the discrete set, evenly spread over
             [-action_heading_span, +action_heading_span] around the goal direction
-            (default 11).
+            (default 9: 5 x 9 + stop = 46 actions, near the lab's 47).
         action_heading_span: half-width of that fan (rad, default pi/3, as the lab's
             public CADRL).
 
@@ -133,7 +133,7 @@ class CrowdNavConfig:
     norm_penalty: float = -0.02
     action_type: str = "discrete"
     action_speeds: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
-    action_headings: int = 11
+    action_headings: int = 9
     action_heading_span: float = math.pi / 3
     crowd: Any = "orca"
     robot_visible: bool = True

@@ -125,9 +125,10 @@ class CrowdNavEnv(gym.Env):
         if len(others):
             vel[others] = self.crowd.velocities(w, others)
         events = w.step(vel)
-        obs = self._observe()
+        js = world_joint_states(w, _AGENT0)[0]
+        obs = js.astype(np.float32)
         r_col = float(collision_reward(events.min_gap[:1], events.reached[:1], self.config)[0])
-        kind, r_norm = self._norm_term(obs)
+        kind, r_norm = self._norm_term(js)
         terminated = bool(w.reached[0] or w.collided[0])
         truncated = (not terminated) and w.timed_out
         event = (
@@ -172,13 +173,12 @@ class CrowdNavEnv(gym.Env):
     def _observe(self) -> np.ndarray:
         return world_joint_states(self.world, _AGENT0)[0].astype(np.float32)
 
-    def _norm_term(self, obs: np.ndarray) -> tuple[str | None, float]:
-        if self.config.norm == "none" or obs[EGO_DIM + BON] < 0.5:
+    def _norm_term(self, js: np.ndarray) -> tuple[str | None, float]:
+        """Which penalty set (if any) agent 0's float64 joint state is in, and R_norm."""
+        if self.config.norm == "none" or js[EGO_DIM + BON] < 0.5:
             return None, 0.0
-        ego, closest = obs[:EGO_DIM], obs[EGO_DIM : EGO_DIM + OTHER_DIM]
-        for kind, hit in violations(
-            ego.astype(np.float64), closest.astype(np.float64), self.config.norm
-        ).items():
+        ego, closest = js[:EGO_DIM], js[EGO_DIM : EGO_DIM + OTHER_DIM]
+        for kind, hit in violations(ego, closest, self.config.norm).items():
             if hit:
                 return kind, float(self.config.norm_penalty)
         return None, 0.0

@@ -6,7 +6,7 @@ from gymnasium.utils.env_checker import check_env
 import crowdnav_gym
 from crowdnav_gym import CrowdNavEnv, scenarios
 
-STRAIGHT = 49  # full speed toward the goal: speed index 4 (of 5) x 11 + heading index 5
+STRAIGHT = 40  # full speed toward the goal: speed index 4 (of 5) x 9 + heading index 4
 
 
 def run(env, action=STRAIGHT, seed=0, steps=1000):
@@ -69,7 +69,7 @@ def test_collision_terminates_with_the_collision_reward():
 
 def test_time_limit_truncates():
     env = CrowdNavEnv(num_agents=1, time_limit=1.0)
-    obs, r, term, trunc, info = run(env, action=55)  # stand still
+    obs, r, term, trunc, info = run(env, action=45)  # stand still
     assert trunc and not term and info["event"] == "timeout"
     assert len(obs) == 11
 
@@ -131,7 +131,7 @@ def test_explicit_case_per_episode():
         env.reset(options={"case": "crossing"})
 
 
-@pytest.mark.parametrize("action", [56, -1, 2.5, np.nan, [1, 2], "a", None])
+@pytest.mark.parametrize("action", [46, -1, 2.5, np.nan, [1, 2], "a", None])
 def test_bad_discrete_actions_raise_clearly(action):
     env = CrowdNavEnv()
     env.reset(seed=0)

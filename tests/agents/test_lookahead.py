@@ -1,0 +1,95 @@
+import numpy as np
+import pytest
+import torch
+
+from agents.lookahead import Lookahead
+from crowdnav_gym import CrowdNavEnv, scenarios
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.scenarios import Case
+
+STRAIGHT = 40
+
+
+def three_agent_case():
+    # Well separated neighbours, so the nearest-first order cannot change in a step.
+    return Case(
+        start=np.array([[0.0, 0.0], [3.0, 3.0], [-5.0, -2.5]]),
+        goal=np.array([[10.0, 1.0], [3.0, -10.0], [-5.0, 10.0]]),
+        radius=np.array([0.3, 0.4, 0.25]),
+        v_pref=np.array([1.2, 0.8, 0.5]),
+    )
+
+
+@pytest.mark.parametrize("action", [0, 17, STRAIGHT, 45])
+def test_predicted_next_state_equals_the_envs_next_observation(action):
+    # The non-cooperative crowd moves at constant velocity once it has started.
+    cfg = CrowdNavConfig(num_agents=3, crowd="noncooperative", num_slots=3)
+    env = CrowdNavEnv(config=cfg, case=three_agent_case())
+    obs, _ = env.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = env.step(STRAIGHT)
+    la = Lookahead(cfg)
+    nxt, reward, discount, terminal = la.step(obs[None].astype(np.float64))
+    obs2, r, *_ = env.step(action)
+    assert np.allclose(nxt[0, action], obs2, atol=1e-5)
+    assert reward[0, action] == pytest.approx(r, abs=1e-9)
+    assert not terminal[0, action]
+    assert discount[0, action] == pytest.approx(la.gamma ** (0.1 * 1.2))
+
+
+def test_norm_reward_and_collision_are_predicted_as_the_env_scores_them():
+    cfg = CrowdNavConfig(
+        num_agents=2, crowd="noncooperative", norm="right", norm_penalty=-0.05, num_slots=1
+    )
+    env = CrowdNavEnv(config=cfg, case=scenarios.passing(distance=10.03, offset=-0.5))
+    obs, _ = env.reset(seed=0)
+    la = Lookahead(cfg)
+    seen_norm = False
+    for _ in range(60):
+        _, reward, _, terminal = la.step(obs[None].astype(np.float64))
+        obs, r, term, trunc, info = env.step(STRAIGHT)
+        if env.unwrapped.world.steps > 1:  # from step 2 on the crowd's velocity is known
+            assert reward[0, STRAIGHT] == pytest.approx(r, abs=1e-6)
+            assert bool(terminal[0, STRAIGHT]) == term
+        seen_norm |= info["reward_norm"] < 0
+        if term or trunc:
+            break
+    assert seen_norm and info["event"] == "collision"
+
+
+def test_virtual_agents_stay_virtual_and_torch_matches_numpy():
+    cfg = CrowdNavConfig(num_agents=2, crowd="noncooperative", num_slots=3, norm="left")
+    env = CrowdNavEnv(config=cfg, case=scenarios.crossing())
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(STRAIGHT)
+    la = Lookahead(cfg)
+    nxt_np, r_np, d_np, t_np = la.step(obs[None].astype(np.float64))
+    nxt_t, r_t, d_t, t_t = la.step(torch.as_tensor(obs[None], dtype=torch.float64))
+    blocks = nxt_np[0].reshape(46, -1)[:, 6:].reshape(46, 3, 8)
+    assert np.all(blocks[:, 0, 7] == 1) and np.all(blocks[:, 1:, 7] == 0)
+    assert np.allclose(blocks[:, 1], blocks[:, 0] * [1, 1, 1, 1, 1, 1, 1, 0])
+    assert np.allclose(nxt_t.numpy(), nxt_np) and np.allclose(r_t.numpy(), r_np)
+    assert np.allclose(d_t.numpy(), d_np) and np.array_equal(t_t.numpy(), t_np)
+
+
+def test_reaching_the_goal_is_terminal_with_the_goal_reward():
+    cfg = CrowdNavConfig(num_agents=1, crowd="static", num_slots=1)
+    env = CrowdNavEnv(config=cfg, case=Case([[0.0, 0]], [[0.15, 0]], [0.3], [1.0]))
+    obs, _ = env.reset(seed=0)
+    _, reward, _, terminal = Lookahead(cfg).step(obs[None].astype(np.float64))
+    assert terminal[0, STRAIGHT] and reward[0, STRAIGHT] == pytest.approx(1.0)
+    assert not terminal[0, 45] and reward[0, 45] == 0.0  # standing still
+
+
+def test_one_batched_call_for_many_agents_and_actions():
+    cfg = CrowdNavConfig(num_agents=10, crowd="noncooperative")
+    env = CrowdNavEnv(config=cfg)
+    env.reset(seed=1)
+    from crowdnav_gym.joint_state import world_joint_states
+
+    js = world_joint_states(env.unwrapped.world, np.arange(10))
+    nxt, reward, discount, terminal = Lookahead(cfg).step(js)
+    assert nxt.shape == (10, 46, cfg.obs_dim) and reward.shape == (10, 46)
+    for i in (0, 7):
+        one = Lookahead(cfg).step(js[i : i + 1])[0]
+        assert np.array_equal(one[0], nxt[i])
