@@ -1,1 +1,70 @@
-"""Decision makers for crowdnav-gym: ORCA, CADRL and SA-CADRL policies, and training."""
+"""Decision makers for crowdnav-gym: ORCA, CADRL and SA-CADRL, behind one interface.
+
+``load_policy(name)`` returns a :class:`agents.base.Policy`: ``act(observations)`` maps
+env observations to env actions, and the object can drive the env's crowd
+(``gymnasium.make("CrowdNav-v0", crowd=policy)``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from agents.base import Policy
+from crowdnav_gym.config import CrowdNavConfig
+
+__all__ = ["POLICY_NAMES", "Policy", "load_policy", "weights_path"]
+
+#: Every name ``load_policy`` accepts.
+POLICY_NAMES = ("orca", "cadrl", "sa-cadrl-none", "sa-cadrl-left", "sa-cadrl-right")
+WEIGHTS_DIR = Path(__file__).parent / "weights"
+
+
+def weights_path(name: str) -> Path:
+    """Where the shipped weights of policy ``name`` live."""
+    return WEIGHTS_DIR / f"{name}.pt"
+
+
+def load_policy(
+    name: str,
+    config: CrowdNavConfig | None = None,
+    weights: str | Path | None = None,
+    untrained: bool = False,
+) -> Policy:
+    """The policy called ``name`` (one of :data:`POLICY_NAMES`).
+
+    ``config`` describes the env the policy acts in (action set, time step, slots); an
+    SA-CADRL policy scores its lookahead with the norm it was trained with. ``weights``
+    overrides the shipped weight file; ``untrained=True`` builds a fresh network
+    instead (for training or tests).
+    """
+    if name not in POLICY_NAMES:
+        raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(POLICY_NAMES)}")
+    config = config or CrowdNavConfig()
+    if name == "orca":
+        from agents.orca import ORCAPolicy
+
+        return ORCAPolicy(config)
+    from agents.networks import CADRLValueNet, SymmetricValueNet
+    from agents.value_policy import CADRLPolicy, SACADRLPolicy
+    from agents.weights_io import check_slots, load_network
+
+    norm = "none" if name == "cadrl" else name.rsplit("-", 1)[1]
+    config = config.replace(norm=norm)
+    if untrained:
+        net = CADRLValueNet() if name == "cadrl" else SymmetricValueNet(config.num_slots)
+    else:
+        path = Path(weights) if weights is not None else weights_path(name)
+        if weights is None and not path.exists():
+            raise FileNotFoundError(
+                f"policy {name!r}: no shipped weights at {path}; train them "
+                f"(examples/train_sa_cadrl.py), pass weights=PATH, or untrained=True"
+            )
+        net, meta = load_network(path)
+        check_slots(net, config.num_slots, path)
+        want = CADRLValueNet if name == "cadrl" else SymmetricValueNet
+        if not isinstance(net, want):
+            raise ValueError(
+                f"{path}: holds a {type(net).__name__}; policy {name!r} needs a {want.__name__}"
+            )
+    cls = CADRLPolicy if name == "cadrl" else SACADRLPolicy
+    return cls(net, config, name=name)

@@ -9,6 +9,12 @@ discount gamma^(dt * v_pref); the value of an action is then
 Neighbours are propagated at their observed velocity (the paper's constant-velocity
 model of the others for the lookahead); virtual agents stay virtual.
 
+The lookahead horizon may be longer than the env's time step: with ``horizon`` = 1 s
+(the policies' default, as the lab's public CADRL looks 1 s ahead) the value differences
+between candidate actions are ten times those of a 0.1 s step, well above the value
+network's approximation error, while the agent still re-plans every step. With
+``horizon = dt`` the predicted next state is exactly the env's next observation.
+
 The same code runs on torch tensors (differentiable, any device) or on numpy arrays.
 Policies use numpy for the geometry and torch for the network: for the small batches
 of a query, numpy's per-operation cost is several times lower than torch's, and the
@@ -91,8 +97,13 @@ class Lookahead:
 
     config: CrowdNavConfig
     gamma: float = GAMMA_PER_METRE
+    horizon: float | None = None  # s; None means one env step (config.dt)
 
     def __post_init__(self) -> None:
+        if self.horizon is None:
+            self.horizon = self.config.dt
+        if not 0.0 < self.horizon <= 10.0:
+            raise ValueError(f"lookahead horizon {self.horizon!r}; allowed: (0, 10] s")
         self.actions_np = unit_actions(self.config)
         self.actions = torch.as_tensor(self.actions_np, dtype=torch.float32)
         self.num_actions = self.actions_np.shape[0]
@@ -104,7 +115,7 @@ class Lookahead:
         numpy out; torch in, torch out."""
         is_torch = isinstance(js, torch.Tensor)
         xp = _Torch if is_torch else _Numpy
-        cfg, dt = self.config, self.config.dt
+        cfg, dt = self.config, self.horizon
         if actions is None:
             actions = self.actions.to(js.dtype) if is_torch else self.actions_np
         b, d = js.shape
@@ -159,10 +170,10 @@ class Lookahead:
         to_goal = point_segment_distance(full, full, qx, qy, dg + full, full)
         collided = min_gap < 0.0
         reached = (to_goal <= cfg.goal_tolerance) & ~collided
-        reward = collision_reward(min_gap, reached, cfg)
+        reward = collision_reward(min_gap, reached, cfg, dt)
         if cfg.norm != "none":
             closest = xp.take_min_slot(new_nb, new_nb[..., DA])
-            reward = reward + norm_reward(new_ego, closest, cfg)
+            reward = reward + norm_reward(new_ego, closest, cfg, dt)
         discount = self.gamma ** (dt * vp) + full
         return nxt, reward, discount, reached | collided
 

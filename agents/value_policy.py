@@ -17,17 +17,25 @@ from agents.networks import CADRLValueNet, SymmetricValueNet
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.joint_state import BON, EGO_DIM, OTHER_DIM
 
+#: Lookahead horizon of the value policies (s): see :mod:`agents.lookahead`.
+DEFAULT_HORIZON = 1.0
+
 
 class ValuePolicy(Policy):
-    """Greedy (or epsilon-greedy) in R(s, u) + gamma^(dt v_pref) V(s_next)."""
+    """Greedy (or epsilon-greedy) in R(s, u) + gamma^(horizon v_pref) V(s_next)."""
 
     def __init__(
-        self, net: torch.nn.Module, config: CrowdNavConfig | None = None, name: str = "value"
+        self,
+        net: torch.nn.Module,
+        config: CrowdNavConfig | None = None,
+        name: str = "value",
+        horizon: float = DEFAULT_HORIZON,
     ) -> None:
         super().__init__(config)
         self.net = net
         self.name = name
-        self.lookahead = Lookahead(self.config)
+        self.horizon = horizon
+        self.lookahead = Lookahead(self.config, horizon=horizon)
         self.epsilon = 0.0
         self.rng = np.random.default_rng(0)
 
@@ -56,6 +64,7 @@ class SACADRLPolicy(ValuePolicy):
         net: SymmetricValueNet | None = None,
         config: CrowdNavConfig | None = None,
         name: str = "sa-cadrl",
+        horizon: float = DEFAULT_HORIZON,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else SymmetricValueNet(num_slots=config.num_slots)
@@ -64,7 +73,7 @@ class SACADRLPolicy(ValuePolicy):
                 f"{name}: network built for {net.num_slots} neighbour slots, env config has "
                 f"num_slots={config.num_slots}; make the env with num_slots={net.num_slots}"
             )
-        super().__init__(net, config, name)
+        super().__init__(net, config, name, horizon)
 
 
 class CADRLPolicy(ValuePolicy):
@@ -79,10 +88,11 @@ class CADRLPolicy(ValuePolicy):
         net: CADRLValueNet | None = None,
         config: CrowdNavConfig | None = None,
         name: str = "cadrl",
+        horizon: float = DEFAULT_HORIZON,
     ) -> None:
         config = config or CrowdNavConfig()
-        super().__init__(net if net is not None else CADRLValueNet(), config, name)
-        self.pair_lookahead = Lookahead(self.config.replace(num_slots=1))
+        super().__init__(net if net is not None else CADRLValueNet(), config, name, horizon)
+        self.pair_lookahead = Lookahead(self.config.replace(num_slots=1), horizon=horizon)
 
     def action_values(self, obs) -> torch.Tensor:
         is_torch = isinstance(obs, torch.Tensor)

@@ -90,8 +90,12 @@ class CrowdNavConfig:
         reward_goal: R_col on arrival (default 1, CADRL).
         reward_collision: R_col on collision (default -0.25, CADRL).
         norm: ``"none" | "left" | "right"`` (default ``"none"``).
-        norm_penalty: q_n of eq. 6, added each step the joint state with the closest
-            neighbour is inside S_norm (default -0.02; the paper gives no value). <= 0.
+        norm_penalty: q_n of eq. 6, paid while the joint state with the closest
+            neighbour is inside S_norm (default -0.1; the paper gives no value). <= 0.
+        penalty_interval: the proximity penalty of R_col and R_norm are counted per this
+            many seconds (default 1 s, the lab's CADRL decision interval): a step of dt
+            pays dt / penalty_interval of them, so that their weight against the goal
+            and collision rewards does not depend on the step rate.
 
     Actions
         action_type: ``"discrete"`` (the candidate velocity set, default) or
@@ -130,7 +134,8 @@ class CrowdNavConfig:
     reward_goal: float = 1.0
     reward_collision: float = -0.25
     norm: str = "none"
-    norm_penalty: float = -0.02
+    norm_penalty: float = -0.1
+    penalty_interval: float = 1.0
     action_type: str = "discrete"
     action_speeds: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
     action_headings: int = 9
@@ -163,6 +168,7 @@ class CrowdNavConfig:
         _check_number("reward_collision", self.reward_collision, -100.0, 100.0)
         _check_choice("norm", self.norm, NORMS)
         _check_number("norm_penalty", self.norm_penalty, -100.0, 0.0)
+        _check_number("penalty_interval", self.penalty_interval, 0.0, 100.0, lo_open=True)
         _check_choice("action_type", self.action_type, ACTION_TYPES)
         speeds = self.action_speeds
         if (

@@ -127,7 +127,9 @@ class CrowdNavEnv(gym.Env):
         events = w.step(vel)
         js = world_joint_states(w, _AGENT0)[0]
         obs = js.astype(np.float32)
-        r_col = float(collision_reward(events.min_gap[:1], events.reached[:1], self.config)[0])
+        r_col = float(
+            collision_reward(events.min_gap[:1], events.reached[:1], self.config, w.dt)[0]
+        )
         kind, r_norm = self._norm_term(js)
         terminated = bool(w.reached[0] or w.collided[0])
         truncated = (not terminated) and w.timed_out
@@ -180,7 +182,9 @@ class CrowdNavEnv(gym.Env):
         ego, closest = js[:EGO_DIM], js[EGO_DIM : EGO_DIM + OTHER_DIM]
         for kind, hit in violations(ego, closest, self.config.norm).items():
             if hit:
-                return kind, float(self.config.norm_penalty)
+                return kind, float(
+                    self.config.norm_penalty * self.world.dt / self.config.penalty_interval
+                )
         return None, 0.0
 
     def _info(self, obs, kind, r_col, r_norm, event) -> dict[str, Any]:

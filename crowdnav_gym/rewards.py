@@ -14,21 +14,33 @@ from crowdnav_gym.norms import in_norm_set
 Array = Any
 
 
-def collision_reward(min_gap: Array, reached: Array, config: CrowdNavConfig) -> Array:
+def collision_reward(
+    min_gap: Array, reached: Array, config: CrowdNavConfig, duration: float | None = None
+) -> Array:
     """R_col of CADRL (Chen et al., ICRA 2017), judged on the step's least surface gap.
 
     ``reward_collision`` (-0.25) if the gap fell below 0 m during the step; else
     ``reward_goal`` (+1) on arrival; else ``-0.1 - gap / 2`` if the gap came within the
     ``comfort_distance`` (0.2 m); else 0. ``min_gap`` in m, ``reached`` boolean.
+
+    The proximity penalty is counted per ``config.penalty_interval`` seconds: a step of
+    ``duration`` seconds (default: one whole interval) pays ``duration / interval`` of
+    it, so the penalty for lingering close does not grow with the step rate. Arrival
+    and collision are events, paid in full.
     """
+    share = 1.0 if duration is None else duration / config.penalty_interval
     collided = min_gap < 0.0
     close = min_gap < config.comfort_distance
     # Clipping first keeps an infinite gap (nobody around) from making 0 * inf = NaN.
-    r = close * (-0.1 - min_gap.clip(0.0, config.comfort_distance) / 2.0)
+    r = close * (-0.1 - min_gap.clip(0.0, config.comfort_distance) / 2.0) * share
     r = r * ~reached + reached * config.reward_goal
     return r * ~collided + collided * config.reward_collision
 
 
-def norm_reward(ego: Array, closest: Array, config: CrowdNavConfig) -> Array:
-    """R_norm = q_n * I(s^jn in S_norm) (eq. 6), against the closest neighbour's block."""
-    return in_norm_set(ego, closest, config.norm) * config.norm_penalty
+def norm_reward(
+    ego: Array, closest: Array, config: CrowdNavConfig, duration: float | None = None
+) -> Array:
+    """R_norm = q_n * I(s^jn in S_norm) (eq. 6), against the closest neighbour's block;
+    like the proximity penalty, counted per ``config.penalty_interval`` seconds."""
+    share = 1.0 if duration is None else duration / config.penalty_interval
+    return in_norm_set(ego, closest, config.norm) * (config.norm_penalty * share)

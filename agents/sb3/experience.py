@@ -62,9 +62,10 @@ def find_values(
     steps, n = rollout.min_gap.shape
     active = rollout.trajectory.active  # (T+1, n)
     nxt = states[1:]
-    r = collision_reward(rollout.min_gap, rollout.reached, config)
+    r = collision_reward(rollout.min_gap, rollout.reached, config, config.dt)
     if config.norm != "none":
-        r = r + norm_reward(nxt[..., :EGO_DIM], nxt[..., EGO_DIM : EGO_DIM + OTHER_DIM], config)
+        closest = nxt[..., EGO_DIM : EGO_DIM + OTHER_DIM]
+        r = r + norm_reward(nxt[..., :EGO_DIM], closest, config, config.dt)
     v_pref = rollout.trajectory.case.v_pref
     disc = gamma ** (config.dt * v_pref)
     lengths = active[:steps].sum(axis=0)  # steps each agent took

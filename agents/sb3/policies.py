@@ -10,7 +10,7 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 
 from agents.networks import CADRLValueNet, SymmetricValueNet
-from agents.value_policy import CADRLPolicy, SACADRLPolicy, ValuePolicy
+from agents.value_policy import DEFAULT_HORIZON, CADRLPolicy, SACADRLPolicy, ValuePolicy
 from crowdnav_gym.actions import num_actions
 from crowdnav_gym.config import CrowdNavConfig
 
@@ -37,6 +37,7 @@ class ValueNetPolicy(BasePolicy):
         config: CrowdNavConfig | dict[str, Any] | None = None,
         optimizer_class: type[torch.optim.Optimizer] = torch.optim.RMSprop,
         optimizer_kwargs: dict[str, Any] | None = None,
+        horizon: float = DEFAULT_HORIZON,
     ) -> None:
         super().__init__(
             observation_space,
@@ -61,13 +62,16 @@ class ValueNetPolicy(BasePolicy):
                 f"joint state ({self.config.obs_dim},)"
             )
         self.network = network
+        self.horizon = horizon
         self.net_kwargs = dict(net_kwargs or {})
         if network == "symmetric":
             self.value_net = SymmetricValueNet(num_slots=self.config.num_slots, **self.net_kwargs)
-            self.agent_policy: ValuePolicy = SACADRLPolicy(self.value_net, self.config)
+            self.agent_policy: ValuePolicy = SACADRLPolicy(
+                self.value_net, self.config, horizon=horizon
+            )
         else:
             self.value_net = CADRLValueNet(**self.net_kwargs)
-            self.agent_policy = CADRLPolicy(self.value_net, self.config)
+            self.agent_policy = CADRLPolicy(self.value_net, self.config, horizon=horizon)
         self.value_net_target = copy.deepcopy(self.value_net)
         self.value_net_target.requires_grad_(False)
         lr = lr_schedule(1.0) if callable(lr_schedule) else 1e-3
@@ -86,10 +90,12 @@ class ValueNetPolicy(BasePolicy):
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
+        data.pop("normalize_images", None)  # joint states are not images
         data.update(
             network=self.network,
             net_kwargs=self.net_kwargs,
             config=self.config.to_dict(),
+            horizon=self.horizon,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )

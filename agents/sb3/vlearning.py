@@ -103,6 +103,12 @@ class VLearning(BaseAlgorithm):
         device: str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
+        space = getattr(env, "action_space", None)
+        if space is not None and not isinstance(space, spaces.Discrete):
+            raise ValueError(
+                f"VLearning needs the env's Discrete candidate set (action_type='discrete'); "
+                f"got action space {space}"
+            )
         super().__init__(
             policy,
             env,

@@ -1,0 +1,39 @@
+# Set-up and the everyday commands. `make demo` and `make test` each build the virtual
+# environment first if it is missing.
+PYTHON ?= python3
+VENV ?= .venv
+# torch first and pinned, so pip does not resolve the open `torch>=2.3` requirement to
+# the newest (multi-GB CUDA) build; override, e.g. TORCH="torch==2.5.1".
+TORCH ?= torch==2.13.0
+BIN := $(VENV)/bin
+
+.PHONY: demo test lint bench table1 clean
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --quiet --upgrade pip
+	$(BIN)/pip install --quiet "$(TORCH)"
+	$(BIN)/pip install --quiet -e ".[test]"
+	# The RVO2 reference binding, the ORCA test oracle; its declared dependency is unused.
+	$(BIN)/pip install --quiet --no-deps pyrvo==0.4.3
+	touch $@
+
+demo: $(BIN)/.installed
+	$(BIN)/python examples/demo.py --out outputs
+
+test: $(BIN)/.installed
+	$(BIN)/python -m pytest -q
+
+lint: $(BIN)/.installed
+	$(BIN)/ruff check . && $(BIN)/ruff format --check .
+
+bench: $(BIN)/.installed
+	$(BIN)/python benchmarks/env_speed.py
+	$(BIN)/python benchmarks/policy_speed.py
+	$(BIN)/python benchmarks/orca_speed.py
+
+table1: $(BIN)/.installed
+	$(BIN)/python benchmarks/table1.py
+
+clean:
+	rm -rf $(VENV) outputs

@@ -1,0 +1,117 @@
+"""Training runs of V-learning with checkpoints, resume and a record of how they went."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+
+from agents.sb3.vlearning import VLearning
+from agents.weights_io import save_network
+
+
+class _Checkpoint(BaseCallback):
+    """Saves the whole model every ``every`` episodes so a killed run can resume."""
+
+    def __init__(self, path: Path, every: int) -> None:
+        super().__init__()
+        self.path, self.every = path, every
+
+    def _on_step(self) -> bool:
+        if self.every and self.model.num_timesteps % self.every == 0:
+            self.model.save(self.path)
+        return True
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+        )
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def train(
+    out: str | Path,
+    norm: str = "right",
+    agents: int = 4,
+    episodes: int = 1000,
+    seed: int = 0,
+    network: str = "symmetric",
+    checkpoint_every: int = 25,
+    tensorboard_log: str | None = None,
+    progress_bar: bool = False,
+    threads: int = 1,
+    algo_kwargs: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Train (or resume) a value network and write ``out`` (weights), ``out`` with
+    ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint)."""
+    torch.set_num_threads(threads)
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ckpt = out.with_suffix(".zip")
+    slots = 1 if network == "cadrl" else agents - 1
+    env = gym.make("CrowdNav-v0", num_agents=agents, num_slots=max(slots, 1), norm=norm)
+    start = time.perf_counter()
+    if ckpt.exists():
+        model = VLearning.load(ckpt, env=env)
+        resumed_at = model.num_timesteps
+    else:
+        model = VLearning(
+            "ValueNetPolicy",
+            env,
+            seed=seed,
+            tensorboard_log=tensorboard_log,
+            policy_kwargs={"network": network},
+            **(algo_kwargs or {}),
+        )
+        resumed_at = 0
+    remaining = episodes - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=_Checkpoint(ckpt, checkpoint_every),
+            reset_num_timesteps=False,
+            progress_bar=progress_bar,
+            tb_log_name=out.stem,
+        )
+        model.save(ckpt)
+    seconds = time.perf_counter() - start
+    final = model.evaluate()
+    record = {
+        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "network": network,
+        "norm": norm,
+        "agents": agents,
+        "episodes": model.num_timesteps,
+        "seed": seed,
+        "commit": git_commit(),
+        "seconds_this_run": round(seconds, 1),
+        "resumed_at_episode": resumed_at,
+        "episodes_per_minute": round(60 * (model.num_timesteps - resumed_at) / seconds, 2)
+        if seconds > 0
+        else None,
+        "init_validation_loss": model.init_validation_loss,
+        "training_curve": model.eval_history,
+        "final_validation_metrics": final,
+    }
+    save_network(
+        model.policy.value_net,
+        out,
+        metadata={k: v for k, v in record.items() if k not in ("training_curve",)},
+    )
+    out.with_suffix(".json").write_text(json.dumps(record, indent=1, default=str))
+    return record

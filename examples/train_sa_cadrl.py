@@ -1,0 +1,57 @@
+"""Train SA-CADRL (or CADRL) with deep V-learning, the paper's Algorithm 1.
+
+    python examples/train_sa_cadrl.py --norm right --agents 4 --episodes 1000 \
+        --seed 0 --out runs/sa-cadrl-right.pt
+
+Writes the weights (``--out``), a JSON record beside them (command, seed, commit,
+training curve, final validation metrics) and a resumable checkpoint (``.zip``): run the
+same command again after a kill and it carries on from the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+
+from agents.training import train
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--norm", choices=["none", "left", "right"], default="right")
+    ap.add_argument("--agents", type=int, default=4, help="n of p ~ U(2, n) (default 4)")
+    ap.add_argument("--episodes", type=int, default=1000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--network", choices=["symmetric", "cadrl"], default="symmetric")
+    ap.add_argument("--out", required=True, help="weight file to write (.pt)")
+    ap.add_argument("--checkpoint-every", type=int, default=25)
+    ap.add_argument("--tensorboard", default=None, help="TensorBoard log folder")
+    ap.add_argument("--progress-bar", action="store_true")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--eval-interval", type=int, default=25)
+    ap.add_argument("--cases-per-episode", type=int, default=5)
+    ap.add_argument("--init-cases", type=int, default=200)
+    a = ap.parse_args()
+    rec = train(
+        a.out,
+        norm=a.norm,
+        agents=a.agents,
+        episodes=a.episodes,
+        seed=a.seed,
+        network=a.network,
+        checkpoint_every=a.checkpoint_every,
+        tensorboard_log=a.tensorboard,
+        progress_bar=a.progress_bar,
+        threads=a.threads,
+        algo_kwargs={
+            "eval_interval": a.eval_interval,
+            "cases_per_episode": a.cases_per_episode,
+            "init_cases": a.init_cases,
+        },
+    )
+    print(json.dumps(rec["final_validation_metrics"], indent=1, default=str))
+    print(f"episodes per minute: {rec['episodes_per_minute']}")
+
+
+if __name__ == "__main__":
+    main()

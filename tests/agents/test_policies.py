@@ -1,0 +1,136 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import agents
+from agents.networks import CADRLValueNet, SymmetricValueNet
+from agents.value_policy import CADRLPolicy, SACADRLPolicy
+from agents.weights_io import save_network
+from crowdnav_gym import CrowdNavEnv, scenarios
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.joint_state import world_joint_states
+
+
+def test_unknown_policy_name_lists_the_allowed_ones():
+    with pytest.raises(ValueError, match="unknown policy 'sa-cadrl'.*sa-cadrl-right"):
+        agents.load_policy("sa-cadrl")
+
+
+def test_missing_corrupt_and_mismatched_weight_files(tmp_path):
+    with pytest.raises(FileNotFoundError, match="nowhere.pt"):
+        agents.load_policy("sa-cadrl-right", weights=tmp_path / "nowhere.pt")
+    bad = tmp_path / "corrupt.pt"
+    bad.write_bytes(b"not a weight file at all")
+    with pytest.raises(ValueError, match="corrupt.pt"):
+        agents.load_policy("sa-cadrl-right", weights=bad)
+    five = tmp_path / "five-slots.pt"
+    save_network(SymmetricValueNet(num_slots=5), five, {})
+    with pytest.raises(ValueError, match="5.*3|3.*5"):
+        agents.load_policy("sa-cadrl-right", weights=five)
+    cadrl = tmp_path / "cadrl.pt"
+    save_network(CADRLValueNet(), cadrl, {})
+    with pytest.raises(ValueError, match="SymmetricValueNet"):
+        agents.load_policy("sa-cadrl-left", weights=cadrl)
+
+
+def test_loaded_policy_acts_like_the_saved_one(tmp_path):
+    torch.manual_seed(0)
+    net = SymmetricValueNet(num_slots=3)
+    path = tmp_path / "w.pt"
+    save_network(net, path, {"norm": "right"})
+    a = SACADRLPolicy(net, CrowdNavConfig(norm="right"))
+    b = agents.load_policy("sa-cadrl-right", weights=path)
+    env = CrowdNavEnv(crowd="noncooperative")
+    obs, _ = env.reset(seed=0)
+    batch = np.stack([obs] + [env.step(40)[0] for _ in range(5)])
+    assert np.array_equal(a.act(batch), b.act(batch))
+    assert torch.allclose(a.action_values(batch), b.action_values(batch))
+
+
+@pytest.mark.parametrize("name", agents.POLICY_NAMES)
+def test_every_policy_acts_on_one_or_many_observations_and_drives_a_crowd(name):
+    policy = (
+        agents.load_policy(name, untrained=True) if name != "orca" else (agents.load_policy(name))
+    )
+    env = CrowdNavEnv(crowd="noncooperative")
+    obs, _ = env.reset(seed=3)
+    a = policy.act(obs)
+    assert isinstance(a, int) and env.action_space.contains(a)
+    many = policy.act(np.stack([obs, obs, obs]))
+    assert many.shape == (3,) and many.dtype == np.int64 and np.all(many == a)
+    crowd_env = gym.make("CrowdNav-v0", crowd=policy, num_agents=3)
+    obs, _ = crowd_env.reset(seed=0)
+    for _ in range(20):
+        obs, _, term, trunc, _ = crowd_env.step(policy.act(obs))
+        if term or trunc:
+            break
+
+
+@pytest.mark.parametrize(
+    ("obs", "match"),
+    [
+        (np.zeros(29), "shape"),
+        (np.zeros((2, 31)), "shape"),
+        ("abc", "numeric"),
+        (np.full(30, np.nan), "NaN"),
+    ],
+)
+def test_bad_observations_raise_clearly(obs, match):
+    with pytest.raises(ValueError, match=match):
+        agents.load_policy("sa-cadrl-none", untrained=True).act(obs)
+
+
+def test_one_call_for_all_agents_equals_one_call_per_agent():
+    cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative")
+    policy = agents.load_policy("sa-cadrl-right", cfg, untrained=True)
+    env = CrowdNavEnv(config=cfg)
+    env.reset(seed=4)
+    js = world_joint_states(env.unwrapped.world, np.arange(6))
+    together = policy.act(js)
+    assert [policy.act(j) for j in js] == together.tolist()
+
+
+class DistanceNet(torch.nn.Module):
+    """Value = -1 / (distance to the neighbour + 0.1) - 0.05 * distance to goal."""
+
+    num_slots = None
+
+    def forward(self, x):
+        return -1.0 / (x[..., 6 + 5] + 0.1) - 0.05 * x[..., 0]
+
+
+def test_minimax_picks_the_action_whose_worst_neighbour_is_best():
+    # Two neighbours ahead, one left and one right: each alone pushes the agent to the
+    # other side; the minimax choice keeps away from both.
+    case = scenarios.Case(
+        start=[[0.0, 0.0], [1.6, 0.9], [1.6, -0.9]],
+        goal=[[8.0, 0.0], [1.6, 5.0], [1.6, -5.0]],
+        radius=[0.3, 0.3, 0.3],
+        v_pref=[1.0, 0.1, 0.1],
+    )
+    cfg = CrowdNavConfig(num_agents=3, crowd="static")
+    env = CrowdNavEnv(config=cfg, case=case)
+    obs, _ = env.reset(seed=0)
+    policy = CADRLPolicy(DistanceNet(), cfg)
+    js = obs[None].astype(np.float64)
+    per_neighbour = []
+    for slot in range(cfg.num_slots):
+        block = js[:, 6 + 8 * slot : 14 + 8 * slot]
+        pair = np.concatenate([js[:, :6], block], axis=1)
+        per_neighbour.append(policy.pair_lookahead.action_values(policy.net, pair)[0].numpy())
+    q = np.stack(per_neighbour[:2])  # slot 2 is virtual
+    expected = int(q.min(axis=0).argmax())
+    assert policy.act(obs) == expected
+    assert expected != int(q[0].argmax()) and expected != int(q[1].argmax())
+
+
+def test_orca_policy_dodges_a_head_on_neighbour():
+    cfg = CrowdNavConfig(num_agents=2, crowd="noncooperative", num_slots=1)
+    env = CrowdNavEnv(config=cfg, case=scenarios.passing(distance=4.0, offset=0.05))
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(40)
+    policy = agents.load_policy("orca", cfg)
+    vel = policy.goal_frame_velocities(obs[None].astype(np.float64))[0]
+    assert abs(vel[1]) > 0.05  # sidesteps instead of driving straight on
+    assert np.allclose(policy.unit_actions[policy.act(obs)], vel / obs[1], atol=0.25)

@@ -1,0 +1,142 @@
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+from agents.rollout import simulate
+from agents.sb3 import ValueNetPolicy, VLearning
+from agents.sb3.experience import ExperienceSet, find_values
+from crowdnav_gym import scenarios
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.crowd import NonCooperative
+
+
+def small_env(**kw):
+    return gym.make("CrowdNav-v0", num_agents=2, num_slots=1, **kw)
+
+
+def test_values_of_a_straight_run_are_the_discounted_goal_reward():
+    cfg = CrowdNavConfig(num_agents=1, num_slots=1)
+    case = scenarios.Case([[0.0, 0.0]], [[5.0, 0.0]], [0.3], [1.0])
+    ro = simulate(case, NonCooperative(), cfg, record_states=True)
+    gamma = 0.9
+    s, v, bad = find_values(ro, cfg, gamma, bootstrap=lambda x: np.zeros(len(x)))
+    steps = len(v)
+    assert steps == 50 and not bad.any()
+    # arrival (+1) after 50 steps of 0.1 s at 1 m/s: value gamma^(t * v_pref) at t
+    expected = gamma ** (0.1 * np.arange(steps - 1, -1, -1))
+    assert np.allclose(v, expected, atol=1e-6)
+    assert np.allclose(s[0, 0], 5.0)
+
+
+def test_mirroring_flips_which_norm_is_penalised():
+    cfg = CrowdNavConfig(num_agents=2, num_slots=1, norm="right", norm_penalty=-0.05)
+    case = scenarios.passing(distance=10.03, offset=-0.6)  # would pass on the left
+    ro = simulate(case, NonCooperative(), cfg, record_states=True)
+    zero = lambda x: np.zeros(len(x))  # noqa: E731
+    _, v_plain, _ = find_values(ro, cfg, 0.95, zero)
+    _, v_mirror, _ = find_values(ro, cfg, 0.95, zero, mirror=True)
+    left = cfg.replace(norm="left")
+    _, v_left, _ = find_values(ro, left, 0.95, zero)
+    assert v_mirror[0] > v_plain[0]  # mirrored, agent 0 passes on the right: no penalty
+    assert np.allclose(v_mirror, v_left)
+
+
+def test_time_outs_bootstrap_from_the_target_network():
+    cfg = CrowdNavConfig(num_agents=1, num_slots=1, time_limit=1.0)
+    case = scenarios.Case([[0.0, 0.0]], [[9.0, 0.0]], [0.3], [1.0])
+    ro = simulate(case, NonCooperative(), cfg, record_states=True)
+    _, v, _ = find_values(ro, cfg, 0.9, bootstrap=lambda x: np.full(len(x), 0.5))
+    assert v[-1] == pytest.approx(0.9**0.1 * 0.5)
+
+
+def test_experience_set_is_bounded_and_keeps_the_newest():
+    e = ExperienceSet(5, 2)
+    e.add(np.arange(14, dtype=np.float32).reshape(7, 2), np.arange(7, dtype=np.float32))
+    assert len(e) == 5 and set(e.values.tolist()) == {2, 3, 4, 5, 6}
+    s, v = e.sample(100, np.random.default_rng(0))
+    assert np.all(s[:, 0] == 2 * v)
+
+
+@pytest.mark.parametrize(
+    ("kw", "field"),
+    [
+        ({"mirror_prob": 1.5}, "mirror_prob"),
+        ({"cases_per_episode": 0}, "cases_per_episode"),
+        ({"bad_fraction": -0.1}, "bad_fraction"),
+        ({"max_agents": 1}, "max_agents"),
+    ],
+)
+def test_bad_hyperparameters_raise(kw, field):
+    with pytest.raises(ValueError, match=field):
+        VLearning("ValueNetPolicy", small_env(), **kw)
+
+
+def test_policy_rejects_a_mismatched_env():
+    env = gym.make("CrowdNav-v0", action_type="continuous")
+    with pytest.raises(ValueError, match="Discrete|action space"):
+        VLearning("ValueNetPolicy", env)
+
+
+def success_rate(policy, cases, cfg):
+    return np.mean([simulate(c, policy, cfg).trajectory.reached.all() for c in cases])
+
+
+class RandomPolicy:
+    def __init__(self, cfg, seed=0):
+        from agents.base import Policy
+
+        class _R(Policy):
+            rng = np.random.default_rng(seed)
+
+            def act_batch(self, obs):
+                return self.rng.integers(0, len(self.unit_actions), len(obs))
+
+        self.p = _R(cfg)
+
+    def __getattr__(self, k):
+        return getattr(self.p, k)
+
+
+@pytest.mark.slow
+def test_tiny_v_learning_run_learns(tmp_path):
+    torch.manual_seed(0)
+    # Short, brisk scenes keep the run to seconds.
+    env = small_env(
+        norm="right", area_size=6.0, min_travel=3.0, v_pref_range=(0.8, 1.2), time_limit=12.0
+    )
+    model = VLearning(
+        "ValueNetPolicy",
+        env,
+        seed=0,
+        cases_per_episode=2,
+        init_cases=20,
+        init_epochs=5,
+        eval_interval=3,
+        gradient_steps=5,
+        num_validation_cases=2,
+        tensorboard_log=str(tmp_path / "tb"),
+    )
+    assert np.isnan(model.validation_loss())  # no held-out pairs before line 1
+    model.learn(6, progress_bar=True)
+    losses = model.init_validation_loss
+    assert len(losses) == 5 and losses[-1] < losses[0]
+    assert len(model.eval_history) == 2 and "norm_preference" in model.eval_history[-1]
+    assert list((tmp_path / "tb").rglob("events.out.tfevents.*"))
+
+    cfg = model.config
+    cases = scenarios.test_set(15, 2, seed=99, config=cfg)
+    learned = success_rate(model.value_policy, cases, cfg)
+    random = success_rate(RandomPolicy(cfg).p, cases, cfg)
+    assert learned > random
+
+    # save -> load -> identical predictions, and the policy class reloads alone
+    path = tmp_path / "model.zip"
+    model.save(path)
+    again = VLearning.load(path, env=env)
+    obs = np.stack([env.reset(seed=s)[0] for s in range(5)])
+    assert np.array_equal(model.predict(obs)[0], again.predict(obs)[0])
+    model.policy.save(tmp_path / "policy.pt")
+    alone = ValueNetPolicy.load(tmp_path / "policy.pt")
+    assert np.array_equal(alone.predict(obs)[0], model.predict(obs)[0])
+    assert again.initialised and again.num_timesteps == 6
