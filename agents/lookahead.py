@@ -31,7 +31,7 @@ import torch
 
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.geometry import min_distance_over_step, point_segment_distance, wrap_angle
+from crowdnav_gym.geometry import min_distance_over_step, segment_fraction, wrap_angle
 from crowdnav_gym.joint_state import (
     BON,
     DA,
@@ -167,24 +167,27 @@ class Lookahead:
         gap = xp.where(nb[..., BON] > 0.5, dist - nb[..., OR] - r[..., None], zk + np.inf)
         min_gap = gap.min(-1)
         min_gap = min_gap.values if is_torch else min_gap
-        to_goal = point_segment_distance(full, full, qx, qy, dg + full, full)
+        frac = segment_fraction(full, full, qx, qy, dg + full, full)
+        to_goal = ((qx * frac - dg) ** 2 + (qy * frac) ** 2) ** 0.5
         collided = min_gap < 0.0
         reached = (to_goal <= cfg.goal_tolerance) & ~collided
         reward = collision_reward(min_gap, reached, cfg, dt)
+        if dt > cfg.dt:
+            # Over a horizon of several steps, arrival is worth gamma^(t v_pref) at the
+            # time t it happens (not at once), so the faster way to the goal wins.
+            reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
         if cfg.norm != "none":
             closest = xp.take_min_slot(new_nb, new_nb[..., DA])
             reward = reward + norm_reward(new_ego, closest, cfg, dt)
         discount = self.gamma ** (dt * vp) + full
         return nxt, reward, discount, reached | collided
 
-    def action_values(self, value_net: torch.nn.Module, js: Array) -> torch.Tensor:
-        """R(s, u) + gamma^(dt v_pref) V(s_next) for every candidate action: (B, A)
-        torch tensor (float32 for numpy input)."""
+    def action_values(self, value_fn: Any, js: Array) -> Array:
+        """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).
+
+        ``value_fn`` maps next joint states (B, A, D) to values (B, A): a torch network
+        for torch input, a numpy callable (:class:`agents.fast_inference.NumpyValueNet`)
+        for numpy input."""
         nxt, reward, discount, terminal = self.step(js)
-        if not isinstance(js, torch.Tensor):
-            nxt = torch.from_numpy(nxt.astype(np.float32))
-            reward = torch.from_numpy(reward.astype(np.float32))
-            discount = torch.from_numpy(discount.astype(np.float32))
-            terminal = torch.from_numpy(terminal)
-        v = value_net(nxt)
-        return reward + torch.where(terminal, torch.zeros_like(v), discount * v)
+        v = value_fn(nxt if isinstance(js, torch.Tensor) else nxt.astype(np.float32))
+        return reward + ~terminal * discount * v

@@ -32,9 +32,17 @@ from crowdnav_gym.joint_state import (
 from crowdnav_gym.orca import ORCACrowd, ORCAParams, orca_velocities
 from crowdnav_gym.world import World
 
+#: The baseline's safety margin (m, added to each radius): ORCA then keeps the 0.2 m
+#: desired minimum separation the learned policies are rewarded for. The env's ORCA
+#: crowd keeps RVO2's plain behaviour (no margin).
+BASELINE_MARGIN = 0.1
+
 
 class ORCAPolicy(Policy):
-    """ORCA for one agent (from its joint state) or for a whole crowd (from the world)."""
+    """ORCA for one agent (from its joint state) or for a whole crowd (from the world).
+
+    Default parameters: RVO2's (:class:`ORCAParams`) with a ``BASELINE_MARGIN`` safety
+    margin."""
 
     name = "orca"
 
@@ -46,7 +54,7 @@ class ORCAPolicy(Policy):
         backend: str = "numpy",
     ) -> None:
         super().__init__(config)
-        self.params = params or ORCAParams()
+        self.params = params or ORCAParams(safety_margin=BASELINE_MARGIN)
         self.crowd: Crowd = ORCACrowd(self.params, perturb=perturb, backend=backend)
 
     def reset(self, world: World, rng: np.random.Generator) -> None:

@@ -56,6 +56,7 @@ def train(
     progress_bar: bool = False,
     threads: int = 1,
     algo_kwargs: dict[str, Any] | None = None,
+    horizon: float | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a value network and write ``out`` (weights), ``out`` with
     ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint)."""
@@ -75,7 +76,7 @@ def train(
             env,
             seed=seed,
             tensorboard_log=tensorboard_log,
-            policy_kwargs={"network": network},
+            policy_kwargs={"network": network, **({"horizon": horizon} if horizon else {})},
             **(algo_kwargs or {}),
         )
         resumed_at = 0

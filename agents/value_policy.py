@@ -8,10 +8,13 @@ scales to n > 2 agents. Both act for any number of agents in one batched forward
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 
 from agents.base import Policy
+from agents.fast_inference import NumpyValueNet
 from agents.lookahead import Lookahead
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from crowdnav_gym.config import CrowdNavConfig
@@ -38,17 +41,29 @@ class ValuePolicy(Policy):
         self.lookahead = Lookahead(self.config, horizon=horizon)
         self.epsilon = 0.0
         self.rng = np.random.default_rng(0)
+        self.numpy_net = NumpyValueNet(net) if NumpyValueNet.supports(net) else None
 
-    def action_values(self, obs) -> torch.Tensor:
-        """(B, A) action values of joint states (B, D), numpy or torch (differentiable
-        for torch input, with the geometry in torch too)."""
-        if isinstance(obs, torch.Tensor):
-            return self.lookahead.action_values(self.net, obs)
-        with torch.inference_mode():
-            return self.lookahead.action_values(self.net, obs)
+    def value_fn(self, like: Any):
+        """The value network for inputs like ``like``: torch module for tensors, its
+        numpy mirror for arrays (a torch call wrapped in numpy for other networks)."""
+        if isinstance(like, torch.Tensor):
+            return self.net
+        if self.numpy_net is not None:
+            return self.numpy_net
+
+        def via_torch(x: np.ndarray) -> np.ndarray:
+            with torch.inference_mode():
+                return self.net(torch.from_numpy(x)).numpy()
+
+        return via_torch
+
+    def action_values(self, obs: Any) -> Any:
+        """(B, A) action values of joint states (B, D): numpy in, numpy out (fast
+        path); torch in, torch out (differentiable, geometry in torch too)."""
+        return self.lookahead.action_values(self.value_fn(obs), obs)
 
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        q = self.action_values(obs).numpy()
+        q = self.action_values(obs)
         greedy = q.argmax(axis=1)
         if self.epsilon > 0.0:
             explore = self.rng.random(len(greedy)) < self.epsilon
@@ -94,7 +109,7 @@ class CADRLPolicy(ValuePolicy):
         super().__init__(net if net is not None else CADRLValueNet(), config, name, horizon)
         self.pair_lookahead = Lookahead(self.config.replace(num_slots=1), horizon=horizon)
 
-    def action_values(self, obs) -> torch.Tensor:
+    def action_values(self, obs: Any) -> Any:
         is_torch = isinstance(obs, torch.Tensor)
         b, k = obs.shape[0], self.config.num_slots
         nb = obs[:, EGO_DIM:].reshape(b, k, OTHER_DIM)
@@ -103,12 +118,12 @@ class CADRLPolicy(ValuePolicy):
             pairs = torch.cat([ego.expand(b, k, EGO_DIM), nb], dim=-1)
         else:
             pairs = np.concatenate([np.broadcast_to(ego, (b, k, EGO_DIM)), nb], axis=-1)
-        with torch.inference_mode(not is_torch):
-            q = self.pair_lookahead.action_values(self.net, pairs.reshape(b * k, -1))
-            q = q.reshape(b, k, -1)
-            # Virtual slots copy the closest neighbour, so they never change the minimum;
-            # an agent with no real neighbour keeps slot 0 (far virtual agents).
-            real = torch.as_tensor(nb[..., BON] > 0.5)
-            real[:, 0] = True
-            q = torch.where(real[..., None], q, torch.full_like(q, float("inf")))
-            return q.min(dim=1).values
+        q = self.pair_lookahead.action_values(self.value_fn(obs), pairs.reshape(b * k, -1))
+        q = q.reshape(b, k, -1)
+        # Virtual slots copy the closest neighbour, so they never change the minimum;
+        # an agent with no real neighbour keeps slot 0 (far virtual agents).
+        real = nb[..., BON] > 0.5
+        real[:, 0] = True
+        if is_torch:
+            return torch.where(real[..., None], q, torch.full_like(q, float("inf"))).amin(1)
+        return np.where(real[..., None], q, np.inf).min(axis=1)

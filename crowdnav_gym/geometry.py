@@ -35,12 +35,17 @@ def min_distance_over_step(dpx: Array, dpy: Array, dvx: Array, dvy: Array, dt: f
     return (x * x + y * y) ** 0.5
 
 
+def segment_fraction(px: Array, py: Array, dx: Array, dy: Array, gx: Array, gy: Array) -> Array:
+    """Fraction in [0, 1] along the segment ``p -> p + d`` of its point nearest ``g``."""
+    dd = dx * dx + dy * dy
+    return (((gx - px) * dx + (gy - py) * dy) / dd.clip(1e-18, None)).clip(0.0, 1.0)
+
+
 def point_segment_distance(
     px: Array, py: Array, dx: Array, dy: Array, gx: Array, gy: Array
 ) -> Array:
     """Distance (m) from point ``g`` to the segment from ``p`` to ``p + d``."""
-    dd = dx * dx + dy * dy
-    s = (((gx - px) * dx + (gy - py) * dy) / dd.clip(1e-18, None)).clip(0.0, 1.0)
+    s = segment_fraction(px, py, dx, dy, gx, gy)
     x = px + dx * s - gx
     y = py + dy * s - gy
     return (x * x + y * y) ** 0.5

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.geometry import min_distance_over_step, point_segment_distance
+from crowdnav_gym.geometry import min_distance_over_step, segment_fraction
 from crowdnav_gym.scenarios import Case
 
 
@@ -114,9 +114,9 @@ class World:
         gap = self._min_gaps(v)
         collided_now = self.active & (gap < 0.0)
         d = v * self.dt
-        to_goal = point_segment_distance(
-            self.pos[:, 0], self.pos[:, 1], d[:, 0], d[:, 1], self.goal[:, 0], self.goal[:, 1]
-        )
+        p, g = self.pos, self.goal
+        frac = segment_fraction(p[:, 0], p[:, 1], d[:, 0], d[:, 1], g[:, 0], g[:, 1])
+        to_goal = np.hypot(p[:, 0] + d[:, 0] * frac - g[:, 0], p[:, 1] + d[:, 1] * frac - g[:, 1])
         reached_now = self.active & ~collided_now & (to_goal <= self.config.goal_tolerance)
 
         self.pos += d
@@ -124,7 +124,11 @@ class World:
         self.heading[moving] = np.arctan2(v[moving, 1], v[moving, 0])
         self.t = (self.steps + 1) * self.dt
         self.steps += 1
-        self.time_to_goal[reached_now] = self.t
+        # Arrival time: the closest approach to the goal within the step, plus the
+        # remaining (within tolerance) distance at v_pref, so that a straight run at
+        # v_pref takes exactly distance / v_pref.
+        r = reached_now
+        self.time_to_goal[r] = (self.steps - 1 + frac[r]) * self.dt + to_goal[r] / self.v_pref[r]
         self.reached |= reached_now
         self.collided |= collided_now
         done = reached_now | collided_now

@@ -31,6 +31,10 @@ def main() -> None:
     ap.add_argument("--eval-interval", type=int, default=25)
     ap.add_argument("--cases-per-episode", type=int, default=5)
     ap.add_argument("--init-cases", type=int, default=200)
+    ap.add_argument("--learning-rate", type=float, default=1e-3)
+    ap.add_argument("--eps-start", type=float, default=0.5)
+    ap.add_argument("--eps-end", type=float, default=0.05)
+    ap.add_argument("--horizon", type=float, default=None, help="lookahead horizon (s)")
     a = ap.parse_args()
     rec = train(
         a.out,
@@ -43,10 +47,14 @@ def main() -> None:
         tensorboard_log=a.tensorboard,
         progress_bar=a.progress_bar,
         threads=a.threads,
+        horizon=a.horizon,
         algo_kwargs={
             "eval_interval": a.eval_interval,
             "cases_per_episode": a.cases_per_episode,
             "init_cases": a.init_cases,
+            "learning_rate": a.learning_rate,
+            "exploration_initial_eps": a.eps_start,
+            "exploration_final_eps": a.eps_end,
         },
     )
     print(json.dumps(rec["final_validation_metrics"], indent=1, default=str))

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 from typing import Any
 
+import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
@@ -84,9 +85,8 @@ class ValueNetPolicy(BasePolicy):
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
         """Greedy actions (B,) of joint states (B, D); exploration is the algorithm's."""
-        with torch.no_grad():
-            q = self.agent_policy.action_values(observation.float().cpu())
-        return q.argmax(dim=1)
+        q = self.agent_policy.action_values(observation.detach().cpu().numpy().astype(np.float64))
+        return torch.as_tensor(q.argmax(axis=1), device=observation.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()

@@ -45,7 +45,7 @@ def test_loaded_policy_acts_like_the_saved_one(tmp_path):
     obs, _ = env.reset(seed=0)
     batch = np.stack([obs] + [env.step(40)[0] for _ in range(5)])
     assert np.array_equal(a.act(batch), b.act(batch))
-    assert torch.allclose(a.action_values(batch), b.action_values(batch))
+    assert np.allclose(a.action_values(batch), b.action_values(batch))
 
 
 @pytest.mark.parametrize("name", agents.POLICY_NAMES)
@@ -118,7 +118,7 @@ def test_minimax_picks_the_action_whose_worst_neighbour_is_best():
     for slot in range(cfg.num_slots):
         block = js[:, 6 + 8 * slot : 14 + 8 * slot]
         pair = np.concatenate([js[:, :6], block], axis=1)
-        per_neighbour.append(policy.pair_lookahead.action_values(policy.net, pair)[0].numpy())
+        per_neighbour.append(policy.pair_lookahead.action_values(policy.value_fn(pair), pair)[0])
     q = np.stack(per_neighbour[:2])  # slot 2 is virtual
     expected = int(q.min(axis=0).argmax())
     assert policy.act(obs) == expected
@@ -134,3 +134,20 @@ def test_orca_policy_dodges_a_head_on_neighbour():
     vel = policy.goal_frame_velocities(obs[None].astype(np.float64))[0]
     assert abs(vel[1]) > 0.05  # sidesteps instead of driving straight on
     assert np.allclose(policy.unit_actions[policy.act(obs)], vel / obs[1], atol=0.25)
+
+
+@pytest.mark.parametrize("name", ["cadrl", "sa-cadrl-right"])
+def test_numpy_query_path_matches_the_differentiable_torch_path(name):
+    torch.manual_seed(1)
+    cfg = CrowdNavConfig(num_agents=4, crowd="noncooperative")
+    policy = agents.load_policy(name, cfg, untrained=True)
+    env = CrowdNavEnv(config=cfg)
+    env.reset(seed=2)
+    for _ in range(8):
+        env.step(40)
+    js = world_joint_states(env.unwrapped.world, np.arange(4))
+    fast = policy.action_values(js)
+    exact = policy.action_values(torch.as_tensor(js, dtype=torch.float32))
+    assert isinstance(fast, np.ndarray) and isinstance(exact, torch.Tensor)
+    assert exact.requires_grad
+    assert np.allclose(fast, exact.detach().numpy(), atol=1e-5)

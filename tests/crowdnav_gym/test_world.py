@@ -46,7 +46,7 @@ def test_goal_reached_along_the_step_and_agent_leaves():
     w = World(cfg, two([[0.0, 0], [5, 5]], [[0.5, 0], [5, 9]], v_pref=(1.0, 1.0)))
     ev = w.step(np.array([[1.0, 0.0], [0.0, 0.0]]))
     assert ev.reached[0] and w.reached[0] and not w.active[0]
-    assert w.time_to_goal[0] == pytest.approx(1.0) and np.isnan(w.time_to_goal[1])
+    assert w.time_to_goal[0] == pytest.approx(0.5) and np.isnan(w.time_to_goal[1])  # mid-step
     w.step(np.array([[1.0, 0.0], [0.0, 1.0]]))
     assert np.allclose(w.pos[0], [1.0, 0.0])  # gone: it no longer moves
 

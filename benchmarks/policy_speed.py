@@ -1,0 +1,72 @@
+"""Time to choose an action: one agent with three neighbours, and a whole 10-agent scene.
+
+    python benchmarks/policy_speed.py [--repeats 2000]
+
+Single thread, median over many calls, after warm-up. For each value policy it prints
+one query (one agent, 3 neighbours, all candidate actions), one batched call for all
+agents of a 10-agent scene, and the same 10 agents one call each, with the ratio of the
+two (the gain of batching). Targets: one query <= 0.25 ms, 10-agent scene <= 1 ms; the
+paper reports 8.7 ms per query (Python, i7-5820K).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+import torch
+
+import agents
+from crowdnav_gym import CrowdNavEnv
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.joint_state import world_joint_states
+
+
+def median_ms(fn, repeats: int) -> float:
+    for _ in range(min(50, repeats)):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=2000)
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    cfg4 = CrowdNavConfig(num_agents=4, crowd="noncooperative")
+    env = CrowdNavEnv(config=cfg4)
+    obs, _ = env.reset(seed=0)
+    for _ in range(5):
+        obs, *_ = env.step(40)
+    cfg10 = CrowdNavConfig(num_agents=10, crowd="noncooperative")
+    env10 = CrowdNavEnv(config=cfg10)
+    env10.reset(seed=0)
+    for _ in range(5):
+        env10.step(40)
+    scene = world_joint_states(env10.unwrapped.world, np.arange(10))
+    print(
+        f"{'policy':>15} {'weights':>8} {'1 query ms':>11} {'10 agents ms':>13} "
+        f"{'10 x 1 ms':>10} {'batch gain':>10}"
+    )
+    for name in agents.POLICY_NAMES:
+        shipped = name == "orca" or agents.weights_path(name).exists()
+        policy = agents.load_policy(name, cfg4, untrained=not shipped)
+        reps = args.repeats if name != "orca" else args.repeats // 10
+        one = median_ms(lambda p=policy: p.act(obs), reps)
+        many = median_ms(lambda p=policy: p.act(scene), reps // 2)
+        loop = median_ms(lambda p=policy: [p.act(s) for s in scene], max(reps // 10, 20))
+        label = "shipped" if shipped and name != "orca" else "-" if name == "orca" else "fresh"
+        print(
+            f"{name:>15} {label:>8} {one:>11.3f} {many:>13.3f} {loop:>10.3f} {loop / many:>10.1f}"
+        )
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}")
+
+
+if __name__ == "__main__":
+    main()

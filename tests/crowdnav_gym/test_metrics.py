@@ -1,0 +1,90 @@
+import math
+
+import numpy as np
+import pytest
+
+from crowdnav_gym import metrics
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.crowd import NonCooperative
+from crowdnav_gym.scenarios import Case
+from crowdnav_gym.world import Trajectory, World
+
+
+def straight_run(case, cfg):
+    w = World(cfg, case)
+    crowd = NonCooperative()
+    while w.active.any() and not w.timed_out:
+        w.step(crowd.velocities(w, np.arange(w.n)))
+    return w.trajectory()
+
+
+def test_extra_time_of_a_straight_run_is_zero():
+    cfg = CrowdNavConfig(num_agents=2)
+    case = Case([[0.0, 0.0], [0.0, 5.0]], [[7.3, 0.0], [-4.1, 5.0]], [0.3, 0.4], [1.3, 0.7])
+    tr = straight_run(case, cfg)
+    assert tr.reached.all()
+    assert metrics.extra_time(tr) == pytest.approx(0.0, abs=1e-9)
+    m = metrics.case_metrics(tr)
+    assert m.success and not m.collision and m.min_separation == pytest.approx(5 - 0.7)
+
+
+def hand_built(steps_in_region: int, kind: str = "passing") -> Trajectory:
+    """Agent 0 walks +x at 1 m/s from x = 0 toward a goal at x = 20; agent 1 walks
+    toward it (passing) on its right, inside the right-handed passing set of eq. 6 for
+    ``steps_in_region`` steps, far away (out of every set) otherwise."""
+    dt, steps = 0.1, 30
+    pos = np.zeros((steps + 1, 2, 2))
+    vel = np.zeros((steps + 1, 2, 2))
+    for t in range(steps + 1):
+        pos[t, 0] = [0.1 * t, 0.0]
+        vel[t, 0] = [1.0, 0.0]
+        inside = 5 <= t < 5 + steps_in_region
+        pos[t, 1] = pos[t, 0] + ([2.5, -1.0] if inside else [9.0, -9.0])
+        vel[t, 1] = [-1.0, 0.0]
+    heading = np.zeros((steps + 1, 2))
+    heading[:, 1] = math.pi
+    case = Case([[0.0, 0.0], [9.0, -9.0]], [[20.0, 0.0], [-20.0, -1.0]], [0.3, 0.3], [1.0, 1.0])
+    return Trajectory(
+        time=np.arange(steps + 1) * dt,
+        position=pos,
+        velocity=vel,
+        heading=heading,
+        active=np.ones((steps + 1, 2), bool),
+        case=case,
+        reached=np.zeros(2, bool),
+        collided=np.zeros(2, bool),
+        time_to_goal=np.full(2, np.nan),
+        dt=dt,
+    )
+
+
+@pytest.mark.parametrize(("steps", "counts"), [(6, True), (4, False), (0, False)])
+def test_a_passing_violation_counts_only_after_half_a_second(steps, counts):
+    tr = hand_built(steps)
+    times = metrics.norm_violation_times(tr, "right")
+    assert times["passing"][0] == pytest.approx(0.1 * steps)
+    assert metrics.norm_violation_times(tr, "left")["passing"][0] == 0.0
+    m = metrics.case_metrics(tr)
+    assert (m.right_violations["passing"] >= 1) == counts
+    assert m.left_violations["passing"] == 0
+    assert m.timeout and not m.success and math.isnan(m.extra_time)
+
+
+def test_summary_reports_left_handed_behaviour_for_right_set_violations():
+    left_handed = metrics.case_metrics(hand_built(8))  # passes on the left of agent 1
+    clean = metrics.case_metrics(hand_built(0))
+    s = metrics.summarize([left_handed, clean])
+    assert s["norm_preference"]["passing"] == [100.0, 0.0]
+    assert s["passing_trajectories"] >= 1
+    assert math.isnan(s["norm_preference"]["overtaking"][0])
+    assert s["timeout_rate"] == 100.0 and s["success_rate"] == 0.0
+
+
+def test_collision_cases_count_as_collisions_not_separations():
+    cfg = CrowdNavConfig(num_agents=2)
+    case = Case([[0.0, 0.0], [4.0, 0.0]], [[8.0, 0.0], [-4.0, 0.0]], [0.3, 0.3], [1.0, 1.0])
+    tr = straight_run(case, cfg)
+    m = metrics.case_metrics(tr)
+    assert m.collision and math.isnan(m.min_separation) and math.isnan(m.extra_time)
+    s = metrics.summarize([m, metrics.case_metrics(straight_run(case.reflected(), cfg))])
+    assert s["collision_rate"] == 100.0 and math.isnan(s["min_sep_p10"])
