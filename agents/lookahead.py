@@ -31,7 +31,12 @@ import torch
 
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.geometry import min_distance_over_step, segment_fraction, wrap_angle
+from crowdnav_gym.geometry import (
+    min_distance_over_step,
+    segment_fraction,
+    time_to_contact,
+    wrap_angle,
+)
 from crowdnav_gym.joint_state import (
     BON,
     DA,
@@ -173,9 +178,16 @@ class Lookahead:
         reached = (to_goal <= cfg.goal_tolerance) & ~collided
         reward = collision_reward(min_gap, reached, cfg, dt)
         if dt > cfg.dt:
-            # Over a horizon of several steps, arrival is worth gamma^(t v_pref) at the
-            # time t it happens (not at once), so the faster way to the goal wins.
+            # Over a horizon of several steps, arrival and collision are worth
+            # gamma^(t v_pref) at the time t they happen: the faster way to the goal
+            # wins, and where every action is predicted to collide, the latest contact.
             reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
+            contact = time_to_contact(
+                px, py, ovx - ux[..., None], ovy - uy[..., None], nb[..., OR] + r[..., None], dt
+            )
+            contact = xp.where(nb[..., BON] > 0.5, contact, zk + dt + 1.0).min(-1)
+            contact = contact.values if is_torch else contact
+            reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         if cfg.norm != "none":
             closest = xp.take_min_slot(new_nb, new_nb[..., DA])
             reward = reward + norm_reward(new_ego, closest, cfg, dt)

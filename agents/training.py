@@ -57,6 +57,7 @@ def train(
     threads: int = 1,
     algo_kwargs: dict[str, Any] | None = None,
     horizon: float | None = None,
+    env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a value network and write ``out`` (weights), ``out`` with
     ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint)."""
@@ -65,7 +66,9 @@ def train(
     out.parent.mkdir(parents=True, exist_ok=True)
     ckpt = out.with_suffix(".zip")
     slots = 1 if network == "cadrl" else agents - 1
-    env = gym.make("CrowdNav-v0", num_agents=agents, num_slots=max(slots, 1), norm=norm)
+    env = gym.make(
+        "CrowdNav-v0", num_agents=agents, num_slots=max(slots, 1), norm=norm, **(env_kwargs or {})
+    )
     start = time.perf_counter()
     if ckpt.exists():
         model = VLearning.load(ckpt, env=env)

@@ -21,7 +21,7 @@ from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.joint_state import BON, EGO_DIM, OTHER_DIM
 
 #: Lookahead horizon of the value policies (s): see :mod:`agents.lookahead`.
-DEFAULT_HORIZON = 1.0
+DEFAULT_HORIZON = 2.0
 
 
 class ValuePolicy(Policy):

@@ -49,3 +49,20 @@ def point_segment_distance(
     x = px + dx * s - gx
     y = py + dy * s - gy
     return (x * x + y * y) ** 0.5
+
+
+def time_to_contact(
+    dpx: Array, dpy: Array, dvx: Array, dvy: Array, reach: Array, horizon: float
+) -> Array:
+    """Earliest time (s) in [0, horizon] at which two points moving linearly come within
+    ``reach`` (m) of each other; ``horizon`` + 1 where they never do. ``dp`` relative
+    position (m), ``dv`` relative velocity (m/s)."""
+    a = dvx * dvx + dvy * dvy
+    b = dpx * dvx + dpy * dvy
+    c = dpx * dpx + dpy * dpy - reach * reach
+    disc = b * b - a * c
+    root = (-b - disc.clip(0.0, None) ** 0.5) / a.clip(1e-18, None)
+    hit = (disc >= 0.0) & (b < 0.0) & (root <= horizon)
+    never = horizon + 1.0
+    t = root * hit + never * ~hit
+    return t * (c > 0.0)  # already within reach: contact at t = 0

@@ -35,7 +35,19 @@ def main() -> None:
     ap.add_argument("--eps-start", type=float, default=0.5)
     ap.add_argument("--eps-end", type=float, default=0.05)
     ap.add_argument("--horizon", type=float, default=None, help="lookahead horizon (s)")
+    ap.add_argument(
+        "--penalty-interval",
+        type=float,
+        default=None,
+        help="env penalty_interval (s): proximity and norm penalties per this",
+    )
+    ap.add_argument("--norm-penalty", type=float, default=None, help="env q_n (<= 0)")
     a = ap.parse_args()
+    env_kwargs = {
+        k: v
+        for k, v in (("penalty_interval", a.penalty_interval), ("norm_penalty", a.norm_penalty))
+        if v is not None
+    }
     rec = train(
         a.out,
         norm=a.norm,
@@ -48,6 +60,7 @@ def main() -> None:
         progress_bar=a.progress_bar,
         threads=a.threads,
         horizon=a.horizon,
+        env_kwargs=env_kwargs,
         algo_kwargs={
             "eval_interval": a.eval_interval,
             "cases_per_episode": a.cases_per_episode,

@@ -93,3 +93,27 @@ def test_one_batched_call_for_many_agents_and_actions():
     for i in (0, 7):
         one = Lookahead(cfg).step(js[i : i + 1])[0]
         assert np.array_equal(one[0], nxt[i])
+
+
+def test_over_a_long_horizon_later_contact_and_sooner_arrival_are_worth_more():
+    cfg = CrowdNavConfig(num_agents=2, crowd="noncooperative", num_slots=1)
+    # A neighbour 3 m ahead walks straight at the agent: every forward action collides
+    # within 2 s, the slower the later.
+    env = CrowdNavEnv(config=cfg, case=scenarios.passing(distance=3.0))
+    obs, _ = env.reset(seed=0)
+    obs, *_ = env.step(45)  # stand still one step; the neighbour starts walking
+    la = Lookahead(cfg, horizon=2.0)
+    _, reward, _, terminal = la.step(obs[None].astype(np.float64))
+    straight = [4, 13, 22, 31, 40]  # heading index 4 at the five speeds, slow to fast
+    assert terminal[0, straight].all()
+    r = reward[0, straight]
+    assert np.all(r < 0) and np.all(np.diff(r) < 0)  # faster: earlier contact, worse
+    assert r[-1] > cfg.reward_collision and r[0] < 0.0
+    goal = CrowdNavEnv(
+        config=cfg.replace(crowd="static"),
+        case=Case([[0.0, 0], [5, 5]], [[1.0, 0], [5, 9]], [0.3, 0.3], [1.0, 1.0]),
+    )
+    obs, _ = goal.reset(seed=0)
+    _, reward, _, terminal = la.step(obs[None].astype(np.float64))
+    assert terminal[0, 40] and terminal[0, 31]
+    assert reward[0, 40] > reward[0, 31] > 0.9  # arriving sooner is worth more

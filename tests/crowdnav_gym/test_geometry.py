@@ -1,0 +1,44 @@
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from crowdnav_gym.geometry import (
+    min_distance_over_step,
+    point_segment_distance,
+    time_to_contact,
+    wrap_angle,
+)
+
+coord = st.floats(-5, 5, allow_nan=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(coord, coord, coord, coord, st.floats(0.05, 2.0))
+def test_min_distance_over_step_matches_dense_sampling(px, py, vx, vy, dt):
+    t = np.linspace(0.0, dt, 20001)
+    dense = np.hypot(px + vx * t, py + vy * t).min()
+    got = min_distance_over_step(np.array(px), np.array(py), np.array(vx), np.array(vy), dt)
+    assert got <= dense + 1e-9 and got >= dense - 1e-3 * (abs(vx) + abs(vy)) * dt - 1e-9
+
+
+@settings(max_examples=200, deadline=None)
+@given(coord, coord, coord, coord, st.floats(0.1, 1.0), st.floats(0.1, 3.0))
+def test_time_to_contact_matches_dense_sampling(px, py, vx, vy, reach, horizon):
+    t = np.linspace(0.0, horizon, 30001)
+    inside = np.hypot(px + vx * t, py + vy * t) <= reach
+    got = float(
+        time_to_contact(
+            np.array(px), np.array(py), np.array(vx), np.array(vy), np.array(reach), horizon
+        )
+    )
+    if inside.any():
+        assert abs(got - t[inside.argmax()]) <= horizon / 30000 + 1e-6
+    else:
+        assert got > horizon
+
+
+def test_point_segment_distance_and_wrap():
+    assert point_segment_distance(0.0, 0.0, np.array(2.0), np.array(0.0), 1.0, 1.0) == 1.0
+    assert point_segment_distance(0.0, 0.0, np.array(2.0), np.array(0.0), 3.0, 0.0) == 1.0
+    a = wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi, 0.5]))
+    assert np.all(a >= -np.pi) and np.all(a < np.pi) and np.isclose(a[3], 0.5)
