@@ -128,7 +128,8 @@ class CrowdNavEnv(gym.Env):
         js = world_joint_states(w, _AGENT0)[0]
         obs = js.astype(np.float32)
         r_col = float(
-            collision_reward(events.min_gap[:1], events.reached[:1], self.config, w.dt)[0]
+            # numpy scalars: the shared formula, without the cost of 1-element arrays
+            collision_reward(events.min_gap[0], events.reached[0], self.config, w.dt)
         )
         kind, r_norm = self._norm_term(js)
         terminated = bool(w.reached[0] or w.collided[0])

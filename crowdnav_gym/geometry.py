@@ -62,7 +62,8 @@ def time_to_contact(
     c = dpx * dpx + dpy * dpy - reach * reach
     disc = b * b - a * c
     root = (-b - disc.clip(0.0, None) ** 0.5) / a.clip(1e-18, None)
-    hit = (disc >= 0.0) & (b < 0.0) & (root <= horizon)
+    # a ~ 0: no relative motion, so no new contact (also guards denormal speeds).
+    hit = (disc >= 0.0) & (b < 0.0) & (a > 1e-12) & (root <= horizon)
     never = horizon + 1.0
     t = root * hit + never * ~hit
     return t * (c > 0.0)  # already within reach: contact at t = 0

@@ -121,7 +121,7 @@ class World:
 
         self.pos += d
         moving = speed * scale > 1e-9
-        self.heading[moving] = np.arctan2(v[moving, 1], v[moving, 0])
+        self.heading = np.where(moving, np.arctan2(v[:, 1], v[:, 0]), self.heading)
         self.t = (self.steps + 1) * self.dt
         self.steps += 1
         # Arrival time: the closest approach to the goal within the step, plus the
@@ -141,12 +141,9 @@ class World:
 
     def _min_gaps(self, v: np.ndarray) -> np.ndarray:
         """Least surface gap (m) of each agent to any other active agent over the step."""
-        p = self.pos
-        dpx = p[None, :, 0] - p[:, None, 0]
-        dpy = p[None, :, 1] - p[:, None, 1]
-        dvx = v[None, :, 0] - v[:, None, 0]
-        dvy = v[None, :, 1] - v[:, None, 1]
-        dist = min_distance_over_step(dpx, dpy, dvx, dvy, self.dt)
+        dp = self.pos[None, :, :] - self.pos[:, None, :]
+        dv = v[None, :, :] - v[:, None, :]
+        dist = min_distance_over_step(dp[..., 0], dp[..., 1], dv[..., 0], dv[..., 1], self.dt)
         gap = dist - (self.radius[None, :] + self.radius[:, None])
         pair = self.active[None, :] & self.active[:, None] & ~self._eye
         gap = np.where(pair, gap, np.inf)

@@ -1,5 +1,5 @@
 import numpy as np
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from crowdnav_gym.geometry import (
@@ -25,12 +25,14 @@ def test_min_distance_over_step_matches_dense_sampling(px, py, vx, vy, dt):
 @given(coord, coord, coord, coord, st.floats(0.1, 1.0), st.floats(0.1, 3.0))
 def test_time_to_contact_matches_dense_sampling(px, py, vx, vy, reach, horizon):
     t = np.linspace(0.0, horizon, 30001)
-    inside = np.hypot(px + vx * t, py + vy * t) <= reach
+    dist = np.hypot(px + vx * t, py + vy * t)
+    assume(abs(dist.min() - reach) > 1e-6 and abs(dist[0] - reach) > 1e-6)  # not tangent
     got = float(
         time_to_contact(
             np.array(px), np.array(py), np.array(vx), np.array(vy), np.array(reach), horizon
         )
     )
+    inside = dist <= reach
     if inside.any():
         assert abs(got - t[inside.argmax()]) <= horizon / 30000 + 1e-6
     else:
