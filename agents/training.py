@@ -70,6 +70,7 @@ def train(
         "CrowdNav-v0", num_agents=agents, num_slots=max(slots, 1), norm=norm, **(env_kwargs or {})
     )
     start = time.perf_counter()
+    commit = git_commit()  # the code the run starts with
     if ckpt.exists():
         model = VLearning.load(ckpt, env=env)
         resumed_at = model.num_timesteps
@@ -102,7 +103,7 @@ def train(
         "agents": agents,
         "episodes": model.num_timesteps,
         "seed": seed,
-        "commit": git_commit(),
+        "commit": commit,
         "seconds_this_run": round(seconds, 1),
         "resumed_at_episode": resumed_at,
         "episodes_per_minute": round(60 * (model.num_timesteps - resumed_at) / seconds, 2)
