@@ -19,6 +19,8 @@ radius, so neither collision nor norm terms can fire on them.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from crowdnav_gym.geometry import wrap_angle
@@ -59,6 +61,19 @@ def joint_states(
     itself.
     """
     agents = np.asarray(agents, dtype=np.intp)
+    if len(agents) == 1:
+        return _joint_state_of_one(
+            pos,
+            vel,
+            radius,
+            goal,
+            v_pref,
+            heading,
+            visible,
+            int(agents[0]),
+            num_slots,
+            virtual_distance,
+        )[None]
     m, n, k = len(agents), len(pos), num_slots
     p0, v0 = pos[agents], vel[agents]
     gx, gy = goal[agents, 0] - p0[:, 0], goal[agents, 1] - p0[:, 1]
@@ -114,6 +129,55 @@ def joint_states(
         blocks[alone, :, DA] = virtual_distance
         blocks[alone, :, OR] = radius[agents[alone], None]
     out[:, EGO_DIM:] = blocks.reshape(m, k * OTHER_DIM)
+    return out
+
+
+def _joint_state_of_one(
+    pos, vel, radius, goal, v_pref, heading, visible, i, k, virtual_distance
+) -> np.ndarray:
+    """:func:`joint_states` of one agent: the env's observation, every step. The same
+    quantities as the batched path, with scalar maths for the agent itself and 1-D
+    arrays for the others, which is several times cheaper for a single agent."""
+    n = len(pos)
+    px, py = float(pos[i, 0]), float(pos[i, 1])
+    gx, gy = float(goal[i, 0]) - px, float(goal[i, 1]) - py
+    d_g = math.hypot(gx, gy)
+    theta = math.atan2(gy, gx) if d_g > 1e-9 else float(heading[i])
+    c, s = math.cos(theta), math.sin(theta)
+    out = np.empty(EGO_DIM + OTHER_DIM * k)
+    vx, vy = float(vel[i, 0]), float(vel[i, 1])
+    psi = (float(heading[i]) - theta + math.pi) % (2 * math.pi) - math.pi
+    out[:EGO_DIM] = (d_g, v_pref[i], c * vx + s * vy, c * vy - s * vx, psi, radius[i])
+
+    dist = np.hypot(pos[:, 0] - px, pos[:, 1] - py)
+    seen = visible.copy()
+    seen[i] = False
+    ranked = np.where(seen, dist, np.inf)
+    order = np.argsort(ranked, kind="stable")[:k]
+    real = ranked[order] < np.inf
+    if len(order) < k:
+        order = np.concatenate([order, np.repeat(order[:1], k - len(order))])
+        real = np.concatenate([real, np.zeros(k - len(real), dtype=bool)])
+    blocks = out[EGO_DIM:].reshape(k, OTHER_DIM)  # a view: out is 1-D and contiguous
+    if not real[0]:
+        blocks[:] = 0.0
+        blocks[:, PX], blocks[:, DA], blocks[:, OR] = -virtual_distance, virtual_distance, radius[i]
+        return out
+    src = np.where(real, order, order[0])
+    rx, ry = pos[src, 0] - px, pos[src, 1] - py
+    ovx, ovy = vel[src, 0], vel[src, 1]
+    blocks[:, PX] = c * rx + s * ry
+    blocks[:, PY] = c * ry - s * rx
+    blocks[:, OVX] = c * ovx + s * ovy
+    blocks[:, OVY] = c * ovy - s * ovx
+    blocks[:, OR] = radius[src]
+    blocks[:, DA] = dist[src]
+    phi = np.arctan2(blocks[:, OVY], blocks[:, OVX])
+    still = np.hypot(ovx, ovy) <= STILL_SPEED
+    if still.any():
+        phi = np.where(still, heading[src] - theta, phi)
+    blocks[:, PHI] = wrap_angle(phi)
+    blocks[:, BON] = real
     return out
 
 

@@ -167,5 +167,6 @@ def test_all_agents_at_once_matches_one_by_one():
     allq = js(pos, vel, radius, goal, v_pref, heading)
     for i in range(6):
         one = js(pos, vel, radius, goal, v_pref, heading, agents=np.array([i]))
-        assert np.array_equal(one[0], allq[i])
+        # a single agent takes the scalar path: the same values up to float rounding
+        assert np.allclose(one[0], allq[i], rtol=0, atol=1e-12)
     assert allq.shape == (6, EGO_DIM + 3 * OTHER_DIM)
