@@ -138,7 +138,6 @@ def _joint_state_of_one(
     """:func:`joint_states` of one agent: the env's observation, every step. The same
     quantities as the batched path, with scalar maths for the agent itself and 1-D
     arrays for the others, which is several times cheaper for a single agent."""
-    n = len(pos)
     px, py = float(pos[i, 0]), float(pos[i, 1])
     gx, gy = float(goal[i, 0]) - px, float(goal[i, 1]) - py
     d_g = math.hypot(gx, gy)
