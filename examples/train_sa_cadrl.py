@@ -42,6 +42,7 @@ def main() -> None:
         help="env penalty_interval (s): proximity and norm penalties per this",
     )
     ap.add_argument("--norm-penalty", type=float, default=None, help="env q_n (<= 0)")
+    ap.add_argument("--n-step", type=int, default=None, help="n-step value targets")
     a = ap.parse_args()
     env_kwargs = {
         k: v
@@ -68,6 +69,7 @@ def main() -> None:
             "learning_rate": a.learning_rate,
             "exploration_initial_eps": a.eps_start,
             "exploration_final_eps": a.eps_end,
+            "n_step": a.n_step,
         },
     )
     print(json.dumps(rec["final_validation_metrics"], indent=1, default=str))

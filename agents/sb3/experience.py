@@ -42,6 +42,7 @@ def find_values(
     gamma: float,
     bootstrap,
     mirror: bool = False,
+    n_step: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """findValues of Algorithm 1 for every agent of a rollout.
 
@@ -52,6 +53,11 @@ def find_values(
     the time limit ends with V'(s_T), the target network's value, from ``bootstrap``
     (a function of joint states (m, D) -> values (m,)). With ``mirror`` every trajectory
     is reflected in the x-axis first, so R_norm is judged on the mirrored paths.
+
+    With ``n_step`` = n the value is the n-step return instead,
+    y_t = r_t + ... + gamma^((n-1) dt v_pref) r_{t+n-1} + gamma^(n dt v_pref) V'(s_{t+n}),
+    where the trajectory lasts that long: less variance than the whole return, which
+    under epsilon-greedy crowds is noisy, and faster propagation than one-step targets.
 
     Returns states (m, D) float32, values (m,) float32 and, per pair, whether its agent's
     trajectory ended in a collision.
@@ -79,6 +85,13 @@ def find_values(
         live = t < lengths
         y = np.where(live, r[t] + disc * y, y)
         values[t] = y
+    if n_step is not None and n_step < steps:
+        # G_t = (first n rewards) + disc^n G_{t+n}: swap the tail for V'(s_{t+n}).
+        t_idx, a_idx = np.nonzero(np.arange(steps)[:, None] + n_step < lengths[None, :])
+        if len(t_idx):
+            tail = bootstrap(states[t_idx + n_step, a_idx])
+            dn = disc[a_idx] ** n_step
+            values[t_idx, a_idx] += dn * (tail - values[t_idx + n_step, a_idx])
     mask = active[:steps]
     bad = np.broadcast_to(rollout.trajectory.collided, (steps, n))[mask]
     return states[:steps][mask].astype(np.float32), values[mask].astype(np.float32), bad

@@ -71,6 +71,8 @@ class VLearning(BaseAlgorithm):
         eval_interval: C, episodes between evaluation and V' <- V.
         init_cases, init_epochs: ORCA trajectories and regression epochs of line 1.
         gamma: discount per metre travelled at preferred speed.
+        n_step: value targets from n-step returns bootstrapped with V' (default: whole
+            returns, bootstrapped only at a time-out).
     """
 
     policy_aliases = {"ValueNetPolicy": ValueNetPolicy}
@@ -96,6 +98,7 @@ class VLearning(BaseAlgorithm):
         init_epochs: int = 10,
         num_validation_cases: int = 10,
         gamma: float = GAMMA_PER_METRE,
+        n_step: int | None = None,
         policy_kwargs: dict[str, Any] | None = None,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -148,6 +151,9 @@ class VLearning(BaseAlgorithm):
         self.init_epochs = init_epochs
         self.num_validation_cases = num_validation_cases
         self.gamma = gamma
+        if n_step is not None:
+            _check("n_step", n_step, 1, 10**6)
+        self.n_step = n_step
         self.initialised = False
         self.exploration_rate = exploration_initial_eps
         self.eval_history: list[dict[str, Any]] = []
@@ -227,7 +233,9 @@ class VLearning(BaseAlgorithm):
     def _assimilate(self, rollouts: list[Rollout]) -> None:
         for ro in rollouts:
             mirror = bool(self.rng.random() < self.mirror_prob)
-            s, v, bad = find_values(ro, self.config, self.gamma, self._bootstrap, mirror)
+            s, v, bad = find_values(
+                ro, self.config, self.gamma, self._bootstrap, mirror, self.n_step
+            )
             self.experience.add(s[~bad], v[~bad])
             self.bad_experience.add(s[bad], v[bad])
 

@@ -140,3 +140,14 @@ def test_tiny_v_learning_run_learns(tmp_path):
     alone = ValueNetPolicy.load(tmp_path / "policy.pt")
     assert np.array_equal(alone.predict(obs)[0], model.predict(obs)[0])
     assert again.initialised and again.num_timesteps == 6
+
+
+def test_n_step_targets_swap_the_tail_for_the_target_network():
+    cfg = CrowdNavConfig(num_agents=1, num_slots=1)
+    case = scenarios.Case([[0.0, 0.0]], [[5.0, 0.0]], [0.3], [1.0])
+    ro = simulate(case, NonCooperative(), cfg, record_states=True)
+    gamma, n = 0.9, 10
+    _, v, _ = find_values(ro, cfg, gamma, bootstrap=lambda x: np.full(len(x), 0.25), n_step=n)
+    d = gamma**0.1
+    assert np.allclose(v[: 50 - n], d**n * 0.25, atol=1e-6)  # no reward in the first n
+    assert np.allclose(v[50 - n :], d ** np.arange(n - 1, -1, -1), atol=1e-6)  # the end
