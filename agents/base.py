@@ -23,18 +23,29 @@ class Policy(ABC):
     """Chooses the env's actions from joint states (flattened, as the env observes)."""
 
     name: str = "policy"
+    #: whether ``act_batch`` takes ``action_mask`` (value policies do)
+    supports_action_mask: bool = False
 
     def __init__(self, config: CrowdNavConfig | None = None) -> None:
         self.config = config or CrowdNavConfig()
         self.unit_actions = unit_actions(self.config)
 
     # -- the public API -----------------------------------------------------------
-    def act(self, observations: Any) -> int | np.ndarray:
+    def act(self, observations: Any, action_mask: Any = None) -> int | np.ndarray:
         """Env actions for one observation (returns an ``int``) or a batch (B, D)
         (returns int64 (B,)). For a continuous env, goal-frame velocities in units of
-        v_pref ((2,) or (B, 2))."""
+        v_pref ((2,) or (B, 2)).
+
+        ``action_mask``: bool (A,) or (B, A), the feasible candidate actions (the env's
+        ``info["action_mask"]`` among static obstacles); the policy picks the best
+        feasible one. Only policies with ``supports_action_mask`` take it."""
         obs, single = self.check_observations(observations)
-        a = self.act_batch(obs)
+        if action_mask is None:
+            a = self.act_batch(obs)
+        elif not self.supports_action_mask:
+            raise ValueError(f"{self.name}: action_mask given; allowed: None for this policy")
+        else:
+            a = self.act_batch(obs, action_mask=action_mask)
         if self.config.action_type == "continuous":
             vel = self.unit_actions[a] if a.ndim == 1 else a
             return vel[0].astype(np.float32) if single else vel.astype(np.float32)

@@ -25,7 +25,14 @@ DEFAULT_HORIZON = 2.0
 
 
 class ValuePolicy(Policy):
-    """Greedy (or epsilon-greedy) in R(s, u) + gamma^(horizon v_pref) V(s_next)."""
+    """Greedy (or epsilon-greedy) in R(s, u) + gamma^(horizon v_pref) V(s_next).
+
+    With an ``action_mask`` (the env's ``info["action_mask"]`` among static obstacles),
+    the greedy action is the best feasible one, as SA-CADRL chooses among the feasible
+    directions on the paper's vehicle; exploration draws among feasible actions too.
+    """
+
+    supports_action_mask = True
 
     def __init__(
         self,
@@ -62,13 +69,36 @@ class ValuePolicy(Policy):
         path); torch in, torch out (differentiable, geometry in torch too)."""
         return self.lookahead.action_values(self.value_fn(obs), obs)
 
-    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+    def act_batch(self, obs: np.ndarray, action_mask: Any = None) -> np.ndarray:
         q = self.action_values(obs)
+        if action_mask is not None:
+            mask = self._check_mask(action_mask, q.shape)
+            q = np.where(mask, q, -np.inf)
         greedy = q.argmax(axis=1)
         if self.epsilon > 0.0:
             explore = self.rng.random(len(greedy)) < self.epsilon
-            greedy = np.where(explore, self.rng.integers(0, q.shape[1], len(greedy)), greedy)
+            if action_mask is None:
+                pick = self.rng.integers(0, q.shape[1], len(greedy))
+            else:
+                # A uniformly random feasible action: argmax of masked random keys.
+                pick = np.where(mask, self.rng.random(q.shape), -1.0).argmax(axis=1)
+            greedy = np.where(explore, pick, greedy)
         return greedy
+
+    def _check_mask(self, action_mask: Any, shape: tuple[int, int]) -> np.ndarray:
+        """The mask as bool (B, A); raises ``ValueError`` for a wrong shape or a row
+        with no feasible action."""
+        mask = np.asarray(action_mask)
+        if mask.ndim == 1:
+            mask = mask[None]
+        if mask.dtype != bool or mask.shape[1] != shape[1] or mask.shape[0] not in (1, shape[0]):
+            raise ValueError(
+                f"{self.name}: action_mask {mask.dtype} {np.shape(action_mask)}; allowed: "
+                f"bool ({shape[1]},) or ({shape[0]}, {shape[1]})"
+            )
+        if not mask.any(axis=1).all():
+            raise ValueError(f"{self.name}: action_mask rules out every action of a row")
+        return np.broadcast_to(mask, shape)
 
 
 class SACADRLPolicy(ValuePolicy):

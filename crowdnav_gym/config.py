@@ -12,8 +12,10 @@ from typing import Any
 
 NORMS = ("none", "left", "right")
 ACTION_TYPES = ("discrete", "continuous")
-VEHICLES = ("holonomic",)
-SCENARIOS = ("random", "passing", "crossing", "overtaking", "circle", "swap")
+VEHICLES = ("holonomic", "diff_drive")
+#: Scenarios with walls (their maps are in :mod:`crowdnav_gym.maps`).
+MAP_SCENARIOS = ("corridor", "doorway", "pillars")
+SCENARIOS = ("random", "passing", "crossing", "overtaking", "circle", "swap", *MAP_SCENARIOS)
 CROWDS = ("orca", "noncooperative", "static")
 
 
@@ -43,6 +45,30 @@ def _check_range(name: str, value: Any, lo: float, hi: float) -> None:
         or not lo <= value[0] <= value[1] <= hi
     ):
         _fail(name, value, f"a pair (low, high) with {lo} <= low <= high <= {hi}")
+
+
+def _as_obstacles(value: Any) -> tuple[tuple[tuple[float, float], ...], ...]:
+    """Obstacle polygons as nested tuples of floats (hashable, JSON-able as lists)."""
+    allowed = (
+        "a sequence of polygons, each a sequence of >= 2 (x, y) vertices in m, finite, "
+        "within +-1000 m, no repeated consecutive vertex"
+    )
+    out = []
+    try:
+        for poly in value:
+            verts = tuple((float(x), float(y)) for x, y in poly)
+            ok = len(verts) >= 2 and all(
+                math.isfinite(c) and abs(c) <= 1e3 for v in verts for c in v
+            )
+            ok = ok and all(verts[i] != verts[i - 1] for i in range(len(verts)))
+            if not ok:
+                _fail("obstacles", value, allowed)
+            out.append(verts)
+    except (TypeError, ValueError) as err:
+        if isinstance(err, ValueError) and str(err).startswith("config field"):
+            raise
+        _fail("obstacles", value, allowed)
+    return tuple(out)
 
 
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
@@ -91,11 +117,12 @@ class CrowdNavConfig:
         reward_collision: R_col on collision (default -0.25, CADRL).
         norm: ``"none" | "left" | "right"`` (default ``"none"``).
         norm_penalty: q_n of eq. 6, paid while the joint state with the closest
-            neighbour is inside S_norm (default -0.1; the paper gives no value). <= 0.
+            neighbour is inside S_norm (default -0.25; the paper gives no value; the
+            shipped SA-CADRL policies were trained with it). <= 0.
         penalty_interval: the proximity penalty of R_col and R_norm are counted per this
-            many seconds (default 1 s, the lab's CADRL decision interval): a step of dt
-            pays dt / penalty_interval of them, so that their weight against the goal
-            and collision rewards does not depend on the step rate.
+            many seconds (default 0.5 s, with which the shipped policies were trained):
+            a step of dt pays dt / penalty_interval of them, so that their weight against
+            the goal and collision rewards does not depend on the step rate.
 
     Actions
         action_type: ``"discrete"`` (the candidate velocity set, default) or
@@ -113,7 +140,38 @@ class CrowdNavConfig:
             an object implementing :class:`crowdnav_gym.crowd.Crowd` (default
             ``"orca"``).
         robot_visible: whether the crowd reacts to agent 0 (default True).
-        vehicle: ``"holonomic"`` (default).
+        vehicle: agent 0's kinematics: ``"holonomic"`` (default; moves at the commanded
+            velocity) or ``"diff_drive"`` (a differential-drive vehicle simulated with
+            pymunk, :mod:`crowdnav_gym.vehicle`). The crowd is always holonomic.
+
+    Differential drive (``vehicle="diff_drive"`` only)
+        max_linear_speed: top forward speed (m/s, default 1.2, the paper's vehicle);
+            agent 0's preferred speed is the case's v_pref capped at it. (0, 20].
+        max_angular_speed: top turn rate (rad/s, default 2.0). (0, 20].
+        max_linear_accel: |dv/dt| limit (m/s^2, default 1.0). (0, 100].
+        max_angular_accel: |d(omega)/dt| limit (rad/s^2, default 4.0). (0, 1000].
+        wheel_base: distance between the two drive wheels (m, default 0.5). (0, 5].
+        max_wheel_speed: top rim speed of either wheel (m/s, default 1.6): the vehicle
+            keeps |v| + |omega| * wheel_base / 2 <= max_wheel_speed, so it turns at most
+            1.6 rad/s at full speed. >= max_linear_speed, <= 40.
+
+    Physics and static obstacles
+        physics_substeps: least pymunk substeps per env step (default 4); raised
+            automatically so that agent 0 moves at most half its radius per substep (a
+            wall cannot be crossed between two substeps). 1..1000.
+        obstacles: static polygons (m) added to every scene, each a tuple of (x, y)
+            vertices: counter-clockwise polygons are solid, clockwise ones enclosures,
+            two vertices a wall segment (the RVO2 convention, see
+            :mod:`crowdnav_gym.orca_obstacles`); default ``()``. Helpers to build them:
+            :func:`crowdnav_gym.maps.box`, :func:`crowdnav_gym.maps.segment`. Scenarios
+            ``"corridor" | "doorway" | "pillars"`` bring their own walls.
+        planning_horizon: range of the feasible-direction ray cast and the farthest a
+            subgoal lies (m, default 5, the paper's vehicle). (0, 100].
+        num_rays: rays of the feasible-direction scan over 360 deg (default 72). 4..3600.
+        obstacle_time_horizon: a candidate action is feasible when agent 0 could keep
+            it this long without touching a static obstacle (s, default 1.0). (0, 60].
+        use_subgoals: with obstacles, agents head for a subgoal on the shortest path
+            around them instead of straight for the goal (default True).
     """
 
     num_agents: int = 4
@@ -134,8 +192,8 @@ class CrowdNavConfig:
     reward_goal: float = 1.0
     reward_collision: float = -0.25
     norm: str = "none"
-    norm_penalty: float = -0.1
-    penalty_interval: float = 1.0
+    norm_penalty: float = -0.25
+    penalty_interval: float = 0.5
     action_type: str = "discrete"
     action_speeds: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
     action_headings: int = 9
@@ -143,6 +201,18 @@ class CrowdNavConfig:
     crowd: Any = "orca"
     robot_visible: bool = True
     vehicle: str = "holonomic"
+    max_linear_speed: float = 1.2
+    max_angular_speed: float = 2.0
+    max_linear_accel: float = 1.0
+    max_angular_accel: float = 4.0
+    wheel_base: float = 0.5
+    max_wheel_speed: float = 1.6
+    physics_substeps: int = 4
+    obstacles: tuple = ()
+    planning_horizon: float = 5.0
+    num_rays: int = 72
+    obstacle_time_horizon: float = 1.0
+    use_subgoals: bool = True
 
     def __post_init__(self) -> None:
         _check_int("num_agents", self.num_agents, 1, 200)
@@ -186,6 +256,19 @@ class CrowdNavConfig:
         if not isinstance(self.robot_visible, bool):
             _fail("robot_visible", self.robot_visible, "True or False")
         _check_choice("vehicle", self.vehicle, VEHICLES)
+        _check_number("max_linear_speed", self.max_linear_speed, 0.0, 20.0, lo_open=True)
+        _check_number("max_angular_speed", self.max_angular_speed, 0.0, 20.0, lo_open=True)
+        _check_number("max_linear_accel", self.max_linear_accel, 0.0, 100.0, lo_open=True)
+        _check_number("max_angular_accel", self.max_angular_accel, 0.0, 1000.0, lo_open=True)
+        _check_number("wheel_base", self.wheel_base, 0.0, 5.0, lo_open=True)
+        _check_number("max_wheel_speed", self.max_wheel_speed, self.max_linear_speed, 40.0)
+        _check_int("physics_substeps", self.physics_substeps, 1, 1000)
+        object.__setattr__(self, "obstacles", _as_obstacles(self.obstacles))
+        _check_number("planning_horizon", self.planning_horizon, 0.0, 100.0, lo_open=True)
+        _check_int("num_rays", self.num_rays, 4, 3600)
+        _check_number("obstacle_time_horizon", self.obstacle_time_horizon, 0.0, 60.0, lo_open=True)
+        if not isinstance(self.use_subgoals, bool):
+            _fail("use_subgoals", self.use_subgoals, "True or False")
 
     @property
     def obs_dim(self) -> int:
@@ -201,6 +284,7 @@ class CrowdNavConfig:
             out["crowd"] = "orca"
         for key in ("radius_range", "v_pref_range", "action_speeds"):
             out[key] = list(out[key])
+        out["obstacles"] = [[list(v) for v in poly] for poly in out["obstacles"]]
         return out
 
     def replace(self, **changes: Any) -> CrowdNavConfig:

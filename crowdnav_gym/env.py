@@ -4,7 +4,27 @@ Observation: agent 0's flattened joint state (eq. 4-5), float32, length 6 + 8 * 
 Action: an index into the candidate velocity set (``Discrete(k)``, default) or a
 goal-frame velocity in units of v_pref (``Box([-1, 1]^2)``).
 Reward: R_col + R_norm for agent 0 (Python float), parts in ``info``.
-``terminated`` when agent 0 reaches its goal or collides; ``truncated`` at the time limit.
+``terminated`` when agent 0 reaches its goal or collides (with an agent or a static
+obstacle); ``truncated`` at the time limit.
+
+Static obstacles and the vehicle (:mod:`crowdnav_gym.vehicle`) change what the env does
+only when a scene has obstacles or ``vehicle != "holonomic"``; the plain holonomic env
+runs exactly the code it always ran. With obstacles:
+
+- the ORCA crowd (``crowd="orca"``) avoids them (RVO2's obstacle lines);
+- with ``use_subgoals``, agent 0 observes and acts toward its subgoal
+  (:mod:`crowdnav_gym.navigation`) instead of its goal: the observation's goal frame
+  points at the subgoal, and its distance to goal is the remaining path length, i.e.
+  the joint state is that of a virtual goal straight through the subgoal at the path's
+  length. The action set fans around the subgoal direction. Arrival is still judged at
+  the real goal;
+- ``info`` adds ``"subgoal"`` (2,) m, ``"ray_angles"`` (num_rays,) rad (world frame)
+  and ``"free_range"`` (num_rays,) m: how far agent 0's disc can move along each
+  heading before touching a wall, capped at ``planning_horizon`` (the feasible
+  directions); and, for discrete actions, ``"action_mask"`` (A,) bool: the candidate
+  actions agent 0 could hold for ``obstacle_time_horizon`` without touching a wall
+  (stopping is always allowed). Value policies take it as ``act(obs, action_mask=...)``.
+  The default observation is unchanged, so checkpoints fit either env.
 """
 
 from __future__ import annotations
@@ -29,6 +49,7 @@ from crowdnav_gym.joint_state import (
     PSI,
     VPREF,
     R,
+    joint_states,
     world_joint_states,
 )
 from crowdnav_gym.norms import violations
@@ -95,6 +116,14 @@ class CrowdNavEnv(gym.Env):
         else:
             self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._unit_actions = act.unit_actions(config)
+        # Candidate actions: their heading offsets (rad) and speed fractions, for the mask.
+        self._action_offsets = np.arctan2(self._unit_actions[:, 1], self._unit_actions[:, 0])
+        self._action_speeds = np.hypot(self._unit_actions[:, 0], self._unit_actions[:, 1])
+        self._ray_angles = 2.0 * math.pi * np.arange(config.num_rays) / config.num_rays
+        # The built-in ORCA crowd, per obstacle map (its obstacles are fixed at creation).
+        builtin_orca = isinstance(config.crowd, str) and config.crowd == "orca"
+        self._orca_by_map: dict[tuple, Crowd] = {(): self.crowd} if builtin_orca else {}
+        self._edges_of: tuple[tuple, np.ndarray] | None = None
         self.world: World | None = None
         self._renderer = None
 
@@ -109,6 +138,7 @@ class CrowdNavEnv(gym.Env):
         elif not isinstance(case, Case):
             raise ValueError(f"options['case']: {type(case).__name__}; allowed: Case")
         self.world = World(self.config, case)
+        self._use_map_crowd(self.world.polygons)
         self.crowd.reset(self.world, self.np_random)
         obs = self._observe()
         return obs, self._info(obs, None, 0.0, 0.0, None)
@@ -125,12 +155,14 @@ class CrowdNavEnv(gym.Env):
         if len(others):
             vel[others] = self.crowd.velocities(w, others)
         events = w.step(vel)
-        js = world_joint_states(w, _AGENT0)[0]
+        js = world_joint_states(w, _AGENT0)[0] if not w.polygons else self._joint_state()
         obs = js.astype(np.float32)
         r_col = float(
             # numpy scalars: the shared formula, without the cost of 1-element arrays
             collision_reward(events.min_gap[0], events.reached[0], self.config, w.dt)
         )
+        if events.hit_obstacle:
+            r_col = float(self.config.reward_collision)
         kind, r_norm = self._norm_term(js)
         terminated = bool(w.reached[0] or w.collided[0])
         truncated = (not terminated) and w.timed_out
@@ -168,13 +200,105 @@ class CrowdNavEnv(gym.Env):
         else:
             ux, uy = act.clip_continuous(_continuous_action(action))[0]
         # One agent: scalar math is several times faster than (1, 2) array ops here.
-        gx, gy = w.goal[0, 0] - w.pos[0, 0], w.goal[0, 1] - w.pos[0, 1]
+        if w.navigator is None:
+            gx, gy = w.goal[0, 0] - w.pos[0, 0], w.goal[0, 1] - w.pos[0, 1]
+        else:
+            goal = self._virtual_goal()
+            gx, gy = goal[0] - w.pos[0, 0], goal[1] - w.pos[0, 1]
         theta = math.atan2(gy, gx) if gx * gx + gy * gy > 1e-18 else w.heading[0]
         c, s, vp = math.cos(theta), math.sin(theta), w.v_pref[0]
         return np.array([(c * ux - s * uy) * vp, (s * ux + c * uy) * vp])
 
     def _observe(self) -> np.ndarray:
+        if self.world.polygons:
+            return self._joint_state().astype(np.float32)
         return world_joint_states(self.world, _AGENT0)[0].astype(np.float32)
+
+    # -- static obstacles ----------------------------------------------------------
+    def _use_map_crowd(self, polygons: tuple) -> None:
+        """Give the built-in ORCA crowd this scene's obstacles (one crowd per map)."""
+        if not self._orca_by_map:
+            return
+        if polygons not in self._orca_by_map:
+            from crowdnav_gym.orca import ORCACrowd
+
+            self._orca_by_map[polygons] = ORCACrowd(obstacles=list(polygons))
+        self.crowd = self._orca_by_map[polygons]
+
+    def _virtual_goal(self) -> np.ndarray:
+        """Agent 0's goal as it observes it: along the subgoal direction, as far as the
+        remaining path (its real goal when the goal is in sight and near)."""
+        w = self.world
+        sub, length = w.subgoals(_AGENT0)
+        d = sub[0] - w.pos[0]
+        dist = math.hypot(d[0], d[1])
+        if dist < 1e-9:
+            return w.goal[0]
+        return w.pos[0] + d * (length[0] / dist)
+
+    def _joint_state(self) -> np.ndarray:
+        """Agent 0's float64 joint state, toward its virtual goal when navigating."""
+        w = self.world
+        goal = w.goal
+        if w.navigator is not None and w.active[0]:
+            goal = goal.copy()
+            goal[0] = self._virtual_goal()
+        return joint_states(
+            w.pos,
+            w.vel,
+            w.radius,
+            goal,
+            w.v_pref,
+            w.heading,
+            w.active,
+            _AGENT0,
+            self.config.num_slots,
+            self.config.virtual_distance,
+        )[0]
+
+    def feasible_directions(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame headings (num_rays,) rad and how far (m) agent 0's disc can move
+        along each before touching a static obstacle, capped at ``planning_horizon``."""
+        from crowdnav_gym.raycast import disc_free_range
+
+        w = self.world
+        free = disc_free_range(
+            w.pos[:1], w.radius[0], self._ray_angles, self._edges(), self.config.planning_horizon
+        )[0]
+        return self._ray_angles.copy(), free
+
+    def action_mask(self) -> np.ndarray:
+        """(A,) bool: discrete actions agent 0 could hold for ``obstacle_time_horizon``
+        seconds (or up to ``planning_horizon``) without touching a static obstacle.
+        Every action is allowed without obstacles; stopping always is."""
+        from crowdnav_gym.raycast import disc_free_range
+
+        w = self.world
+        n = len(self._unit_actions)
+        if not w.polygons:
+            return np.ones(n, dtype=bool)
+        goal = w.goal[0] if w.navigator is None else self._virtual_goal()
+        g = goal - w.pos[0]
+        theta = math.atan2(g[1], g[0]) if g @ g > 1e-18 else w.heading[0]
+        heads, inverse = np.unique(self._action_offsets, return_inverse=True)
+        free = disc_free_range(
+            w.pos[:1], w.radius[0], theta + heads, self._edges(), self.config.planning_horizon
+        )[0][inverse]
+        need = np.minimum(
+            self._action_speeds * w.v_pref[0] * self.config.obstacle_time_horizon,
+            self.config.planning_horizon,
+        )
+        mask = free >= need - 1e-9
+        mask[self._action_speeds < 1e-12] = True
+        return mask
+
+    def _edges(self) -> np.ndarray:
+        w = self.world
+        if self._edges_of is None or self._edges_of[0] is not w.polygons:
+            from crowdnav_gym.maps import edges
+
+            self._edges_of = (w.polygons, edges(w.polygons))
+        return self._edges_of[1]
 
     def _norm_term(self, js: np.ndarray) -> tuple[str | None, float]:
         """Which penalty set (if any) agent 0's float64 joint state is in, and R_norm."""
@@ -190,7 +314,7 @@ class CrowdNavEnv(gym.Env):
 
     def _info(self, obs, kind, r_col, r_norm, event) -> dict[str, Any]:
         w = self.world
-        return {
+        info = {
             "positions": w.pos.copy(),
             "velocities": w.vel.copy(),
             "active": w.active.copy(),
@@ -200,6 +324,14 @@ class CrowdNavEnv(gym.Env):
             "norm_violation": kind,
             "event": event,
         }
+        if w.vehicle is not None:  # a vehicle model runs iff obstacles or diff drive
+            info["heading"] = float(w.heading[0])
+            if w.polygons:
+                info["subgoal"] = w.subgoals(_AGENT0)[0][0].copy()
+                info["ray_angles"], info["free_range"] = self.feasible_directions()
+                if self.config.action_type == "discrete":
+                    info["action_mask"] = self.action_mask()
+        return info
 
     def trajectory(self) -> Trajectory:
         """The current episode's record (positions, velocities, ... of every agent)."""

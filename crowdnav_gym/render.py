@@ -16,7 +16,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import Circle  # noqa: E402
+from matplotlib.patches import Circle, Polygon  # noqa: E402
 
 from crowdnav_gym.world import Trajectory, World  # noqa: E402
 
@@ -35,6 +35,24 @@ def _extent(points: np.ndarray, margin: float = 1.0) -> tuple[float, float, floa
     return c[0] - half, c[0] + half, c[1] - half, c[1] + half
 
 
+OBSTACLE_COLOR = "0.35"
+
+
+def draw_obstacles(ax, polygons) -> None:
+    """Static obstacles: wall segments as thick lines, polygons filled grey."""
+    for poly in polygons:
+        v = np.asarray(poly, dtype=np.float64)
+        if len(v) == 2:
+            ax.plot(v[:, 0], v[:, 1], color=OBSTACLE_COLOR, lw=3, solid_capstyle="butt")
+        else:
+            ax.add_patch(Polygon(v, closed=True, color=OBSTACLE_COLOR, alpha=0.8))
+
+
+def _obstacle_points(polygons) -> np.ndarray:
+    pts = [np.asarray(p, dtype=np.float64) for p in polygons]
+    return np.concatenate(pts) if pts else np.zeros((0, 2))
+
+
 class FrameRenderer:
     """Draws a :class:`World` into an RGB array (H, W, 3) of uint8."""
 
@@ -47,7 +65,9 @@ class FrameRenderer:
 
     def draw(self, world: World) -> np.ndarray:
         if self._case_id != id(world.case):
-            pts = np.concatenate([world.case.start, world.case.goal])
+            pts = np.concatenate(
+                [world.case.start, world.case.goal, _obstacle_points(world.case.obstacles)]
+            )
             self._limits = _extent(pts, margin=1.0 + float(world.radius.max()))
             self._case_id = id(world.case)
         ax = self.ax
@@ -56,6 +76,7 @@ class FrameRenderer:
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
         ax.set_aspect("equal")
+        draw_obstacles(ax, world.case.obstacles)
         for i in range(world.n):
             col = _color(i)
             ax.plot(*world.goal[i], marker="*", color=col, markersize=12)
@@ -66,7 +87,13 @@ class FrameRenderer:
             end = world.pos[i] + world.radius[i] * np.array(
                 [np.cos(world.heading[i]), np.sin(world.heading[i])]
             )
-            ax.plot(*np.stack([world.pos[i], end]).T, color="k", lw=1)
+            ax.plot(*np.stack([world.pos[i], end]).T, color="k", lw=2 if i == 0 else 1)
+        if world.vehicle is not None:
+            # The vehicle's heading as an arrow beyond its disc (it drives along it).
+            c, s = np.cos(world.heading[0]), np.sin(world.heading[0])
+            r = world.radius[0]
+            tail = world.pos[0] + r * np.array([c, s])
+            ax.arrow(*tail, 0.6 * r * c, 0.6 * r * s, width=0.03, color="k")
         ax.set_title(f"t = {world.t:.1f} s")
         self.canvas.draw()
         rgba = np.asarray(self.canvas.buffer_rgba())
@@ -95,6 +122,7 @@ def plot_trajectory(
         fig = ax.figure
     n = traj.position.shape[1]
     every = max(1, int(round(label_every / traj.dt)))
+    draw_obstacles(ax, traj.case.obstacles)
     for i in range(n):
         col = _color(i)
         alive = _alive_until(traj, i)
@@ -113,10 +141,17 @@ def plot_trajectory(
             )
             if i == 0 and (t % every == 0):
                 ax.text(*p[t], f"{traj.time[t]:.0f}", fontsize=7, ha="center", va="center")
+            if i == 0:
+                # Agent 0's heading: a tick from the centre to the rim.
+                h = traj.heading[t, 0]
+                tip = p[t] + traj.case.radius[0] * np.array([np.cos(h), np.sin(h)])
+                ax.plot(*np.stack([p[t], tip]).T, color=col, lw=1.2)
         ax.plot(*traj.case.goal[i], marker="*", color=col, markersize=13)
         if traj.collided[i]:
             ax.plot(*p[-1], marker="x", color="red", markersize=12, mew=2)
-    pts = np.concatenate([traj.position.reshape(-1, 2), traj.case.goal])
+    pts = np.concatenate(
+        [traj.position.reshape(-1, 2), traj.case.goal, _obstacle_points(traj.case.obstacles)]
+    )
     x0, x1, y0, y1 = _extent(pts, margin=0.5 + float(traj.case.radius.max()))
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.config import MAP_SCENARIOS, CrowdNavConfig
 
 #: Least surface gap between any two starts, and any two goals, of a generated case (m):
 #: the paper's desired minimum separation, so no case starts in collision or in contact.
@@ -26,13 +26,15 @@ MAX_SPEED = 100.0
 @dataclass(frozen=True)
 class Case:
     """One scene: ``start`` and ``goal`` (n, 2) in m, ``radius`` (n,) in m,
-    ``v_pref`` (n,) in m/s. Agent 0 is the controlled agent."""
+    ``v_pref`` (n,) in m/s. Agent 0 is the controlled agent. ``obstacles``: static
+    polygons of the scene (m; see :mod:`crowdnav_gym.maps`), default none."""
 
     start: np.ndarray
     goal: np.ndarray
     radius: np.ndarray
     v_pref: np.ndarray
     name: str = "case"
+    obstacles: tuple = ()
 
     def __post_init__(self) -> None:
         arrays = {}
@@ -69,6 +71,17 @@ class Case:
             )
         for key, a in arrays.items():
             object.__setattr__(self, key, a)
+        if self.obstacles:
+            from crowdnav_gym.config import _as_obstacles
+
+            try:
+                polys = _as_obstacles(self.obstacles)
+            except ValueError:
+                raise ValueError(
+                    "case field 'obstacles': allowed: polygons of >= 2 finite (x, y) "
+                    "vertices (m) within +-1000 m"
+                ) from None
+            object.__setattr__(self, "obstacles", polys)
 
     @property
     def num_agents(self) -> int:
@@ -77,12 +90,15 @@ class Case:
     def reflected(self) -> Case:
         """The mirror image in the x-axis (y -> -y): swaps left- and right-handed paths."""
         flip = np.array([1.0, -1.0])
+        # Reversed vertex order keeps solid polygons counter-clockwise in the mirror.
+        obstacles = tuple(tuple((x, -y) for x, y in reversed(p)) for p in self.obstacles)
         return Case(
             self.start * flip,
             self.goal * flip,
             self.radius,
             self.v_pref,
             name=self.name + "-reflected",
+            obstacles=obstacles,
         )
 
 
@@ -222,6 +238,13 @@ def case_from_config(rng: np.random.Generator, config: CrowdNavConfig) -> Case:
     if config.min_agents is not None and config.scenario == "random":
         n = int(rng.integers(config.min_agents, config.num_agents + 1))
     name = config.scenario
+    if name in MAP_SCENARIOS:
+        from crowdnav_gym.maps import map_case
+
+        n = config.num_agents
+        if config.min_agents is not None:
+            n = int(rng.integers(config.min_agents, config.num_agents + 1))
+        return map_case(rng, name, n, config)
     if name == "random":
         return random_case(rng, n, config)
     if name == "circle":

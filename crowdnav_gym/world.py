@@ -4,6 +4,15 @@ Agents move holonomically at the commanded velocity (speed capped at v_pref) for
 step of ``dt`` seconds. Collisions and goal arrival are judged along the whole step, so
 two agents that pass through each other between two sampled positions still collide.
 
+With static obstacles (``case.obstacles`` and ``config.obstacles``) or a
+differential-drive agent 0 (``config.vehicle``), agent 0 is simulated in pymunk
+(:mod:`crowdnav_gym.vehicle`): touching a wall is a collision. Its motion over a step is
+then an arc, not a segment; collisions with the (holonomic) crowd and arrival are judged
+on the straight segment between its positions, which is off the arc by less than
+v * dt * omega * dt / 8 (3 mm at 1.2 m/s and 2 rad/s). With obstacles and
+``config.use_subgoals``, :meth:`World.preferred_velocities` heads for each agent's
+subgoal on the shortest path around them (:mod:`crowdnav_gym.navigation`).
+
 An agent that reaches its goal leaves the scene: it stops, and from then on it is no
 neighbour, no obstacle and collides with nobody. An agent that collides stops where it is
 and is likewise removed. Agents still moving at the time limit have timed out.
@@ -11,7 +20,8 @@ and is likewise removed. Agents still moving at the time limit have timed out.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -27,6 +37,8 @@ class StepEvents:
     min_gap: np.ndarray  # least surface gap to any other active agent over the step (m)
     reached: np.ndarray  # arrived at the goal during this step
     collided: np.ndarray  # collided during this step
+    #: agent 0 touched a static obstacle during this step (False without obstacles)
+    hit_obstacle: bool = False
 
 
 @dataclass(frozen=True)
@@ -50,6 +62,7 @@ class World:
 
     def __init__(self, config: CrowdNavConfig, case: Case) -> None:
         self.config = config
+        case = _scene_case(config, case)
         self.case = case
         self.dt = config.dt
         n = case.num_agents
@@ -70,6 +83,23 @@ class World:
         self.time_limit = config.time_limit or self.default_time_limit(case)
         self.last_gap = np.full(n, np.inf)
         self._eye = np.eye(n, dtype=bool)
+        #: static obstacle polygons of the scene (m); () for none
+        self.polygons = case.obstacles
+        self.vehicle = None
+        self.navigator = None
+        self._subgoal_cache: tuple[int, np.ndarray, np.ndarray] | None = None
+        if self.polygons or config.vehicle != "holonomic":
+            from crowdnav_gym.vehicle import make_vehicle
+
+            self.vehicle = make_vehicle(
+                config, self.polygons, self.pos[0], self.heading[0], self.radius[0], self.v_pref[0]
+            )
+        if self.polygons and config.use_subgoals:
+            from crowdnav_gym.navigation import Navigator
+
+            self.navigator = Navigator(
+                self.polygons, self.radius, self.goal, config.planning_horizon
+            )
         self._log: list[tuple[np.ndarray, ...]] = []
         self._record()
 
@@ -89,9 +119,30 @@ class World:
         """The time limit has passed (an agent still active then has timed out)."""
         return self.t >= self.time_limit - 1e-9
 
-    def preferred_velocities(self, idx: np.ndarray | None = None) -> np.ndarray:
-        """Straight toward the goal at v_pref, slowing so as to stop on it (m/s)."""
+    def subgoals(self, idx: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Subgoals (m, 2) in m and remaining path lengths (m,) in m of agents ``idx``
+        (default all): their goals and straight distances without a navigator.
+        Computed once per step for every agent."""
+        if self.navigator is None:
+            sel = slice(None) if idx is None else idx
+            g = self.goal[sel]
+            return g, np.hypot(*(g - self.pos[sel]).T)
+        if self._subgoal_cache is None or self._subgoal_cache[0] != self.steps:
+            sub, length = self.navigator.subgoals(self.pos, np.arange(self.n))
+            self._subgoal_cache = (self.steps, sub, length)
+        _, sub, length = self._subgoal_cache
         sel = slice(None) if idx is None else idx
+        return sub[sel], length[sel]
+
+    def preferred_velocities(self, idx: np.ndarray | None = None) -> np.ndarray:
+        """Straight toward the goal (the subgoal, with a navigator) at v_pref, slowing
+        so as to stop on the goal (m/s)."""
+        sel = slice(None) if idx is None else idx
+        if self.navigator is not None:
+            sub, length = self.subgoals(idx)
+            d = sub - self.pos[sel]
+            speed = np.minimum(self.v_pref[sel], length / self.dt)
+            return d * (speed / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-12))[:, None]
         d = self.goal[sel] - self.pos[sel]
         dist = np.hypot(d[:, 0], d[:, 1])
         speed = np.minimum(self.v_pref[sel], dist / self.dt)
@@ -110,9 +161,18 @@ class World:
         speed = np.hypot(v[:, 0], v[:, 1])
         scale = np.minimum(1.0, self.v_pref / np.maximum(speed, 1e-12))
         v *= (scale * self.active)[:, None]
+        hit = False
+        if self.vehicle is not None and self.active[0]:
+            # The vehicle model decides where agent 0 goes; its mean velocity over the
+            # step stands in for its velocity everywhere else.
+            hit = self.vehicle.advance(float(v[0, 0]), float(v[0, 1]))
+            v[0] = (self.vehicle.pos - self.pos[0]) / self.dt
+            speed[0], scale[0] = math.hypot(v[0, 0], v[0, 1]), 1.0
 
         gap = self._min_gaps(v)
         collided_now = self.active & (gap < 0.0)
+        if hit:
+            collided_now[0] = True
         d = v * self.dt
         p, g = self.pos, self.goal
         frac = segment_fraction(p[:, 0], p[:, 1], d[:, 0], d[:, 1], g[:, 0], g[:, 1])
@@ -122,6 +182,9 @@ class World:
         self.pos += d
         moving = speed * scale > 1e-9
         self.heading = np.where(moving, np.arctan2(v[:, 1], v[:, 0]), self.heading)
+        if self.vehicle is not None:
+            self.pos[0] = self.vehicle.pos
+            self.heading[0] = self.vehicle.heading
         self.t = (self.steps + 1) * self.dt
         self.steps += 1
         # Arrival time: the closest approach to the goal within the step, plus the
@@ -137,7 +200,7 @@ class World:
         self.vel = v
         self.last_gap = gap
         self._record()
-        return StepEvents(gap, reached_now, collided_now)
+        return StepEvents(gap, reached_now, collided_now, hit)
 
     def _min_gaps(self, v: np.ndarray) -> np.ndarray:
         """Least surface gap (m) of each agent to any other active agent over the step."""
@@ -164,3 +227,17 @@ class World:
             time_to_goal=self.time_to_goal.copy(),
             dt=self.dt,
         )
+
+
+def _scene_case(config: CrowdNavConfig, case: Case) -> Case:
+    """``case`` as this world runs it: with ``config.obstacles`` added to its own, and,
+    for a differential-drive agent 0, its preferred speed capped at the vehicle's top
+    speed (so that time limits, arrival times and metrics use the speed it can hold)."""
+    changes = {}
+    if config.obstacles:
+        changes["obstacles"] = case.obstacles + config.obstacles
+    if config.vehicle == "diff_drive" and case.v_pref[0] > config.max_linear_speed:
+        v_pref = case.v_pref.copy()
+        v_pref[0] = config.max_linear_speed
+        changes["v_pref"] = v_pref
+    return replace(case, **changes) if changes else case

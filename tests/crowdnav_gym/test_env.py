@@ -99,7 +99,7 @@ def test_norm_reward_fires_for_the_wrong_passing_side(norm, offset, fires):
         if term or trunc:
             break
     assert ("passing" in kinds) == fires
-    assert (min(total) == pytest.approx(-0.05 * 0.1)) == fires  # dt / penalty_interval
+    assert (min(total) == pytest.approx(-0.05 * 0.1 / 0.5)) == fires  # dt / interval
 
 
 def test_same_seed_same_episode_bit_for_bit_and_seeds_differ():

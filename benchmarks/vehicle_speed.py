@@ -1,0 +1,74 @@
+"""Env steps per second of the pymunk vehicles beside the holonomic env, one thread.
+
+    python benchmarks/vehicle_speed.py [--steps 2000] [--agents 4]
+
+Rows, all in the same run, ORCA crowd: holonomic in open space (the plain numpy path),
+diff-drive in open space (pymunk vehicle), holonomic and diff-drive in the ``corridor``
+and ``pillars`` scenarios (pymunk walls, ORCA obstacle lines, subgoals, feasible
+directions and action mask every step). Agent 0 takes the full-speed straight action,
+or the feasible action nearest it under the mask.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from crowdnav_gym import CrowdNavEnv
+
+STRAIGHT = 40
+
+
+def steps_per_second(steps: int, repeats: int = 2, **kwargs) -> float:
+    """Best of ``repeats`` runs of ``steps`` env steps (resets included)."""
+    best = 0.0
+    for r in range(repeats):
+        env = CrowdNavEnv(**kwargs)
+        _, info = env.reset(seed=r)
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            mask = info.get("action_mask")
+            a = STRAIGHT if mask is None or mask[STRAIGHT] else int(np.flatnonzero(mask)[-2])
+            _, _, term, trunc, info = env.step(a)
+            if term or trunc:
+                _, info = env.reset()
+        best = max(best, steps / (time.perf_counter() - t0))
+    return best
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2000)
+    ap.add_argument("--agents", type=int, default=4)
+    args = ap.parse_args()
+    rows = [
+        ("holonomic", "random", "orca"),
+        ("diff_drive", "random", "orca"),
+        ("holonomic", "random", "noncooperative"),
+        ("diff_drive", "random", "noncooperative"),
+        ("holonomic", "corridor", "orca"),
+        ("diff_drive", "corridor", "orca"),
+        ("holonomic", "pillars", "orca"),
+        ("diff_drive", "pillars", "orca"),
+    ]
+    print(f"{args.agents} agents, {args.steps} steps per run, best of 2")
+    print(
+        f"{'vehicle':>11} {'scenario':>9} {'crowd':>15} {'steps/s':>9} {'us/step':>8} "
+        f"{'vs holo':>8}"
+    )
+    base: dict[tuple[str, str], float] = {}
+    for vehicle, scenario, crowd in rows:
+        sps = steps_per_second(
+            args.steps, vehicle=vehicle, scenario=scenario, crowd=crowd, num_agents=args.agents
+        )
+        ref = base.setdefault((scenario, crowd), sps)
+        print(
+            f"{vehicle:>11} {scenario:>9} {crowd:>15} {sps:>9.0f} {1e6 / sps:>8.1f} "
+            f"{sps / ref:>8.2f}"
+        )
+
+
+if __name__ == "__main__":
+    main()

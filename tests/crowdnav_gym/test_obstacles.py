@@ -1,0 +1,191 @@
+"""Static obstacles: geometry, feasible directions, subgoals, ORCA among walls, env."""
+
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from crowdnav_gym import CrowdNavConfig, CrowdNavEnv, maps
+from crowdnav_gym.navigation import NODE_MARGIN, Navigator
+from crowdnav_gym.raycast import disc_free_range, point_edge_distance, segment_edge_distance
+from crowdnav_gym.render import plot_trajectory
+from crowdnav_gym.scenarios import Case
+
+WALL = maps.edges((maps.segment((2.0, -1.0), (2.0, 1.0)),))
+
+
+@pytest.mark.parametrize(
+    ("origin", "angle", "expected"),
+    [
+        ((0.0, 0.0), 0.0, 1.7),  # straight at the wall's face: 2 - r
+        ((0.0, 0.0), math.pi, 5.0),  # away from it: the horizon
+        ((0.0, 0.0), math.pi / 8, 1.7 / math.cos(math.pi / 8)),  # face, at an angle
+        ((0.0, 1.2), 0.0, 2.0 - math.sqrt(0.3**2 - 0.2**2)),  # grazes the rounded end
+        ((0.0, 1.4), 0.0, 5.0),  # passes the end 0.4 m away: free
+        ((4.0, 0.0), math.pi, 1.7),  # the other face
+        ((1.8, 0.0), 0.0, 0.0),  # already touching
+    ],
+)
+def test_free_range_on_a_hand_built_wall(origin, angle, expected):
+    got = disc_free_range(np.array([origin]), 0.3, np.array([angle]), WALL, 5.0)[0, 0]
+    assert got == pytest.approx(expected, abs=1e-9)
+
+
+def test_free_range_matches_a_brute_force_march():
+    rng = np.random.default_rng(3)
+    polys = (maps.box(1.0, 2.0, 1.0, 0.5), maps.segment((-3, -1), (-1, -3)), maps.box(3, -2, 1, 2))
+    e = maps.edges(polys)
+    angles = np.linspace(0, 2 * np.pi, 36, endpoint=False)
+    for _ in range(5):
+        p = rng.uniform(-0.5, 0.5, size=2)
+        free = disc_free_range(p[None], 0.25, angles, e, 5.0)[0]
+        t = np.linspace(0.0, 5.0, 2001)
+        for a, f in zip(angles, free, strict=True):
+            pts = p + t[:, None] * np.array([np.cos(a), np.sin(a)])
+            gap = point_edge_distance(pts, e).min(axis=1) - 0.25
+            first = t[np.argmax(gap <= 0)] if (gap <= 0).any() else 5.0
+            assert abs(first - f) <= 5.0 / 2000 + 1e-9
+
+
+def test_segment_distance_and_crossing():
+    a, b = np.array([[0.0, 0.0], [0.0, 3.0]]), np.array([[4.0, 0.0], [4.0, 3.0]])
+    d = segment_edge_distance(a, b, WALL)
+    assert d[0, 0] == 0.0  # crosses the wall
+    assert d[1, 0] == pytest.approx(2.0)  # passes 2 m above its end
+
+
+def test_inside_solid_and_clearance():
+    polys = (maps.box(0, 0, 2, 2), maps.segment((5, -1), (5, 1)))
+    inside = maps.inside_solid(np.array([[0.0, 0.0], [1.5, 0.0], [5.0, 0.0]]), polys)
+    assert inside.tolist() == [True, False, False]
+    c = maps.clearance(np.array([[0.0, 0.0], [3.0, 0.0]]), polys)
+    assert c[0] == pytest.approx(-1.0) and c[1] == pytest.approx(2.0)
+
+
+def test_reflection_keeps_solid_polygons_counter_clockwise():
+    case = Case([[0, 1]], [[0, 5]], [0.3], [1.0], obstacles=(maps.box(0, 3, 2, 1),))
+    mirrored = case.reflected()
+    v = np.array(mirrored.obstacles[0])
+    area = 0.5 * np.sum(v[:, 0] * np.roll(v[:, 1], -1) - np.roll(v[:, 0], -1) * v[:, 1])
+    assert area > 0 and maps.inside_solid(np.array([[0.0, -3.0]]), mirrored.obstacles)[0]
+
+
+# -- subgoals ---------------------------------------------------------------------------
+DOOR = maps.doorway_map(10.0)
+
+
+def test_subgoal_is_the_goal_in_sight_and_a_door_corner_otherwise():
+    goal = np.array([[3.0, -2.0], [3.0, 3.0]])
+    nav = Navigator(DOOR, np.array([0.3, 0.3]), goal, horizon=5.0)
+    pos = np.array([[-3.0, -1.0], [1.0, 1.0]])
+    sub, length = nav.subgoals(pos, np.arange(2))
+    # Agent 1 sees its goal: the subgoal is the goal, the path straight.
+    assert np.allclose(sub[1], goal[1]) and length[1] == pytest.approx(np.hypot(2, 2))
+    # Agent 0 must go through the door (|y| < 0.6 at x = 0): the subgoal is near it.
+    assert abs(sub[0, 0]) <= 0.3 + NODE_MARGIN + 0.1 and abs(sub[0, 1]) < 0.6
+    # Around the jamb at (0, -0.6) with r + NODE_MARGIN = 0.45 m: about via (0, -0.15).
+    via = np.hypot(3, 0.85) + np.hypot(3, 1.85)
+    assert via - 1e-6 < length[0] < via + 0.1
+    # The path to the subgoal is clear of the walls by the agent's radius.
+    seg = segment_edge_distance(pos[:1], sub[:1], maps.edges(DOOR))
+    assert seg.min() >= 0.3
+
+
+def test_subgoal_within_the_horizon():
+    nav = Navigator(DOOR, np.array([0.3]), np.array([[4.0, 0.0]]), horizon=2.0)
+    sub, length = nav.subgoals(np.array([[-4.0, 0.0]]), np.arange(1))
+    assert np.hypot(*(sub[0] - [-4.0, 0.0])) == pytest.approx(2.0)
+    assert length[0] == pytest.approx(8.0)
+
+
+# -- ORCA among walls -------------------------------------------------------------------
+def run_crowd_to_the_end(env, seed, check=None):
+    """Agent 0 drives straight on (the best feasible straight-most action) until its
+    episode ends; the crowd then walks on until every agent is done."""
+    _, info = env.reset(seed=seed)
+    w = env.unwrapped.world
+    steps = 0
+    while w.active[0] and not w.timed_out:
+        mask = info["action_mask"]
+        _, _, _, _, info = env.step(40 if mask[40] else int(np.flatnonzero(mask)[0]))
+        steps += 1
+        if check:
+            check(w)
+    while w.active[1:].any() and not w.timed_out:
+        vel = np.zeros((w.n, 2))
+        vel[1:] = env.unwrapped.crowd.velocities(w, np.arange(1, w.n))
+        w.step(vel)
+        steps += 1
+        if check:
+            check(w)
+    return w, steps
+
+
+@pytest.mark.parametrize("scenario", ["corridor", "doorway"])
+def test_orca_agents_never_enter_walls(scenario):
+    env = CrowdNavEnv(num_agents=5, scenario=scenario, crowd="orca")
+
+    def check(w):
+        gap = point_edge_distance(w.pos, maps.edges(w.polygons)).min(axis=1) - w.radius
+        assert np.all(gap[1:] > -1e-6), gap
+
+    for seed in range(2):
+        w, steps = run_crowd_to_the_end(env, seed, check)
+        assert steps > 40
+
+
+def test_orca_crowd_gets_through_the_doorway():
+    env = CrowdNavEnv(num_agents=4, scenario="doorway", crowd="orca")
+    reached = [run_crowd_to_the_end(env, seed)[0].reached[1:].mean() for seed in range(3)]
+    assert np.mean(reached) >= 0.8
+
+
+# -- the env ----------------------------------------------------------------------------
+def test_env_exposes_feasible_directions_and_masks_blocked_actions():
+    case = Case(
+        [[0.0, 0.0]], [[6.0, 0.0]], [0.3], [1.0], obstacles=(maps.segment((0.8, -3), (0.8, 3)),)
+    )
+    env = CrowdNavEnv(num_agents=1, case=case, use_subgoals=False)
+    _, info = env.reset(seed=0)
+    ang, free = info["ray_angles"], info["free_range"]
+    assert ang.shape == free.shape == (72,)
+    assert free[0] == pytest.approx(0.5) and free[36] == pytest.approx(5.0)
+    mask = info["action_mask"]
+    # Straight ahead at any speed s needs s * 1.0 m/s * 1 s <= 0.5 m: only the slow ones.
+    speeds = np.hypot(*env.unwrapped._unit_actions.T)
+    straight = np.isclose(env.unwrapped._action_offsets, 0.0) & (speeds > 0)
+    assert mask[straight].tolist() == [True, True, False, False, False]
+    assert mask[-1]  # stopping is always feasible
+
+
+def test_obstacle_env_is_registered_and_renders():
+    env = gym.make("CrowdNavObstacles-v0", render_mode="rgb_array", num_agents=3)
+    env.reset(seed=0)
+    frame = env.render()
+    grey = (np.abs(frame.astype(int) - 89).max(axis=2) < 8).sum()  # OBSTACLE_COLOR 0.35
+    assert frame.ndim == 3 and grey > 100
+    for _ in range(20):
+        env.step(env.action_space.sample())
+    fig = plot_trajectory(env.unwrapped.trajectory())
+    assert len(fig.axes[0].patches) > 9  # the pillars and the agents' circles
+    diff = gym.make("CrowdNavDiffDrive-v0")
+    assert diff.unwrapped.config.vehicle == "diff_drive"
+
+
+def test_config_obstacles_join_every_scene():
+    cfg = CrowdNavConfig(num_agents=1, obstacles=(maps.box(50.0, 50.0, 1.0, 1.0),))
+    env = CrowdNavEnv(config=cfg)
+    env.reset(seed=0)
+    assert env.unwrapped.world.case.obstacles == cfg.obstacles
+    scene = CrowdNavEnv(num_agents=2, scenario="corridor", obstacles=cfg.obstacles)
+    scene.reset(seed=0)
+    assert len(scene.unwrapped.world.polygons) == 3
+
+
+def test_holonomic_open_world_keeps_its_plain_path():
+    env = CrowdNavEnv()
+    _, info = env.reset(seed=0)
+    w = env.unwrapped.world
+    assert w.vehicle is None and w.navigator is None and w.polygons == ()
+    assert "action_mask" not in info and "free_range" not in info
