@@ -1,0 +1,50 @@
+"""The shipped SA-CADRL weights on the paper's symmetric canonical cases.
+
+The paper: on perfectly symmetric cases "the left and right-handed SA-CADRL policies
+always select the correct passing side according to the respective norm".
+"""
+
+import numpy as np
+import pytest
+
+import agents
+from agents.rollout import simulate
+from agents.sb3.vlearning import passing_side
+from crowdnav_gym import scenarios
+from crowdnav_gym.config import CrowdNavConfig
+
+CONFIG = CrowdNavConfig(num_agents=4, num_slots=3)
+# (case, side on which agent 0 passes agent 1 under the right-handed norm). The
+# shipped weights do not yet overtake on the norm's side (see the weight records), so
+# overtaking is not among these.
+CASES = [
+    (scenarios.passing(), "right"),
+    (scenarios.passing(radius=(0.3, 0.5), v_pref=(1.0, 0.6)), "right"),
+    (scenarios.passing(offset=0.2), "right"),
+    (scenarios.passing(offset=-0.2), "right"),
+]
+MIRROR = {"right": "left", "left": "right"}
+
+
+@pytest.mark.parametrize("norm", ["right", "left"])
+@pytest.mark.parametrize(("case", "right_handed_side"), CASES)
+def test_sa_cadrl_picks_the_norms_side_on_symmetric_cases(norm, case, right_handed_side):
+    policy = agents.load_policy(f"sa-cadrl-{norm}", CONFIG)
+    traj = simulate(case, policy, CONFIG, np.random.default_rng(0)).trajectory
+    assert traj.reached.all() and not traj.collided.any()
+    expected = right_handed_side if norm == "right" else MIRROR[right_handed_side]
+    assert passing_side(traj) == expected
+
+
+@pytest.mark.parametrize("name", agents.POLICY_NAMES[1:])
+def test_every_shipped_policy_loads_with_its_record(name):
+    import json
+
+    path = agents.weights_path(name)
+    record = json.loads(path.with_suffix(".json").read_text())
+    for key in ("command", "seed", "commit", "training_curve", "final_validation_metrics"):
+        assert key in record
+    assert record["episodes"] >= 100 and len(record["training_curve"]) >= 4
+    policy = agents.load_policy(name, CONFIG)
+    tr = simulate(scenarios.passing(offset=0.3), policy, CONFIG).trajectory
+    assert tr.reached.all() and not tr.collided.any()
