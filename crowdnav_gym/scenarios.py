@@ -102,14 +102,47 @@ class Case:
         )
 
 
-def random_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConfig) -> Case:
+def straight_line_conflicts(case: Case, margin: float = MIN_SPACING) -> np.ndarray:
+    """(n, n) bool: pairs whose straight runs to their goals at v_pref (each stopping on
+    arrival) would bring them within ``margin`` m of contact, sampled every 0.05 s."""
+    span = np.hypot(*(case.goal - case.start).T) / case.v_pref  # s, straight-line times
+    t = np.arange(0.0, span.max() + 0.05, 0.05)[:, None]
+    frac = np.clip(t / span[None, :], 0.0, 1.0)[..., None]  # (T, n, 1)
+    path = case.start[None] + frac * (case.goal - case.start)[None]  # (T, n, 2)
+    gap = np.hypot(*(path[:, :, None] - path[:, None, :]).transpose(3, 0, 1, 2)).min(0)
+    gap = gap - case.radius[:, None] - case.radius[None, :]
+    conflict = gap < margin
+    np.fill_diagonal(conflict, False)
+    return conflict
+
+
+def random_case(
+    rng: np.random.Generator, num_agents: int, config: CrowdNavConfig, interacting: bool = False
+) -> Case:
     """The paper's random test case (its generator is not published; this one is ours).
 
     Radii ~ U(radius_range), preferred speeds ~ U(v_pref_range). Starts and goals are
     drawn uniformly in a square of side ``area_size`` centred on the origin, by
     rejection: every pair of starts and every pair of goals keeps a surface gap of at
     least ``MIN_SPACING``, and every start lies at least ``min_travel`` from its goal.
+
+    With ``interacting``, cases are drawn until every agent's straight run would come
+    within ``MIN_SPACING`` of contact with some other agent's
+    (:func:`straight_line_conflicts`): every agent has to avoid someone. The paper's
+    Table 1 reports an average minimum separation of 0.13 m for ORCA on its test set,
+    which only interacting cases produce; plain random cases in a 10 m square often do
+    not interact at all.
     """
+    if not interacting:
+        return _random_case(rng, num_agents, config)
+    for _ in range(10_000):
+        case = _random_case(rng, num_agents, config)
+        if num_agents < 2 or straight_line_conflicts(case).any(axis=1).all():
+            return case
+    raise ValueError(f"no interacting case of {num_agents} agents found in 10,000 draws")
+
+
+def _random_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConfig) -> Case:
     half = config.area_size / 2.0
     radius = rng.uniform(*config.radius_range, size=num_agents)
     v_pref = rng.uniform(*config.v_pref_range, size=num_agents)
@@ -261,13 +294,18 @@ def case_from_config(rng: np.random.Generator, config: CrowdNavConfig) -> Case:
 
 
 def test_set(
-    num_cases: int, num_agents: int, seed: int, config: CrowdNavConfig | None = None
+    num_cases: int,
+    num_agents: int,
+    seed: int,
+    config: CrowdNavConfig | None = None,
+    interacting: bool = False,
 ) -> list[Case]:
     """``num_cases`` random cases followed by their reflections in the x-axis: the
-    paper's left-right balanced test set (2 * num_cases cases)."""
+    paper's left-right balanced test set (2 * num_cases cases); ``interacting`` as in
+    :func:`random_case`."""
     config = config or CrowdNavConfig(num_agents=max(num_agents, 1))
     rng = np.random.default_rng(seed)
-    cases = [random_case(rng, num_agents, config) for _ in range(num_cases)]
+    cases = [random_case(rng, num_agents, config, interacting) for _ in range(num_cases)]
     return cases + [c.reflected() for c in cases]
 
 

@@ -96,3 +96,13 @@ def test_noise_needs_rng_and_changes_starts():
 def test_bad_explicit_case_raises(kwargs, match):
     with pytest.raises(ValueError, match=match):
         sc.Case(**kwargs)
+
+
+def test_straight_line_conflicts_and_interacting_cases():
+    head_on = sc.passing()
+    assert sc.straight_line_conflicts(head_on).tolist() == [[False, True], [True, False]]
+    apart = sc.passing(offset=3.0)
+    assert not sc.straight_line_conflicts(apart).any()
+    cfg = CrowdNavConfig(num_agents=4)
+    for c in sc.test_set(10, 4, seed=3, config=cfg, interacting=True):
+        assert sc.straight_line_conflicts(c).any(axis=1).all()
