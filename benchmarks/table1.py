@@ -1,6 +1,10 @@
 """Reproduce the paper's Table 1: ORCA, CADRL and SA-CADRL (none / lh / rh) on random
 test cases of 2 and 4 agents, each case plus its reflection in the x-axis.
 
+The cases are interacting random cases by default (every agent's straight run would
+come within 0.2 m of contact with another's): the paper's ORCA row (average minimum
+separation 0.13 m) shows its test set is of that kind. ``--plain`` uses plain ones.
+
     python benchmarks/table1.py [--cases 200] [--processes 2] [--out outputs/table1]
 
 Every agent of a case runs the same policy (as in the paper). Prints our table beside
@@ -49,6 +53,12 @@ def main() -> None:
     ap.add_argument("--processes", type=int, default=2)
     ap.add_argument("--seed", type=int, default=2017)
     ap.add_argument("--out", default="outputs/table1")
+    ap.add_argument(
+        "--plain",
+        action="store_true",
+        help="plain random cases instead of interacting ones (see "
+        "crowdnav_gym.scenarios.random_case)",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -56,7 +66,9 @@ def main() -> None:
     start = time.perf_counter()
     for n in args.agents:
         config = CrowdNavConfig(num_agents=n, num_slots=3)
-        cases = scenarios.test_set(args.cases, n, seed=args.seed + n, config=config)
+        cases = scenarios.test_set(
+            args.cases, n, seed=args.seed + n, config=config, interacting=not args.plain
+        )
         for name in agents.POLICY_NAMES:
             if name != "orca" and not agents.weights_path(name).exists():
                 print(f"skipping {name}: no shipped weights")
@@ -72,8 +84,8 @@ def main() -> None:
     seconds = time.perf_counter() - start
     md = "\n".join(
         [
-            f"Ours: {args.cases} random cases + reflections per agent count, seed {args.seed}, "
-            f"{seconds / 60:.1f} min.",
+            f"Ours: {args.cases} {'plain' if args.plain else 'interacting'} random cases + "
+            f"reflections per agent count, seed {args.seed}, {seconds / 60:.1f} min.",
             "",
             TABLE_HEADER,
             *rows,
