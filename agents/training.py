@@ -74,6 +74,10 @@ def train(
     if ckpt.exists():
         model = VLearning.load(ckpt, env=env)
         resumed_at = model.num_timesteps
+        # What the sampling of training cases may change on resume (fine-tuning).
+        for key in ("interacting_fraction", "n_step"):
+            if key in (algo_kwargs or {}):
+                setattr(model, key, algo_kwargs[key])
     else:
         model = VLearning(
             "ValueNetPolicy",

@@ -43,6 +43,12 @@ def main() -> None:
     )
     ap.add_argument("--norm-penalty", type=float, default=None, help="env q_n (<= 0)")
     ap.add_argument("--n-step", type=int, default=None, help="n-step value targets")
+    ap.add_argument(
+        "--interacting-fraction",
+        type=float,
+        default=0.0,
+        help="share of interacting training cases",
+    )
     a = ap.parse_args()
     env_kwargs = {
         k: v
@@ -70,6 +76,7 @@ def main() -> None:
             "exploration_initial_eps": a.eps_start,
             "exploration_final_eps": a.eps_end,
             "n_step": a.n_step,
+            "interacting_fraction": a.interacting_fraction,
         },
     )
     print(json.dumps(rec["final_validation_metrics"], indent=1, default=str))

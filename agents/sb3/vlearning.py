@@ -73,6 +73,8 @@ class VLearning(BaseAlgorithm):
         gamma: discount per metre travelled at preferred speed.
         n_step: value targets from n-step returns bootstrapped with V' (default: whole
             returns, bootstrapped only at a time-out).
+        interacting_fraction: share of training cases drawn as interacting cases
+            (every agent must avoid someone), the rest plain random cases.
     """
 
     policy_aliases = {"ValueNetPolicy": ValueNetPolicy}
@@ -99,6 +101,7 @@ class VLearning(BaseAlgorithm):
         num_validation_cases: int = 10,
         gamma: float = GAMMA_PER_METRE,
         n_step: int | None = None,
+        interacting_fraction: float = 0.0,
         policy_kwargs: dict[str, Any] | None = None,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -154,6 +157,8 @@ class VLearning(BaseAlgorithm):
         if n_step is not None:
             _check("n_step", n_step, 1, 10**6)
         self.n_step = n_step
+        _check("interacting_fraction", interacting_fraction, 0.0, 1.0)
+        self.interacting_fraction = interacting_fraction
         self.initialised = False
         self.exploration_rate = exploration_initial_eps
         self.eval_history: list[dict[str, Any]] = []
@@ -243,7 +248,8 @@ class VLearning(BaseAlgorithm):
         out = []
         for _ in range(k):
             p = int(self.rng.integers(2, self.max_agents + 1))
-            out.append(scenarios.random_case(self.rng, p, self.config))
+            busy = bool(self.rng.random() < getattr(self, "interacting_fraction", 0.0))
+            out.append(scenarios.random_case(self.rng, p, self.config, interacting=busy))
         return out
 
     def _fit(self, states: np.ndarray, values: np.ndarray) -> float:
