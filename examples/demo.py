@@ -17,6 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 import agents
+from agents.orca import ORCAPolicy
 from agents.rollout import simulate
 from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import CrowdNavConfig
@@ -24,8 +25,10 @@ from crowdnav_gym.render import plot_trajectory
 
 
 def available_policies(config: CrowdNavConfig) -> list[agents.Policy]:
-    out = []
-    for name in agents.POLICY_NAMES:
+    # ORCA deadlocks for good on the exactly symmetric passing case; a little noise on
+    # its preferred velocities (m/s) lets it resolve it.
+    out: list[agents.Policy] = [ORCAPolicy(config, perturb=0.05)]
+    for name in agents.POLICY_NAMES[1:]:
         try:
             out.append(agents.load_policy(name, config))
         except FileNotFoundError:

@@ -14,14 +14,13 @@ from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
 
 CONFIG = CrowdNavConfig(num_agents=4, num_slots=3)
-# (case, side on which agent 0 passes agent 1 under the right-handed norm). The
-# shipped weights do not yet overtake on the norm's side (see the weight records), so
-# overtaking is not among these.
+# (case, side on which agent 0 keeps agent 1 under the right-handed norm)
 CASES = [
     (scenarios.passing(), "right"),
     (scenarios.passing(radius=(0.3, 0.5), v_pref=(1.0, 0.6)), "right"),
     (scenarios.passing(offset=0.2), "right"),
     (scenarios.passing(offset=-0.2), "right"),
+    (scenarios.overtaking(), "left"),  # overtake on the left: the slower one on the right
 ]
 MIRROR = {"right": "left", "left": "right"}
 
