@@ -158,8 +158,8 @@ class CrowdNavEnv(gym.Env):
         js = world_joint_states(w, _AGENT0)[0] if not w.polygons else self._joint_state()
         obs = js.astype(np.float32)
         r_col = float(
-            # numpy scalars: the shared formula, without the cost of 1-element arrays
-            collision_reward(events.min_gap[0], events.reached[0], self.config, w.dt)
+            # Python scalars: the shared formula, without the cost of 1-element arrays
+            collision_reward(float(events.min_gap[0]), bool(events.reached[0]), self.config, w.dt)
         )
         if events.hit_obstacle:
             r_col = float(self.config.reward_collision)
@@ -341,6 +341,10 @@ class CrowdNavEnv(gym.Env):
 
 
 def _discrete_index(action: Any, n: int) -> int:
+    if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
+        if 0 <= action < n:  # the common case, without building an array
+            return int(action)
+        raise ValueError(f"action {action}: out of range; allowed: integers in [0, {n})")
     a = np.asarray(action)
     if a.size != 1 or a.dtype.kind not in "iuf":
         raise ValueError(f"action {action!r}: allowed: one integer in [0, {n})")

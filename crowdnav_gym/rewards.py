@@ -26,15 +26,23 @@ def collision_reward(
     The proximity penalty is counted per ``config.penalty_interval`` seconds: a step of
     ``duration`` seconds (default: one whole interval) pays ``duration / interval`` of
     it, so the penalty for lingering close does not grow with the step rate. Arrival
-    and collision are events, paid in full.
+    and collision are events, paid in full. Works on numpy arrays, torch tensors and
+    Python floats alike.
     """
     share = 1.0 if duration is None else duration / config.penalty_interval
     collided = min_gap < 0.0
     close = min_gap < config.comfort_distance
     # Clipping first keeps an infinite gap (nobody around) from making 0 * inf = NaN.
-    r = close * (-0.1 - min_gap.clip(0.0, config.comfort_distance) / 2.0) * share
-    r = r * ~reached + reached * config.reward_goal
-    return r * ~collided + collided * config.reward_collision
+    gap = (
+        min_gap.clip(0.0, config.comfort_distance)
+        if hasattr(min_gap, "clip")
+        else min(max(min_gap, 0.0), config.comfort_distance)
+    )
+    r = close * (-0.1 - gap / 2.0) * share
+    # "r + flag * (value - r)" selects without negating the flag, so the same line
+    # serves numpy and torch masks and plain Python bools.
+    r = r + reached * (config.reward_goal - r)
+    return r + collided * (config.reward_collision - r)
 
 
 def norm_reward(

@@ -175,9 +175,18 @@ class World:
             collided_now[0] = True
         d = v * self.dt
         p, g = self.pos, self.goal
-        frac = segment_fraction(p[:, 0], p[:, 1], d[:, 0], d[:, 1], g[:, 0], g[:, 1])
-        to_goal = np.hypot(p[:, 0] + d[:, 0] * frac - g[:, 0], p[:, 1] + d[:, 1] * frac - g[:, 1])
-        reached_now = self.active & ~collided_now & (to_goal <= self.config.goal_tolerance)
+        # Only an agent within one step (plus the tolerance) of its goal can arrive; most
+        # steps have none, and the segment test is then skipped.
+        tol = self.config.goal_tolerance
+        near = np.hypot(g[:, 0] - p[:, 0], g[:, 1] - p[:, 1]) <= speed * scale * self.dt + tol
+        if near.any():
+            frac = segment_fraction(p[:, 0], p[:, 1], d[:, 0], d[:, 1], g[:, 0], g[:, 1])
+            to_goal = np.hypot(
+                p[:, 0] + d[:, 0] * frac - g[:, 0], p[:, 1] + d[:, 1] * frac - g[:, 1]
+            )
+            reached_now = near & self.active & ~collided_now & (to_goal <= tol)
+        else:
+            reached_now = near
 
         self.pos += d
         moving = speed * scale > 1e-9
@@ -191,7 +200,10 @@ class World:
         # remaining (within tolerance) distance at v_pref, so that a straight run at
         # v_pref takes exactly distance / v_pref.
         r = reached_now
-        self.time_to_goal[r] = (self.steps - 1 + frac[r]) * self.dt + to_goal[r] / self.v_pref[r]
+        if r.any():
+            self.time_to_goal[r] = (self.steps - 1 + frac[r]) * self.dt + to_goal[r] / self.v_pref[
+                r
+            ]
         self.reached |= reached_now
         self.collided |= collided_now
         done = reached_now | collided_now
