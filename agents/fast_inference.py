@@ -28,6 +28,9 @@ class NumpyValueNet:
         if not isinstance(net, (SymmetricValueNet, CADRLValueNet)):
             raise TypeError(f"no numpy mirror for {type(net).__name__}")
         self.net = net
+        # Parameter objects persist (optimisers update them in place); listing them
+        # once keeps the per-call staleness check to a few microseconds.
+        self._params = list(net.parameters())
         self._version: tuple[int, ...] | None = None
 
     @staticmethod
@@ -35,7 +38,7 @@ class NumpyValueNet:
         return isinstance(net, (SymmetricValueNet, CADRLValueNet))
 
     def _versions(self) -> tuple[int, ...]:
-        return tuple(p._version for p in self.net.parameters())
+        return tuple(p._version for p in self._params)
 
     def _export(self) -> None:
         net = self.net

@@ -23,6 +23,7 @@ float64 geometry reproduces the env's next observation exactly.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -58,6 +59,8 @@ from crowdnav_gym.rewards import collision_reward, norm_reward
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
 #: SA-CADRL labels its values (gamma^(t * v_pref / 0.5) with gamma = 0.97).
 GAMMA_PER_METRE = 0.97**2
+#: No penalty set of eq. 6-8 reaches beyond this distance (m): max |p~| over the sets.
+NORM_REACH = math.hypot(4.0, 2.0)
 
 Array = Any
 
@@ -182,13 +185,15 @@ class Lookahead:
             # gamma^(t v_pref) at the time t they happen: the faster way to the goal
             # wins, and where every action is predicted to collide, the latest contact.
             reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
+        if dt > cfg.dt and bool(collided.any()):
             contact = time_to_contact(
                 px, py, ovx - ux[..., None], ovy - uy[..., None], nb[..., OR] + r[..., None], dt
             )
             contact = xp.where(nb[..., BON] > 0.5, contact, zk + dt + 1.0).min(-1)
             contact = contact.values if is_torch else contact
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
-        if cfg.norm != "none":
+        # Every penalty set lies within 4.5 m (eq. 6-8); skip them when nobody can be.
+        if cfg.norm != "none" and bool((new_nb[..., DA] < NORM_REACH).any()):
             closest = xp.take_min_slot(new_nb, new_nb[..., DA])
             reward = reward + norm_reward(new_ego, closest, cfg, dt)
         discount = self.gamma ** (dt * vp) + full
