@@ -15,7 +15,7 @@ import numpy as np
 
 from crowdnav_gym.actions import to_world, unit_actions
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.joint_state import goal_frames, joint_states
+from crowdnav_gym.joint_state import goal_frames, world_joint_states
 from crowdnav_gym.world import World
 
 
@@ -69,18 +69,7 @@ class Policy(ABC):
 
     def joint_states(self, world: World, agents: np.ndarray) -> np.ndarray:
         """Joint states of ``agents`` with this policy's slot count."""
-        return joint_states(
-            world.pos,
-            world.vel,
-            world.radius,
-            world.goal,
-            world.v_pref,
-            world.heading,
-            world.active,
-            agents,
-            self.config.num_slots,
-            self.config.virtual_distance,
-        )
+        return world_joint_states(world, agents, self.config)
 
     # -- validation ---------------------------------------------------------------
     def check_observations(self, observations: Any) -> tuple[np.ndarray, bool]:

@@ -180,8 +180,10 @@ def _joint_state_of_one(
     return out
 
 
-def world_joint_states(world, agents: np.ndarray) -> np.ndarray:
-    """:func:`joint_states` of a :class:`crowdnav_gym.world.World` for ``agents``."""
+def world_joint_states(world, agents: np.ndarray, config=None) -> np.ndarray:
+    """:func:`joint_states` of a :class:`crowdnav_gym.world.World` for ``agents``, with
+    the slot count and virtual distance of ``config`` (default: the world's)."""
+    config = config or world.config
     return joint_states(
         world.pos,
         world.vel,
@@ -191,8 +193,8 @@ def world_joint_states(world, agents: np.ndarray) -> np.ndarray:
         world.heading,
         world.active,
         agents,
-        world.config.num_slots,
-        world.config.virtual_distance,
+        config.num_slots,
+        config.virtual_distance,
     )
 
 

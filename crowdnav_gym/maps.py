@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.scenarios import MIN_SPACING, Case
+from crowdnav_gym.scenarios import Case, place_agents
 
 Polygons = tuple[tuple[tuple[float, float], ...], ...]
 
@@ -136,29 +136,20 @@ def map_case(rng: np.random.Generator, name: str, num_agents: int, config: Crowd
     at least ``WALL_CLEARANCE`` from every wall and ``MIN_SPACING`` apart."""
     polys = scenario_map(name, config)
     half = config.area_size / 2.0
-    radius = rng.uniform(*config.radius_range, size=num_agents)
-    v_pref = rng.uniform(*config.v_pref_range, size=num_agents)
-    starts = np.zeros((num_agents, 2))
-    goals = np.zeros((num_agents, 2))
-    for i in range(num_agents):
-        r = radius[i]
-        for _ in range(10_000):
-            s, g = _draw_pair(rng, name, half, r)
-            if np.hypot(*(g - s)) < min(config.min_travel, half):
-                continue
-            if clearance(np.stack([s, g]), polys).min() < r + WALL_CLEARANCE:
-                continue
-            need = radius[:i] + r + MIN_SPACING
-            if np.all(np.hypot(*(starts[:i] - s).T) >= need) and np.all(
-                np.hypot(*(goals[:i] - g).T) >= need
-            ):
-                break
-        else:
-            raise ValueError(
-                f"scenario {name!r}: cannot place {num_agents} agents with area_size="
-                f"{config.area_size} m; enlarge area_size or lower num_agents"
-            )
-        starts[i], goals[i] = s, g
+
+    def accept(s: np.ndarray, g: np.ndarray, r: float) -> bool:
+        if np.hypot(*(g - s)) < min(config.min_travel, half):
+            return False
+        return bool(clearance(np.stack([s, g]), polys).min() >= r + WALL_CLEARANCE)
+
+    starts, goals, radius, v_pref = place_agents(
+        rng,
+        num_agents,
+        config,
+        lambda r: _draw_pair(rng, name, half, r),
+        accept,
+        f"in scenario {name!r} with area_size={config.area_size} m",
+    )
     return Case(starts, goals, radius, v_pref, name=name, obstacles=polys)
 
 

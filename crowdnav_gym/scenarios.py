@@ -8,6 +8,7 @@ and preferred speeds (m/s) of every agent, agent 0 first. Generators take an exp
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -144,15 +145,39 @@ def random_case(
 
 def _random_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConfig) -> Case:
     half = config.area_size / 2.0
+
+    def draw(r: float) -> tuple[np.ndarray, np.ndarray]:
+        return rng.uniform(-half, half, size=2), rng.uniform(-half, half, size=2)
+
+    def far_enough(s: np.ndarray, g: np.ndarray, r: float) -> bool:
+        return bool(np.hypot(*(g - s)) >= config.min_travel)
+
+    where = f"in area_size={config.area_size} m with min_travel={config.min_travel} m"
+    starts, goals, radius, v_pref = place_agents(rng, num_agents, config, draw, far_enough, where)
+    return Case(starts, goals, radius, v_pref, name="random")
+
+
+def place_agents(
+    rng: np.random.Generator,
+    num_agents: int,
+    config: CrowdNavConfig,
+    draw: Callable[[float], tuple[np.ndarray, np.ndarray]],
+    accept: Callable[[np.ndarray, np.ndarray, float], bool],
+    where: str,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Radii and preferred speeds drawn from the config's ranges, then each agent's start
+    and goal by rejection: ``draw(radius)`` proposes a pair, ``accept(start, goal,
+    radius)`` may refuse it, and every pair of starts and every pair of goals keeps a
+    surface gap of at least ``MIN_SPACING``. Returns starts, goals (n, 2), radii and
+    preferred speeds (n,); raises ``ValueError`` naming ``where`` when it cannot."""
     radius = rng.uniform(*config.radius_range, size=num_agents)
     v_pref = rng.uniform(*config.v_pref_range, size=num_agents)
     starts = np.zeros((num_agents, 2))
     goals = np.zeros((num_agents, 2))
     for i in range(num_agents):
         for _ in range(10_000):
-            s = rng.uniform(-half, half, size=2)
-            g = rng.uniform(-half, half, size=2)
-            if np.hypot(*(g - s)) < config.min_travel:
+            s, g = draw(radius[i])
+            if not accept(s, g, radius[i]):
                 continue
             need = radius[:i] + radius[i] + MIN_SPACING
             if np.all(np.hypot(*(starts[:i] - s).T) >= need) and np.all(
@@ -161,11 +186,10 @@ def _random_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConf
                 break
         else:
             raise ValueError(
-                f"cannot place {num_agents} agents in area_size={config.area_size} m with "
-                f"min_travel={config.min_travel} m; enlarge area_size or lower num_agents"
+                f"cannot place {num_agents} agents {where}; enlarge area_size or lower num_agents"
             )
         starts[i], goals[i] = s, g
-    return Case(starts, goals, radius, v_pref, name="random")
+    return starts, goals, radius, v_pref
 
 
 def passing(
