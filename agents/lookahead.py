@@ -9,11 +9,13 @@ discount gamma^(dt * v_pref); the value of an action is then
 Neighbours are propagated at their observed velocity (the paper's constant-velocity
 model of the others for the lookahead); virtual agents stay virtual.
 
-The lookahead horizon may be longer than the env's time step: with ``horizon`` = 1 s
-(the policies' default, as the lab's public CADRL looks 1 s ahead) the value differences
-between candidate actions are ten times those of a 0.1 s step, well above the value
-network's approximation error, while the agent still re-plans every step. With
-``horizon = dt`` the predicted next state is exactly the env's next observation.
+The lookahead horizon may be longer than the env's time step. The lab's public CADRL
+looks 1 s ahead; the policies here look 2 s ahead (``DEFAULT_HORIZON``): the value
+differences between candidate actions are then twenty times those of a 0.1 s step, well
+above the value network's approximation error, while the agent still re-plans every
+step (measured on 30 random 4-agent cases with the ORCA-initialised network: 0.77 s
+extra time at 2 s against 1.4 s at 1 s, and fewer collisions). With ``horizon = dt`` the
+predicted next state is exactly the env's next observation.
 
 The same code runs on torch tensors (differentiable, any device) or on numpy arrays.
 Policies use numpy for the geometry and torch for the network: for the small batches
