@@ -117,10 +117,19 @@ def train(
         "training_curve": model.eval_history,
         "final_validation_metrics": final,
     }
-    save_network(
-        model.policy.value_net,
-        out,
-        metadata={k: v for k, v in record.items() if k not in ("training_curve",)},
-    )
+    summary = {k: v for k, v in record.items() if k != "training_curve"}
+    save_network(model.policy.value_net, out, metadata=_without_nan(summary))
     out.with_suffix(".json").write_text(json.dumps(record, indent=1, default=str))
     return record
+
+
+def _without_nan(value: Any) -> Any:
+    """``value`` with NaN floats (undefined shares, e.g. no overtaking seen) as None,
+    so that it stays strict JSON."""
+    if isinstance(value, dict):
+        return {k: _without_nan(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_without_nan(v) for v in value]
+    if isinstance(value, float) and value != value:
+        return None
+    return value
