@@ -113,9 +113,7 @@ def main() -> None:
             outcome = "goal" if m.success else "collision" if m.collision else "timeout"
             side = "-"
             if case.num_agents == 2:
-                from agents.sb3.vlearning import passing_side
-
-                side = passing_side(tr)
+                side = metrics.passing_side(tr)
             print(
                 f"{case.name:>26} {policy.name:>15} {outcome:>9} {m.extra_time:>8.2f} "
                 f"{m.min_separation:>9.3f} {side:>14}"

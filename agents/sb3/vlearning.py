@@ -45,17 +45,6 @@ def validation_cases(config: CrowdNavConfig, num_random: int = 10, seed: int = 1
     return cases
 
 
-def passing_side(traj) -> str:
-    """Side on which agent 0 passed agent 1: ``"right"`` when agent 1 was on agent 0's
-    left (in agent 0's goal frame) at their closest approach, else ``"left"``."""
-    p = traj.position
-    rel = p[:, 1] - p[:, 0]
-    t = int(np.argmin(np.hypot(rel[:, 0], rel[:, 1])))
-    g = traj.case.goal[0] - traj.case.start[0]
-    lateral = g[0] * rel[t, 1] - g[1] * rel[t, 0]  # cross product: > 0 means left
-    return "right" if lateral > 0 else "left"
-
-
 class VLearning(BaseAlgorithm):
     """Algorithm 1 of Chen et al. (IROS 2017); trains SA-CADRL and CADRL alike.
 
@@ -317,8 +306,8 @@ class VLearning(BaseAlgorithm):
             for c, r in zip(self.validation, rollouts, strict=True)
             if c.name in ("passing", "overtaking")
         }
-        summary["passing_side"] = passing_side(canonical["passing"].trajectory)
-        summary["overtaking_side"] = passing_side(canonical["overtaking"].trajectory)
+        summary["passing_side"] = metrics.passing_side(canonical["passing"].trajectory)
+        summary["overtaking_side"] = metrics.passing_side(canonical["overtaking"].trajectory)
         summary["episode"] = self.num_timesteps
         return summary
 

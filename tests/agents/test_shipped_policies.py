@@ -9,9 +9,9 @@ import pytest
 
 import agents
 from agents.rollout import simulate
-from agents.sb3.vlearning import passing_side
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.metrics import passing_side
 
 CONFIG = CrowdNavConfig(num_agents=4, num_slots=3)
 # (case, side on which agent 0 keeps agent 1 under the right-handed norm)
