@@ -38,6 +38,7 @@ from crowdnav_gym.geometry import (
     min_distance_over_step,
     segment_fraction,
     time_to_contact,
+    time_within,
     wrap_angle,
 )
 from crowdnav_gym.joint_state import (
@@ -181,7 +182,23 @@ class Lookahead:
         to_goal = ((qx * frac - dg) ** 2 + (qy * frac) ** 2) ** 0.5
         collided = min_gap < 0.0
         reached = (to_goal <= cfg.goal_tolerance) & ~collided
-        reward = collision_reward(min_gap, reached, cfg, dt)
+        close_for = dt
+        if dt > cfg.dt and bool((min_gap < cfg.comfort_distance).any()):
+            # A near miss lasts only part of a long horizon: charged for the whole of
+            # it, the proximity penalty (-0.1 - gap/2 per penalty interval) would reach
+            # -0.8 over 2 s and outweigh a collision (-0.25), so the lookahead would
+            # prefer contact to a close pass. Charge the time actually spent close.
+            near = time_within(
+                px,
+                py,
+                ovx - ux[..., None],
+                ovy - uy[..., None],
+                nb[..., OR] + r[..., None] + cfg.comfort_distance,
+                dt,
+            )
+            close_for = xp.where(nb[..., BON] > 0.5, near, zk).max(-1)
+            close_for = close_for.values if is_torch else close_for
+        reward = collision_reward(min_gap, reached, cfg, close_for)
         if dt > cfg.dt:
             # Over a horizon of several steps, arrival and collision are worth
             # gamma^(t v_pref) at the time t they happen: the faster way to the goal

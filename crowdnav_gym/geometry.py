@@ -67,3 +67,21 @@ def time_to_contact(
     never = horizon + 1.0
     t = root * hit + never * ~hit
     return t * (c > 0.0)  # already within reach: contact at t = 0
+
+
+def time_within(
+    dpx: Array, dpy: Array, dvx: Array, dvy: Array, reach: Array, horizon: float
+) -> Array:
+    """How long (s) within [0, horizon] two points moving linearly stay closer than
+    ``reach`` (m): the length of the interval where |dp + dv t| < reach. ``dp`` relative
+    position (m), ``dv`` relative velocity (m/s)."""
+    a = dvx * dvx + dvy * dvy
+    b = dpx * dvx + dpy * dvy
+    c = dpx * dpx + dpy * dpy - reach * reach
+    half = (b * b - a * c).clip(0.0, None) ** 0.5
+    inv = 1.0 / a.clip(1e-18, None)
+    enter = ((-b - half) * inv).clip(0.0, horizon)
+    leave = ((-b + half) * inv).clip(0.0, horizon)
+    moving = a > 1e-12
+    # At rest relative to each other: close for the whole horizon, or never.
+    return (leave - enter) * moving * (b * b - a * c > 0.0) + horizon * ~moving * (c < 0.0)

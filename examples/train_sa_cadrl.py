@@ -43,6 +43,8 @@ def main() -> None:
     )
     ap.add_argument("--norm-penalty", type=float, default=None, help="env q_n (<= 0)")
     ap.add_argument("--n-step", type=int, default=None, help="n-step value targets")
+    ap.add_argument("--gradient-steps", type=int, default=10, help="RMSprop updates/episode")
+    ap.add_argument("--batch-size", type=int, default=256, help="pairs per RMSprop update")
     ap.add_argument(
         "--interacting-fraction",
         type=float,
@@ -76,6 +78,8 @@ def main() -> None:
             "exploration_initial_eps": a.eps_start,
             "exploration_final_eps": a.eps_end,
             "n_step": a.n_step,
+            "gradient_steps": a.gradient_steps,
+            "batch_size": a.batch_size,
             "interacting_fraction": a.interacting_fraction,
         },
     )
