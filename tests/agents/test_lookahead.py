@@ -117,3 +117,24 @@ def test_over_a_long_horizon_later_contact_and_sooner_arrival_are_worth_more():
     _, reward, _, terminal = la.step(obs[None].astype(np.float64))
     assert terminal[0, 40] and terminal[0, 31]
     assert reward[0, 40] > reward[0, 31] > 0.9  # arriving sooner is worth more
+
+
+def test_over_a_long_horizon_a_near_miss_pays_only_for_the_time_spent_close():
+    cfg = CrowdNavConfig(num_agents=2, crowd="static", num_slots=1)
+    la = Lookahead(cfg, horizon=2.0)
+    # A standing neighbour 1 m ahead and 0.7 m to the side (surface gap 0.1 m at the
+    # closest point): driving straight at 1 m/s passes it within the comfort distance
+    # for a fraction of the 2 s horizon.
+    case = Case([[0.0, 0.0], [1.0, 0.7]], [[10.0, 0.0], [1.0, 9.0]], [0.3, 0.3], [1.0, 1.0])
+    env = CrowdNavEnv(config=cfg, case=case)
+    obs, _ = env.reset(seed=0)
+    _, reward, _, terminal = la.step(obs[None].astype(np.float64))
+    straight = 40  # full speed, straight at the goal
+    assert not terminal[0, straight]
+    # Centre distance < 0.8 m (radii 0.6 + comfort 0.2) while |x - 1| < sqrt(0.8^2 - 0.7^2).
+    close = 2.0 * np.sqrt(0.8**2 - 0.7**2)
+    gap = 0.1
+    expected = (-0.1 - gap / 2.0) * close / cfg.penalty_interval
+    assert reward[0, straight] == pytest.approx(expected, rel=1e-6)
+    # Charged for the whole 2 s the same near miss would cost more than a collision.
+    assert reward[0, straight] > cfg.reward_collision > (-0.1 - gap / 2.0) * 2.0 / 0.5

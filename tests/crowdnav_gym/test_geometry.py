@@ -6,6 +6,7 @@ from crowdnav_gym.geometry import (
     min_distance_over_step,
     point_segment_distance,
     time_to_contact,
+    time_within,
     wrap_angle,
 )
 
@@ -44,3 +45,17 @@ def test_point_segment_distance_and_wrap():
     assert point_segment_distance(0.0, 0.0, np.array(2.0), np.array(0.0), 3.0, 0.0) == 1.0
     a = wrap_angle(np.array([np.pi, -np.pi, 3 * np.pi, 0.5]))
     assert np.all(a >= -np.pi) and np.all(a < np.pi) and np.isclose(a[3], 0.5)
+
+
+@settings(max_examples=200, deadline=None)
+@given(coord, coord, coord, coord, st.floats(0.1, 1.0), st.floats(0.1, 3.0))
+def test_time_within_matches_dense_sampling(px, py, vx, vy, reach, horizon):
+    t = np.linspace(0.0, horizon, 30001)
+    inside = np.hypot(px + vx * t, py + vy * t) < reach
+    got = float(
+        time_within(
+            np.array(px), np.array(py), np.array(vx), np.array(vy), np.array(reach), horizon
+        )
+    )
+    assert abs(got - inside.mean() * horizon) <= 2 * horizon / 30000 + 1e-6
+    assert 0.0 <= got <= horizon
