@@ -64,18 +64,42 @@ class NumpyValueNet:
         self._k_cache: dict[int, list] = {}
         self._version = self._versions()
 
-    def _layer_weights(self, k: int) -> list:
-        # The same algebra as SymmetricLayer.forward: means folded into the weights.
-        if k not in self._k_cache:
-            out = []
-            for w_ego, b_ego, w_self, w_pool, u in self.layers:
-                w_b, w_f = w_pool[:u], w_pool[u:]
-                pool = np.concatenate([w_b / k, w_f / (k - 1) if k > 1 else 0 * w_f])
-                w = np.concatenate([w_ego, pool], axis=1).T.copy()
-                ws = (w_self - w_f / (k - 1) if k > 1 else w_self).T.copy()
-                out.append((w, b_ego, ws, u))
-            self._k_cache[k] = out
-        return self._k_cache[k]
+    def _layer_weights(self, k: int) -> tuple[list, list]:
+        """Per-layer weights for K neighbour slots, the input normalisation folded in.
+
+        The same algebra as SymmetricLayer.forward (means folded into the weights), and
+        one step further for the first layer, which is linear in the raw joint state:
+        ``[e~, sum_j n~_j] W + b`` with ``e~ = (e - o_e) / s_e`` and
+        ``n~_j = (n_j - o_n) / s_n`` equals ``x W' + b'`` on the raw joint state x,
+        with W' the ego rows over s_e stacked over K copies of the neighbour rows over
+        s_n. Returns (symmetric layers, head) as lists of matrices and biases.
+        """
+        if k in self._k_cache:
+            return self._k_cache[k]
+        eo, es = self.ego_off / self.ego_scale, 1.0 / self.ego_scale
+        no, ns = self.nb_off / self.nb_scale, 1.0 / self.nb_scale
+        layers = []
+        for i, (w_ego, b_ego, w_self, w_pool, u) in enumerate(self.layers):
+            w_b, w_f = w_pool[:u], w_pool[u:]
+            pool = np.concatenate([w_b / k, w_f / (k - 1) if k > 1 else 0 * w_f])
+            w = np.concatenate([w_ego, pool], axis=1).T.copy()  # (in_e + in_n, 2u)
+            ws = (w_self - w_f / (k - 1) if k > 1 else w_self).T.copy()  # (in_n, u)
+            b = b_ego.copy()
+            if i == 0:
+                we, wn = w[:EGO_DIM], w[EGO_DIM:]
+                b -= eo @ we + k * (no @ wn)
+                b[u:] -= no @ ws
+                w = np.concatenate([we * es[:, None], np.tile(wn * ns[:, None], (k, 1))])
+                ws = ws * ns[:, None]
+            layers.append((w, b, ws, u))
+        head = [(w.copy(), b.copy()) for w, b in self.head]
+        if not layers:
+            w0, b0 = head[0]
+            off = np.concatenate([eo, np.tile(no, k)])
+            scale = np.concatenate([es, np.tile(ns, k)])
+            head[0] = (w0 * scale[:, None], b0 - off @ w0)
+        self._k_cache[k] = (layers, head)
+        return layers, head
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         if self._version != self._versions():
@@ -83,22 +107,31 @@ class NumpyValueNet:
         x = np.asarray(x, dtype=np.float32)
         lead = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
-        e = (x[:, :EGO_DIM] - self.ego_off) / self.ego_scale
         k = (x.shape[1] - EGO_DIM) // OTHER_DIM
-        n = (x[:, EGO_DIM:].reshape(-1, k, OTHER_DIM) - self.nb_off) / self.nb_scale
-        if self.layers:
-            for w, b, ws, u in self._layer_weights(k):
-                both = np.concatenate([e, n.sum(axis=1)], axis=1) @ w + b
-                e, shared = both[:, :u], both[:, u:]
-                # A 2-D matmul: numpy loops over the leading axis of a 3-D one.
-                n = (n.reshape(-1, n.shape[-1]) @ ws).reshape(len(x), k, u) + shared[:, None, :]
+        layers, head = self._layer_weights(k)
+        if layers:
+            w, b, ws, u = layers[0]
+            both = x @ w
+            both += b
+            n = (x[:, EGO_DIM:].reshape(-1, OTHER_DIM) @ ws).reshape(len(x), k, u)
+            for i in range(len(layers)):
+                e = both[:, :u]
+                n += both[:, None, u:]
                 np.maximum(e, 0.0, out=e)
                 np.maximum(n, 0.0, out=n)
+                if i + 1 == len(layers):
+                    break
+                w, b, ws, u = layers[i + 1]
+                both = np.concatenate([e, n.sum(axis=1)], axis=1) @ w
+                both += b
+                # A 2-D matmul: numpy loops over the leading axis of a 3-D one.
+                n = (n.reshape(-1, n.shape[-1]) @ ws).reshape(len(x), k, u)
             h = np.concatenate([e, n.max(axis=1)], axis=1)
         else:
-            h = np.concatenate([e, n.reshape(len(x), -1)], axis=1)
-        for i, (w, b) in enumerate(self.head):
-            h = h @ w + b
-            if i < len(self.head) - 1:
+            h = x
+        for i, (w, b) in enumerate(head):
+            h = h @ w
+            h += b
+            if i < len(head) - 1:
                 np.maximum(h, 0.0, out=h)
         return h[:, 0].reshape(lead)

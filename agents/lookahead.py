@@ -35,6 +35,7 @@ import torch
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
+    TWO_PI,
     min_distance_over_step,
     segment_fraction,
     time_to_contact,
@@ -55,6 +56,8 @@ from crowdnav_gym.joint_state import (
     PX,
     PY,
     VPREF,
+    VX,
+    VY,
     R,
 )
 from crowdnav_gym.rewards import collision_reward, norm_reward
@@ -116,7 +119,7 @@ class Lookahead:
         if not 0.0 < self.horizon <= 10.0:
             raise ValueError(f"lookahead horizon {self.horizon!r}; allowed: (0, 10] s")
         self.actions_np = unit_actions(self.config)
-        self.actions = torch.as_tensor(self.actions_np, dtype=torch.float32)
+        self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
 
     def step(self, js: Array, actions: Array | None = None) -> tuple[Array, Array, Array, Array]:
@@ -125,6 +128,8 @@ class Lookahead:
         (goal frame, units of v_pref; default: the env's candidate set). numpy in,
         numpy out; torch in, torch out."""
         is_torch = isinstance(js, torch.Tensor)
+        if not is_torch:
+            return self._step_numpy(js, self.actions_np if actions is None else actions)
         xp = _Torch if is_torch else _Numpy
         cfg, dt = self.config, self.horizon
         if actions is None:
@@ -217,6 +222,100 @@ class Lookahead:
             reward = reward + norm_reward(new_ego, closest, cfg, dt)
         discount = self.gamma ** (dt * vp) + full
         return nxt, reward, discount, reached | collided
+
+    def _step_numpy(
+        self, js: np.ndarray, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`step` for numpy input: the same quantities as the generic path (tests
+        hold the two together), computed with about a third of the array operations,
+        since for a query's few hundred elements each operation's fixed cost, not its
+        arithmetic, sets the time. Column writes into one preallocated array replace
+        stacking, squares and roots become ``hypot``, the action headings come from a
+        table, and each penalty is computed only where someone can incur it."""
+        cfg, dt = self.config, self.horizon
+        b, d = js.shape
+        k = (d - EGO_DIM) // OTHER_DIM
+        na = actions.shape[0]
+        ax, ay = actions[:, 0], actions[:, 1]
+        vp, dg, r = js[:, VPREF, None], js[:, DG, None], js[:, R, None]  # (B, 1)
+        ux, uy = ax * vp, ay * vp  # (B, A)
+        qx, qy = ux * dt, uy * dt
+        gx = dg - qx
+        dg_new = np.hypot(gx, qy)
+        theta = np.arctan2(-qy, gx)
+        c, s = np.cos(theta), np.sin(theta)
+        nxt = np.empty((b, na, d))
+        nxt[..., DG] = dg_new
+        nxt[..., VPREF] = vp
+        nxt[..., VX] = c * ux + s * uy
+        nxt[..., VY] = c * uy - s * ux
+        # A unit action's own heading; standing still keeps the agent's heading.
+        moving = (ax * ax + ay * ay) > 0.0
+        heading = np.where(moving, np.arctan2(ay, ax), js[:, PSI, None])
+        nxt[..., PSI] = (heading - theta + math.pi) % TWO_PI - math.pi
+        nxt[..., R] = r
+
+        nb = js[:, EGO_DIM:].reshape(b, 1, k, OTHER_DIM)
+        px, py, ovx, ovy = nb[..., PX], nb[..., PY], nb[..., OVX], nb[..., OVY]  # (B, 1, K)
+        qxx, qyy = qx[..., None], qy[..., None]
+        rx = (px + ovx * dt) - qxx  # (B, A, K), old frame
+        ry = (py + ovy * dt) - qyy
+        cc, ss = c[..., None], s[..., None]
+        out = nxt[..., EGO_DIM:].reshape(b, na, k, OTHER_DIM)
+        out[..., PX] = cc * rx + ss * ry
+        out[..., PY] = cc * ry - ss * rx
+        out[..., OVX] = cc * ovx + ss * ovy
+        out[..., OVY] = cc * ovy - ss * ovx
+        out[..., OR] = nb[..., OR]
+        out[..., DA] = np.hypot(rx, ry)
+        out[..., PHI] = (nb[..., PHI] - theta[..., None] + math.pi) % TWO_PI - math.pi
+        out[..., BON] = nb[..., BON]
+
+        # Least surface gap over the step to every real neighbour (old frame):
+        # |p + w t| minimised over t in [0, dt], w the neighbour's relative velocity.
+        wx, wy = ovx - ux[..., None], ovy - uy[..., None]
+        ww = wx * wx + wy * wy
+        t = np.minimum(np.maximum(-(px * wx + py * wy) / np.maximum(ww, 1e-18), 0.0), dt)
+        reach = nb[..., OR] + r[..., None]  # (B, 1, K)
+        real = nb[..., BON] > 0.5
+        gap = np.where(real, np.hypot(px + wx * t, py + wy * t) - reach, np.inf)
+        min_gap = gap.min(axis=-1)  # (B, A)
+        # Arrival: the point of the step nearest the goal, as the world judges it.
+        frac = np.minimum(np.maximum(dg * qx / np.maximum(qx * qx + qy * qy, 1e-18), 0.0), 1.0)
+        collided = min_gap < 0.0
+        reached = (np.hypot(qx * frac - dg, qy * frac) <= cfg.goal_tolerance) & ~collided
+        close = min_gap < cfg.comfort_distance
+        any_close = bool(close.any())
+        close_for: Any = dt
+        if dt > cfg.dt and any_close:
+            near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, dt)
+            close_for = np.where(real, near, 0.0).max(axis=-1)
+        if any_close or bool(reached.any()):
+            reward = collision_reward(min_gap, reached, cfg, close_for)
+        else:
+            reward = np.zeros((b, na))
+        if dt > cfg.dt and bool(reached.any()):
+            reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
+        if dt > cfg.dt and bool(collided.any()):
+            contact = time_to_contact(px, py, wx, wy, reach, dt)
+            contact = np.where(real, contact, dt + 1.0).min(axis=-1)
+            reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
+        if cfg.norm != "none":
+            da = out[..., DA]
+            if bool((da < NORM_REACH).any()):
+                rows, cols = self._grid(b, na)
+                closest = out[rows, cols, da.argmin(axis=-1)]
+                reward = reward + norm_reward(nxt[..., :EGO_DIM], closest, cfg, dt)
+        discount = np.empty((b, na))
+        discount[:] = self.gamma ** (dt * vp)
+        return nxt, reward, discount, reached | collided
+
+    def _grid(self, b: int, na: int) -> tuple[np.ndarray, np.ndarray]:
+        """Index arrays (B, 1) and (1, A) that pick one slot per state and action."""
+        grids = self.__dict__.setdefault("_grids", {})
+        if (b, na) not in grids:
+            grids[(b, na)] = (np.arange(b)[:, None], np.arange(na)[None, :])
+        return grids[(b, na)]
 
     def action_values(self, value_fn: Any, js: Array) -> Array:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).

@@ -9,9 +9,25 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
+
 Array = Any  # numpy.ndarray or torch.Tensor
 
 TWO_PI = 2.0 * math.pi
+
+
+def clip(x: Array, lo: float | None, hi: float | None) -> Array:
+    """``x`` clipped to [lo, hi] (either bound may be None) for numpy arrays and
+    scalars, torch tensors and Python floats. numpy's own ``clip`` method costs several
+    times two plain ufunc calls on the small arrays of a query."""
+    if isinstance(x, (np.ndarray, np.generic)):
+        if lo is not None:
+            x = np.maximum(x, lo)
+        return x if hi is None else np.minimum(x, hi)
+    if isinstance(x, (int, float)):
+        x = x if lo is None else max(x, lo)
+        return x if hi is None else min(x, hi)
+    return x.clamp(lo, hi)
 
 
 def wrap_angle(a: Array) -> Array:
@@ -29,7 +45,7 @@ def min_distance_over_step(dpx: Array, dpy: Array, dvx: Array, dvy: Array, dt: f
     vv = dvx * dvx + dvy * dvy
     pv = dpx * dvx + dpy * dvy
     # t* = -pv / vv clipped to [0, dt]; vv == 0 implies pv == 0, hence t* = 0.
-    t = (-pv / vv.clip(1e-18, None)).clip(0.0, dt)
+    t = clip(-pv / clip(vv, 1e-18, None), 0.0, dt)
     x = dpx + dvx * t
     y = dpy + dvy * t
     return (x * x + y * y) ** 0.5
@@ -38,7 +54,7 @@ def min_distance_over_step(dpx: Array, dpy: Array, dvx: Array, dvy: Array, dt: f
 def segment_fraction(px: Array, py: Array, dx: Array, dy: Array, gx: Array, gy: Array) -> Array:
     """Fraction in [0, 1] along the segment ``p -> p + d`` of its point nearest ``g``."""
     dd = dx * dx + dy * dy
-    return (((gx - px) * dx + (gy - py) * dy) / dd.clip(1e-18, None)).clip(0.0, 1.0)
+    return clip(((gx - px) * dx + (gy - py) * dy) / clip(dd, 1e-18, None), 0.0, 1.0)
 
 
 def point_segment_distance(
@@ -61,7 +77,7 @@ def time_to_contact(
     b = dpx * dvx + dpy * dvy
     c = dpx * dpx + dpy * dpy - reach * reach
     disc = b * b - a * c
-    root = (-b - disc.clip(0.0, None) ** 0.5) / a.clip(1e-18, None)
+    root = (-b - clip(disc, 0.0, None) ** 0.5) / clip(a, 1e-18, None)
     # a ~ 0: no relative motion, so no new contact (also guards denormal speeds).
     hit = (disc >= 0.0) & (b < 0.0) & (a > 1e-12) & (root <= horizon)
     never = horizon + 1.0
@@ -78,10 +94,10 @@ def time_within(
     a = dvx * dvx + dvy * dvy
     b = dpx * dvx + dpy * dvy
     c = dpx * dpx + dpy * dpy - reach * reach
-    half = (b * b - a * c).clip(0.0, None) ** 0.5
-    inv = 1.0 / a.clip(1e-18, None)
-    enter = ((-b - half) * inv).clip(0.0, horizon)
-    leave = ((-b + half) * inv).clip(0.0, horizon)
+    half = clip(b * b - a * c, 0.0, None) ** 0.5
+    inv = 1.0 / clip(a, 1e-18, None)
+    enter = clip((-b - half) * inv, 0.0, horizon)
+    leave = clip((-b + half) * inv, 0.0, horizon)
     moving = a > 1e-12
     # At rest relative to each other: close for the whole horizon, or never.
     return (leave - enter) * moving * (b * b - a * c > 0.0) + horizon * ~moving * (c < 0.0)

@@ -1,8 +1,8 @@
 """The norm penalty sets of eq. 6-8, one implementation for rewards, lookahead and metrics.
 
 Right-handed sets are eq. 6-8 exactly; the left-handed sets are their mirror image in
-the x-axis, computed by mirroring the joint state and applying the right-handed test,
-so left is the mirror of right by construction. The functions take numpy arrays or
+the x-axis: the same tests on the joint state reflected in the x-axis (tests hold them
+to :func:`mirror` followed by the right-handed test). The functions take numpy arrays or
 torch tensors of any batch shape.
 """
 
@@ -22,18 +22,6 @@ NORM_KINDS = ("passing", "overtaking", "crossing")
 GOAL_MARGIN = 3.0
 
 
-def _is_torch(x: Array) -> bool:
-    return type(x).__module__.startswith("torch")
-
-
-def _arctan(x: Array) -> Array:
-    if _is_torch(x):
-        import torch
-
-        return torch.arctan(x)
-    return np.arctan(x)
-
-
 def mirror(ego: Array, other: Array) -> tuple[Array, Array]:
     """Reflect an ego block (..., 6) and a neighbour block (..., 8) in the x-axis."""
     ego, other = ego * 1.0, other * 1.0  # copies, numpy or torch alike
@@ -51,29 +39,39 @@ def right_handed_violations(ego: Array, other: Array) -> dict[str, Array]:
     ``ego`` (..., 6) is the agent's block, ``other`` (..., 8) the closest neighbour's
     block of the joint state. Only a real neighbour (b~on = 1) counts.
     """
+    return _violations(ego, other, 1.0)
+
+
+def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
+    """Eq. 6-8 on the joint state reflected in the x-axis when ``side`` is -1.
+
+    The reflection negates the lateral coordinates (p~y, v_y, v~y) and the headings
+    (psi, phi~); rather than copy and negate the blocks, the tests below negate the
+    three quantities they read: p~y, the heading difference phi~ - psi and the
+    relative-velocity ratio of phi~_rot. The comparisons are those of eq. 6-8 with the
+    paper's strict bounds, so the left sets are the right sets' mirror image exactly.
+    """
     far = (ego[..., DG] > GOAL_MARGIN) & (other[..., BON] > 0.5)
-    px, py = other[..., PX], other[..., PY]
-    dphi = wrap_angle(other[..., PHI] - ego[..., PSI])
-    speed = (ego[..., VX] ** 2 + ego[..., VY] ** 2) ** 0.5
-    other_speed = (other[..., OVX] ** 2 + other[..., OVY] ** 2) ** 0.5
-    passing = far & (px > 1) & (px < 4) & (py > -2) & (py < 0) & (abs(dphi) > 3 * math.pi / 4)
+    px, py = other[..., PX], side * other[..., PY]
+    dphi = side * wrap_angle(other[..., PHI] - ego[..., PSI])
+    adphi = abs(dphi)
+    ahead = far & (px > 0) & (px < 4)
+    passing = ahead & (px > 1) & (py > -2) & (py < 0) & (adphi > 3 * math.pi / 4)
+    # |v| > |v~| compared as squares: the square root is monotone.
+    speed2 = ego[..., VX] ** 2 + ego[..., VY] ** 2
+    other_speed2 = other[..., OVX] ** 2 + other[..., OVY] ** 2
     overtaking = (
-        far
-        & (px > 0)
-        & (px < 3)
-        & (speed > other_speed)
-        & (py > 0)
-        & (py < 1)
-        & (abs(dphi) < math.pi / 4)
+        ahead & (px < 3) & (py > 0) & (py < 1) & (adphi < math.pi / 4) & (speed2 > other_speed2)
     )
-    # phi~_rot = atan((v~x - v_x) / (v~y - v_y)), the paper's one-argument arctangent;
-    # 0/0 gives NaN, which fails the comparison, as no relative rotation should.
+    # phi~_rot = atan((v~x - v_x) / (v~y - v_y)) > 0 exactly when the ratio is > 0 (atan
+    # is odd and increasing; the paper's one-argument form). 0/0 gives NaN, which fails
+    # the comparison, as no relative rotation should.
     with np.errstate(divide="ignore", invalid="ignore"):
-        phi_rot = _arctan((other[..., OVX] - ego[..., VX]) / (other[..., OVY] - ego[..., VY]))
+        ratio = (other[..., OVX] - ego[..., VX]) / (other[..., OVY] - ego[..., VY])
     crossing = (
         far
         & (other[..., DA] < 2)
-        & (phi_rot > 0)
+        & (side * ratio > 0)
         & (dphi > -3 * math.pi / 4)
         & (dphi < -math.pi / 4)
     )
@@ -83,9 +81,9 @@ def right_handed_violations(ego: Array, other: Array) -> dict[str, Array]:
 def violations(ego: Array, other: Array, norm: str) -> dict[str, Array]:
     """Penalty-set membership for ``norm`` = ``"right"`` or ``"left"``, per kind."""
     if norm == "right":
-        return right_handed_violations(ego, other)
+        return _violations(ego, other, 1.0)
     if norm == "left":
-        return right_handed_violations(*mirror(ego, other))
+        return _violations(ego, other, -1.0)
     raise ValueError(f"norm {norm!r}; allowed: 'left' | 'right'")
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.geometry import clip
 from crowdnav_gym.norms import in_norm_set
 
 Array = Any
@@ -33,11 +34,7 @@ def collision_reward(
     collided = min_gap < 0.0
     close = min_gap < config.comfort_distance
     # Clipping first keeps an infinite gap (nobody around) from making 0 * inf = NaN.
-    gap = (
-        min_gap.clip(0.0, config.comfort_distance)
-        if hasattr(min_gap, "clip")
-        else min(max(min_gap, 0.0), config.comfort_distance)
-    )
+    gap = clip(min_gap, 0.0, config.comfort_distance)
     r = close * (-0.1 - gap / 2.0) * share
     # "r + flag * (value - r)" selects without negating the flag, so the same line
     # serves numpy and torch masks and plain Python bools.

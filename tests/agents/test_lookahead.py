@@ -138,3 +138,36 @@ def test_over_a_long_horizon_a_near_miss_pays_only_for_the_time_spent_close():
     assert reward[0, straight] == pytest.approx(expected, rel=1e-6)
     # Charged for the whole 2 s the same near miss would cost more than a collision.
     assert reward[0, straight] > cfg.reward_collision > (-0.1 - gap / 2.0) * 2.0 / 0.5
+
+
+@pytest.mark.parametrize("norm", ["none", "left", "right"])
+@pytest.mark.parametrize("horizon", [0.1, 2.0])
+def test_fast_numpy_path_matches_the_generic_torch_path_on_crowded_scenes(norm, horizon):
+    # Dense random scenes, so that near misses, predicted collisions, arrivals and norm
+    # penalties all occur among the candidate actions.
+    from crowdnav_gym.joint_state import world_joint_states
+
+    cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", num_slots=3, norm=norm)
+    la = Lookahead(cfg, horizon=horizon)
+    seen = {"close": False, "collided": False, "reached": False, "norm": False}
+    for seed in range(6):
+        env = CrowdNavEnv(config=cfg.replace(area_size=4.0, min_travel=1.0))
+        env.reset(seed=seed)
+        for _ in range(40):
+            js = world_joint_states(env.unwrapped.world, np.arange(6), cfg)
+            nxt, rew, disc, term = la.step(js)
+            nxt_t, rew_t, disc_t, term_t = la.step(torch.as_tensor(js))
+            assert np.allclose(nxt, nxt_t.numpy(), atol=1e-9)
+            assert np.allclose(rew, rew_t.numpy(), atol=1e-9)
+            assert np.allclose(disc, disc_t.numpy()) and np.array_equal(term, term_t.numpy())
+            seen["close"] |= bool(((rew < 0) & ~term).any())
+            seen["collided"] |= bool(((rew < 0) & term).any())
+            seen["reached"] |= bool(((rew > 0) & term).any())
+            # Proximity alone costs at most 0.2 per penalty interval, less than q_n.
+            norm_cost = cfg.norm_penalty * horizon / cfg.penalty_interval
+            seen["norm"] |= bool(((rew <= norm_cost + 1e-12) & ~term).any())
+            _, _, done, trunc, _ = env.step(STRAIGHT)
+            if done or trunc:
+                break
+    assert seen["close"] and seen["collided"] and seen["reached"]
+    assert seen["norm"] == (norm != "none")
