@@ -48,7 +48,7 @@ def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
     The reflection negates the lateral coordinates (p~y, v_y, v~y) and the headings
     (psi, phi~); rather than copy and negate the blocks, the tests below negate the
     three quantities they read: p~y, the heading difference phi~ - psi and the
-    relative-velocity ratio of phi~_rot. The comparisons are those of eq. 6-8 with the
+    lateral relative velocity of phi~_rot. The comparisons are those of eq. 6-8 with the
     paper's strict bounds, so the left sets are the right sets' mirror image exactly.
     """
     far = (ego[..., DG] > GOAL_MARGIN) & (other[..., BON] > 0.5)
@@ -67,13 +67,10 @@ def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
     # is odd and increasing; the paper's one-argument form). 0/0 gives NaN, which fails
     # the comparison, as no relative rotation should.
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = (other[..., OVX] - ego[..., VX]) / (other[..., OVY] - ego[..., VY])
+        # The reflected velocities' difference, signed zeros included.
+        ratio = (other[..., OVX] - ego[..., VX]) / (side * other[..., OVY] - side * ego[..., VY])
     crossing = (
-        far
-        & (other[..., DA] < 2)
-        & (side * ratio > 0)
-        & (dphi > -3 * math.pi / 4)
-        & (dphi < -math.pi / 4)
+        far & (other[..., DA] < 2) & (ratio > 0) & (dphi > -3 * math.pi / 4) & (dphi < -math.pi / 4)
     )
     return {"passing": passing, "overtaking": overtaking, "crossing": crossing}
 
