@@ -15,6 +15,45 @@ import torch
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM
 
+#: From this many rows (a scene of several agents), the forward pass runs on torch
+#: tensors: its matmuls (MKL) and in-place element-wise operations are faster than
+#: numpy's at that size, and its higher per-call cost no longer matters.
+TORCH_ROWS = 128
+
+
+def _forward_torch(x: torch.Tensor, layers: list, head: list, k: int) -> torch.Tensor:
+    """The mirror's forward pass, on torch tensors (N, D) -> (N,)."""
+    m = x.shape[0]
+    if layers:
+        w, b, ws, u = layers[0]
+        both = torch.addmm(b, x, w)
+        n = (x[:, EGO_DIM:].reshape(-1, OTHER_DIM) @ ws).view(m, k, u)
+        for i in range(len(layers)):
+            n.add_(both[:, None, u:]).relu_()
+            buf = torch.empty(m, 2 * u)
+            torch.clamp(both[:, :u], min=0.0, out=buf[:, :u])
+            pooled = buf[:, u:]
+            pooled.copy_(n[:, 0])
+            last = i + 1 == len(layers)
+            for j in range(1, k):
+                if last:
+                    torch.maximum(pooled, n[:, j], out=pooled)
+                else:
+                    pooled.add_(n[:, j])
+            if last:
+                break
+            w, b, ws, u = layers[i + 1]
+            both = torch.addmm(b, buf, w)
+            n = (n.reshape(-1, n.shape[-1]) @ ws).view(m, k, u)
+        h = buf
+    else:
+        h = x
+    for i, (w, b) in enumerate(head):
+        h = torch.addmm(b, h, w)
+        if i < len(head) - 1:
+            h.relu_()
+    return h[:, 0]
+
 
 def _np(t: torch.Tensor) -> np.ndarray:
     return t.detach().cpu().numpy().astype(np.float32)
@@ -31,14 +70,14 @@ class NumpyValueNet:
         # Parameter objects persist (optimisers update them in place); listing them
         # once keeps the per-call staleness check to a few microseconds.
         self._params = list(net.parameters())
-        self._version: tuple[int, ...] | None = None
+        self._version: list[int] | None = None
 
     @staticmethod
     def supports(net: torch.nn.Module) -> bool:
         return isinstance(net, (SymmetricValueNet, CADRLValueNet))
 
-    def _versions(self) -> tuple[int, ...]:
-        return tuple(p._version for p in self._params)
+    def _versions(self) -> list[int]:
+        return [p._version for p in self._params]
 
     def _export(self) -> None:
         net = self.net
@@ -109,24 +148,12 @@ class NumpyValueNet:
         x = x.reshape(-1, x.shape[-1])
         k = (x.shape[1] - EGO_DIM) // OTHER_DIM
         layers, head = self._layer_weights(k)
+        if len(x) >= TORCH_ROWS:
+            with torch.inference_mode():
+                out = _forward_torch(torch.from_numpy(x), *self._torch_weights(k), k).numpy()
+            return out.reshape(lead)
         if layers:
-            w, b, ws, u = layers[0]
-            both = x @ w
-            both += b
-            n = (x[:, EGO_DIM:].reshape(-1, OTHER_DIM) @ ws).reshape(len(x), k, u)
-            for i in range(len(layers)):
-                e = both[:, :u]
-                n += both[:, None, u:]
-                np.maximum(e, 0.0, out=e)
-                np.maximum(n, 0.0, out=n)
-                if i + 1 == len(layers):
-                    break
-                w, b, ws, u = layers[i + 1]
-                both = np.concatenate([e, n.sum(axis=1)], axis=1) @ w
-                both += b
-                # A 2-D matmul: numpy loops over the leading axis of a 3-D one.
-                n = (n.reshape(-1, n.shape[-1]) @ ws).reshape(len(x), k, u)
-            h = np.concatenate([e, n.max(axis=1)], axis=1)
+            h = self._symmetric_layers(x, layers, k)
         else:
             h = x
         for i, (w, b) in enumerate(head):
@@ -135,3 +162,48 @@ class NumpyValueNet:
             if i < len(head) - 1:
                 np.maximum(h, 0.0, out=h)
         return h[:, 0].reshape(lead)
+
+    def _torch_weights(self, k: int) -> tuple[list, list]:
+        """:meth:`_layer_weights` as torch tensors sharing the numpy arrays' memory."""
+        key = ("torch", k)
+        if key not in self._k_cache:
+            layers, head = self._layer_weights(k)
+            t = torch.from_numpy
+            self._k_cache[key] = (
+                [(t(w), t(b), t(ws), u) for w, b, ws, u in layers],
+                [(t(w), t(b)) for w, b in head],
+            )
+        return self._k_cache[key]
+
+    @staticmethod
+    def _symmetric_layers(x: np.ndarray, layers: list, k: int) -> np.ndarray:
+        """The symmetric layers and the max-pool: (N, D) -> (N, 2u).
+
+        Each layer's [ego, sum over slots] input and the pooled output are written into
+        the halves of one buffer, and the slot sum and maximum are K - 1 element-wise
+        operations on slot views: numpy's reductions over a middle axis and the
+        concatenations they would feed cost more than the matmuls at a 10-agent scene.
+        """
+        m = len(x)
+        w, b, ws, u = layers[0]
+        both = x @ w
+        both += b
+        n = (x[:, EGO_DIM:].reshape(-1, OTHER_DIM) @ ws).reshape(m, k, u)
+        for i in range(len(layers)):
+            n += both[:, None, u:]
+            np.maximum(n, 0.0, out=n)
+            buf = np.empty((m, 2 * u), dtype=np.float32)
+            np.maximum(both[:, :u], 0.0, out=buf[:, :u])
+            pooled = buf[:, u:]
+            last = i + 1 == len(layers)
+            np.copyto(pooled, n[:, 0])
+            for j in range(1, k):
+                (np.maximum if last else np.add)(pooled, n[:, j], out=pooled)
+            if last:
+                return buf
+            w, b, ws, u = layers[i + 1]
+            both = buf @ w
+            both += b
+            # A 2-D matmul: numpy loops over the leading axis of a 3-D one.
+            n = (n.reshape(-1, n.shape[-1]) @ ws).reshape(m, k, u)
+        raise AssertionError("unreachable")

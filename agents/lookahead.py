@@ -37,6 +37,7 @@ from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
     TWO_PI,
     min_distance_over_step,
+    relative_motion,
     segment_fraction,
     time_to_contact,
     time_within,
@@ -274,8 +275,9 @@ class Lookahead:
         # Least surface gap over the step to every real neighbour (old frame):
         # |p + w t| minimised over t in [0, dt], w the neighbour's relative velocity.
         wx, wy = ovx - ux[..., None], ovy - uy[..., None]
-        ww = wx * wx + wy * wy
-        t = np.minimum(np.maximum(-(px * wx + py * wy) / np.maximum(ww, 1e-18), 0.0), dt)
+        motion = relative_motion(px, py, wx, wy)
+        ww, pw, _ = motion
+        t = np.minimum(np.maximum(-pw / np.maximum(ww, 1e-18), 0.0), dt)
         reach = nb[..., OR] + r[..., None]  # (B, 1, K)
         real = nb[..., BON] > 0.5
         gap = np.where(real, np.hypot(px + wx * t, py + wy * t) - reach, np.inf)
@@ -288,7 +290,7 @@ class Lookahead:
         any_close = bool(close.any())
         close_for: Any = dt
         if dt > cfg.dt and any_close:
-            near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, dt)
+            near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, dt, motion)
             close_for = np.where(real, near, 0.0).max(axis=-1)
         if any_close or bool(reached.any()):
             reward = collision_reward(min_gap, reached, cfg, close_for)
@@ -297,7 +299,7 @@ class Lookahead:
         if dt > cfg.dt and bool(reached.any()):
             reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
         if dt > cfg.dt and bool(collided.any()):
-            contact = time_to_contact(px, py, wx, wy, reach, dt)
+            contact = time_to_contact(px, py, wx, wy, reach, dt, motion)
             contact = np.where(real, contact, dt + 1.0).min(axis=-1)
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         if cfg.norm != "none":

@@ -5,7 +5,9 @@
 Single thread, median over many calls, after warm-up. For each value policy it prints
 one query (one agent, 3 neighbours, all candidate actions), one batched call for all
 agents of a 10-agent scene, and the same 10 agents one call each, with the ratio of the
-two (the gain of batching). Targets: one query <= 0.25 ms, 10-agent scene <= 1 ms; the
+two (the gain of batching), and as the same-run baseline the one query through the
+generic torch path (geometry and network in torch, as in training), with its ratio
+to the numpy path. Targets: one query <= 0.25 ms, 10-agent scene <= 1 ms; the
 paper reports 8.7 ms per query (Python, i7-5820K).
 """
 
@@ -52,7 +54,7 @@ def main() -> None:
     scene = world_joint_states(env10.unwrapped.world, np.arange(10))
     print(
         f"{'policy':>15} {'weights':>8} {'1 query ms':>11} {'10 agents ms':>13} "
-        f"{'10 x 1 ms':>10} {'batch gain':>10}"
+        f"{'10 x 1 ms':>10} {'batch gain':>10} {'torch 1 ms':>10} {'speed-up':>8}"
     )
     for name in agents.POLICY_NAMES:
         shipped = name == "orca" or agents.weights_path(name).exists()
@@ -62,9 +64,17 @@ def main() -> None:
         many = median_ms(lambda p=policy: p.act(scene), reps // 2)
         loop = median_ms(lambda p=policy: [p.act(s) for s in scene], max(reps // 10, 20))
         label = "shipped" if shipped and name != "orca" else "-" if name == "orca" else "fresh"
-        print(
-            f"{name:>15} {label:>8} {one:>11.3f} {many:>13.3f} {loop:>10.3f} {loop / many:>10.1f}"
-        )
+        row = f"{name:>15} {label:>8} {one:>11.3f} {many:>13.3f} {loop:>10.3f} {loop / many:>10.1f}"
+        if hasattr(policy, "action_values"):
+            x = torch.as_tensor(obs[None], dtype=torch.float32)
+
+            def torch_query(p=policy, x=x):
+                with torch.inference_mode():
+                    return int(p.action_values(x).argmax())
+
+            base = median_ms(torch_query, reps // 4)
+            row += f" {base:>10.3f} {base / one:>7.1f}x"
+        print(row)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}")
 
 

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from functools import cached_property
 from typing import Any
 
 NORMS = ("none", "left", "right")
@@ -270,9 +271,10 @@ class CrowdNavConfig:
         if not isinstance(self.use_subgoals, bool):
             _fail("use_subgoals", self.use_subgoals, "True or False")
 
-    @property
+    @cached_property
     def obs_dim(self) -> int:
         """Length of the flattened joint state: 6 + 8 * num_slots."""
+        # Cached: policies check every observation's length against it.
         from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM
 
         return EGO_DIM + OTHER_DIM * self.num_slots

@@ -67,15 +67,27 @@ def point_segment_distance(
     return (x * x + y * y) ** 0.5
 
 
+def relative_motion(dpx: Array, dpy: Array, dvx: Array, dvy: Array) -> tuple[Array, Array, Array]:
+    """The quadratic |dp + dv t|^2 = a t^2 + 2 b t + p2 of two points moving linearly:
+    ``(a, b, p2)`` = (|dv|^2, dp . dv, |dp|^2). :func:`time_to_contact` and
+    :func:`time_within` take it precomputed (``motion=``) to share it."""
+    return dvx * dvx + dvy * dvy, dpx * dvx + dpy * dvy, dpx * dpx + dpy * dpy
+
+
 def time_to_contact(
-    dpx: Array, dpy: Array, dvx: Array, dvy: Array, reach: Array, horizon: float
+    dpx: Array,
+    dpy: Array,
+    dvx: Array,
+    dvy: Array,
+    reach: Array,
+    horizon: float,
+    motion: tuple[Array, Array, Array] | None = None,
 ) -> Array:
     """Earliest time (s) in [0, horizon] at which two points moving linearly come within
     ``reach`` (m) of each other; ``horizon`` + 1 where they never do. ``dp`` relative
-    position (m), ``dv`` relative velocity (m/s)."""
-    a = dvx * dvx + dvy * dvy
-    b = dpx * dvx + dpy * dvy
-    c = dpx * dpx + dpy * dpy - reach * reach
+    position (m), ``dv`` relative velocity (m/s); ``motion`` see :func:`relative_motion`."""
+    a, b, p2 = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
+    c = p2 - reach * reach
     disc = b * b - a * c
     root = (-b - clip(disc, 0.0, None) ** 0.5) / clip(a, 1e-18, None)
     # a ~ 0: no relative motion, so no new contact (also guards denormal speeds).
@@ -86,18 +98,24 @@ def time_to_contact(
 
 
 def time_within(
-    dpx: Array, dpy: Array, dvx: Array, dvy: Array, reach: Array, horizon: float
+    dpx: Array,
+    dpy: Array,
+    dvx: Array,
+    dvy: Array,
+    reach: Array,
+    horizon: float,
+    motion: tuple[Array, Array, Array] | None = None,
 ) -> Array:
     """How long (s) within [0, horizon] two points moving linearly stay closer than
     ``reach`` (m): the length of the interval where |dp + dv t| < reach. ``dp`` relative
-    position (m), ``dv`` relative velocity (m/s)."""
-    a = dvx * dvx + dvy * dvy
-    b = dpx * dvx + dpy * dvy
-    c = dpx * dpx + dpy * dpy - reach * reach
-    half = clip(b * b - a * c, 0.0, None) ** 0.5
+    position (m), ``dv`` relative velocity (m/s); ``motion`` see :func:`relative_motion`."""
+    a, b, p2 = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
+    c = p2 - reach * reach
+    disc = b * b - a * c
+    half = clip(disc, 0.0, None) ** 0.5
     inv = 1.0 / clip(a, 1e-18, None)
     enter = clip((-b - half) * inv, 0.0, horizon)
     leave = clip((-b + half) * inv, 0.0, horizon)
     moving = a > 1e-12
     # At rest relative to each other: close for the whole horizon, or never.
-    return (leave - enter) * moving * (b * b - a * c > 0.0) + horizon * ~moving * (c < 0.0)
+    return (leave - enter) * (moving & (disc > 0.0)) + horizon * (~moving & (c < 0.0))

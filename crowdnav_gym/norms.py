@@ -52,26 +52,33 @@ def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
     paper's strict bounds, so the left sets are the right sets' mirror image exactly.
     """
     far = (ego[..., DG] > GOAL_MARGIN) & (other[..., BON] > 0.5)
-    px, py = other[..., PX], side * other[..., PY]
-    dphi = side * wrap_angle(other[..., PHI] - ego[..., PSI])
-    adphi = abs(dphi)
+    px = other[..., PX]
+    py = other[..., PY] if side > 0 else -other[..., PY]
+    dphi = wrap_angle(other[..., PHI] - ego[..., PSI])
+    dphi = dphi if side > 0 else -dphi
+    # Where nobody is in front (passing, overtaking) or within 2 m (crossing), the
+    # remaining tests cannot hold: skipping them is most of the saving on a query.
     ahead = far & (px > 0) & (px < 4)
-    passing = ahead & (px > 1) & (py > -2) & (py < 0) & (adphi > 3 * math.pi / 4)
-    # |v| > |v~| compared as squares: the square root is monotone.
-    speed2 = ego[..., VX] ** 2 + ego[..., VY] ** 2
-    other_speed2 = other[..., OVX] ** 2 + other[..., OVY] ** 2
-    overtaking = (
-        ahead & (px < 3) & (py > 0) & (py < 1) & (adphi < math.pi / 4) & (speed2 > other_speed2)
-    )
-    # phi~_rot = atan((v~x - v_x) / (v~y - v_y)) > 0 exactly when the ratio is > 0 (atan
-    # is odd and increasing; the paper's one-argument form). 0/0 gives NaN, which fails
-    # the comparison, as no relative rotation should.
-    with np.errstate(divide="ignore", invalid="ignore"):
-        # The reflected velocities' difference, signed zeros included.
-        ratio = (other[..., OVX] - ego[..., VX]) / (side * other[..., OVY] - side * ego[..., VY])
-    crossing = (
-        far & (other[..., DA] < 2) & (ratio > 0) & (dphi > -3 * math.pi / 4) & (dphi < -math.pi / 4)
-    )
+    passing = overtaking = ahead
+    if bool(ahead.any()):
+        adphi = abs(dphi)
+        passing = ahead & (px > 1) & (py > -2) & (py < 0) & (adphi > 3 * math.pi / 4)
+        # |v| > |v~| compared as squares: the square root is monotone.
+        speed2 = ego[..., VX] ** 2 + ego[..., VY] ** 2
+        other_speed2 = other[..., OVX] ** 2 + other[..., OVY] ** 2
+        overtaking = (
+            ahead & (px < 3) & (py > 0) & (py < 1) & (adphi < math.pi / 4) & (speed2 > other_speed2)
+        )
+    crossing = far & (other[..., DA] < 2) & (dphi > -3 * math.pi / 4) & (dphi < -math.pi / 4)
+    if bool(crossing.any()):
+        # phi~_rot = atan((v~x - v_x) / (v~y - v_y)) > 0 exactly when the ratio is > 0
+        # (atan is odd and increasing; the paper's one-argument form). 0/0 gives NaN,
+        # which fails the comparison, as no relative rotation should. The reflected
+        # lateral velocity difference is formed as the mirror forms it, signed zeros
+        # included.
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dvy = other[..., OVY] - ego[..., VY] if side > 0 else ego[..., VY] - other[..., OVY]
+            crossing = crossing & ((other[..., OVX] - ego[..., VX]) / dvy > 0)
     return {"passing": passing, "overtaking": overtaking, "crossing": crossing}
 
 

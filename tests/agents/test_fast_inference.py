@@ -6,6 +6,7 @@ from agents.fast_inference import NumpyValueNet
 from agents.networks import CADRLValueNet, SymmetricValueNet
 
 
+@pytest.mark.parametrize("rows", [7, 60])  # 35 rows on numpy, 300 on the torch path
 @pytest.mark.parametrize(
     ("make", "dim"),
     [
@@ -15,10 +16,10 @@ from agents.networks import CADRLValueNet, SymmetricValueNet
         (lambda: CADRLValueNet(), 14),
     ],
 )
-def test_numpy_mirror_computes_what_the_torch_network_computes(make, dim):
+def test_numpy_mirror_computes_what_the_torch_network_computes(make, dim, rows):
     torch.manual_seed(0)
     net = make()
-    x = np.random.default_rng(0).normal(size=(7, 5, dim)).astype(np.float32)
+    x = np.random.default_rng(0).normal(size=(rows, 5, dim)).astype(np.float32)
     mirror = NumpyValueNet(net)
     with torch.no_grad():
         assert np.allclose(mirror(x), net(torch.from_numpy(x)).numpy(), atol=1e-5)
