@@ -75,7 +75,13 @@ def train(
         model = VLearning.load(ckpt, env=env)
         resumed_at = model.num_timesteps
         # What the sampling of training cases may change on resume (fine-tuning).
-        for key in ("interacting_fraction", "n_step", "gradient_steps", "batch_size"):
+        for key in (
+            "interacting_fraction",
+            "n_step",
+            "gradient_steps",
+            "batch_size",
+            "bad_fraction",
+        ):
             if key in (algo_kwargs or {}):
                 setattr(model, key, algo_kwargs[key])
     else:

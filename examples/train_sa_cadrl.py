@@ -45,6 +45,7 @@ def main() -> None:
     ap.add_argument("--n-step", type=int, default=None, help="n-step value targets")
     ap.add_argument("--gradient-steps", type=int, default=10, help="RMSprop updates/episode")
     ap.add_argument("--batch-size", type=int, default=256, help="pairs per RMSprop update")
+    ap.add_argument("--bad-fraction", type=float, default=0.2, help="share of E_b per batch")
     ap.add_argument(
         "--interacting-fraction",
         type=float,
@@ -80,6 +81,7 @@ def main() -> None:
             "n_step": a.n_step,
             "gradient_steps": a.gradient_steps,
             "batch_size": a.batch_size,
+            "bad_fraction": a.bad_fraction,
             "interacting_fraction": a.interacting_fraction,
         },
     )
