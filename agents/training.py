@@ -30,6 +30,21 @@ class _Checkpoint(BaseCallback):
         return True
 
 
+#: VLearning settings that a resumed run takes from the command line.
+RESUME_OVERRIDES = (
+    "interacting_fraction",
+    "n_step",
+    "gradient_steps",
+    "batch_size",
+    "bad_fraction",
+    "mirror_both",
+    "cases_per_episode",
+    "exploration_initial_eps",
+    "exploration_final_eps",
+    "eval_interval",
+)
+
+
 def git_commit() -> str:
     try:
         out = subprocess.run(
@@ -74,16 +89,17 @@ def train(
     if ckpt.exists():
         model = VLearning.load(ckpt, env=env)
         resumed_at = model.num_timesteps
-        # What the sampling of training cases may change on resume (fine-tuning).
-        for key in (
-            "interacting_fraction",
-            "n_step",
-            "gradient_steps",
-            "batch_size",
-            "bad_fraction",
-        ):
+        # What a resumed run may change (fine-tuning): case sampling, exploration,
+        # value targets and the fitting schedule.
+        for key in RESUME_OVERRIDES:
             if key in (algo_kwargs or {}):
                 setattr(model, key, algo_kwargs[key])
+        if "learning_rate" in (algo_kwargs or {}):
+            lr = algo_kwargs["learning_rate"]
+            model.learning_rate = lr
+            model._setup_lr_schedule()
+            for group in model.policy.optimizer.param_groups:
+                group["lr"] = lr
     else:
         model = VLearning(
             "ValueNetPolicy",

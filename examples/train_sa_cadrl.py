@@ -47,6 +47,11 @@ def main() -> None:
     ap.add_argument("--batch-size", type=int, default=256, help="pairs per RMSprop update")
     ap.add_argument("--bad-fraction", type=float, default=0.2, help="share of E_b per batch")
     ap.add_argument(
+        "--mirror-both",
+        action="store_true",
+        help="assimilate every trajectory and its mirror image (else mirror with p 0.5)",
+    )
+    ap.add_argument(
         "--interacting-fraction",
         type=float,
         default=0.0,
@@ -82,6 +87,7 @@ def main() -> None:
             "gradient_steps": a.gradient_steps,
             "batch_size": a.batch_size,
             "bad_fraction": a.bad_fraction,
+            "mirror_both": a.mirror_both,
             "interacting_fraction": a.interacting_fraction,
         },
     )

@@ -54,6 +54,9 @@ class VLearning(BaseAlgorithm):
         exploration_initial_eps / exploration_final_eps / exploration_fraction:
             epsilon-greedy schedule over the share of ``total_timesteps``.
         mirror_prob: epsilon_f, probability of mirroring a trajectory.
+        mirror_both: assimilate every trajectory and its mirror image instead: line 8's
+            reflection taken in full rather than sampled, so E holds each topology and
+            its reflection equally and no sampling imbalance reaches the value network.
         batch_size, gradient_steps: RMSprop updates per episode on random subsets.
         bad_fraction: share of each batch drawn from E_b (when it holds pairs).
         experience_size, bad_experience_size: capacities of E and E_b.
@@ -79,6 +82,7 @@ class VLearning(BaseAlgorithm):
         exploration_final_eps: float = 0.05,
         exploration_fraction: float = 0.5,
         mirror_prob: float = 0.5,
+        mirror_both: bool = False,
         batch_size: int = 256,
         gradient_steps: int = 10,
         bad_fraction: float = 0.2,
@@ -133,6 +137,7 @@ class VLearning(BaseAlgorithm):
         self.exploration_final_eps = exploration_final_eps
         self.exploration_fraction = exploration_fraction
         self.mirror_prob = mirror_prob
+        self.mirror_both = bool(mirror_both)
         self.batch_size = batch_size
         self.gradient_steps = gradient_steps
         self.bad_fraction = bad_fraction
@@ -226,12 +231,16 @@ class VLearning(BaseAlgorithm):
 
     def _assimilate(self, rollouts: list[Rollout]) -> None:
         for ro in rollouts:
-            mirror = bool(self.rng.random() < self.mirror_prob)
-            s, v, bad = find_values(
-                ro, self.config, self.gamma, self._bootstrap, mirror, self.n_step
-            )
-            self.experience.add(s[~bad], v[~bad])
-            self.bad_experience.add(s[bad], v[bad])
+            if getattr(self, "mirror_both", False):
+                sides = (False, True)
+            else:
+                sides = (bool(self.rng.random() < self.mirror_prob),)
+            for mirror in sides:
+                s, v, bad = find_values(
+                    ro, self.config, self.gamma, self._bootstrap, mirror, self.n_step
+                )
+                self.experience.add(s[~bad], v[~bad])
+                self.bad_experience.add(s[bad], v[bad])
 
     def _random_cases(self, k: int) -> list[Case]:
         out = []

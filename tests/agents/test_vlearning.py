@@ -151,3 +151,25 @@ def test_n_step_targets_swap_the_tail_for_the_target_network():
     d = gamma**0.1
     assert np.allclose(v[: 50 - n], d**n * 0.25, atol=1e-6)  # no reward in the first n
     assert np.allclose(v[50 - n :], d ** np.arange(n - 1, -1, -1), atol=1e-6)  # the end
+
+
+def test_mirror_both_assimilates_each_trajectory_and_its_reflection():
+    from crowdnav_gym.joint_state import mirror_joint_states
+
+    model = VLearning("ValueNetPolicy", small_env(norm="right"), seed=0, mirror_both=True)
+    model.initialise = lambda: None  # keep E empty: only the rollout below goes in
+    cfg = model.config
+    # Straight runs 1.2 m apart: no collision, one passes the other on its left.
+    case = scenarios.passing(offset=1.2)
+    ro = simulate(case, NonCooperative(), cfg, np.random.default_rng(0), record_states=True)
+    assert not ro.trajectory.collided.any()
+    model._assimilate([ro])
+    plain, v_plain, _ = find_values(ro, cfg, model.gamma, model._bootstrap, False)
+    flipped, v_flipped, _ = find_values(ro, cfg, model.gamma, model._bootstrap, True)
+    n = len(plain)
+    assert len(model.experience) == 2 * n
+    assert np.allclose(model.experience.states[:n], plain)
+    assert np.allclose(model.experience.states[n : 2 * n], mirror_joint_states(plain))
+    # The right-handed penalty falls on one side only: the two halves differ in value.
+    assert np.allclose(model.experience.values[n : 2 * n], v_flipped)
+    assert not np.allclose(v_plain, v_flipped)
