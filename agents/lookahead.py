@@ -15,12 +15,16 @@ differences between candidate actions are then twenty times those of a 0.1 s ste
 above the value network's approximation error, while the agent still re-plans every
 step (measured on 30 random 4-agent cases with the ORCA-initialised network: 0.77 s
 extra time at 2 s against 1.4 s at 1 s, and fewer collisions). With ``horizon = dt`` the
-predicted next state is exactly the env's next observation.
+predicted next state is exactly the env's next observation. Over a longer horizon the
+proximity penalty is charged for the time actually spent within the comfort distance
+(charged for the whole horizon, a near miss would cost more than a collision), and
+arrival and collision are worth gamma^(t v_pref) at the time t they happen.
 
-The same code runs on torch tensors (differentiable, any device) or on numpy arrays.
-Policies use numpy for the geometry and torch for the network: for the small batches
-of a query, numpy's per-operation cost is several times lower than torch's, and the
-float64 geometry reproduces the env's next observation exactly.
+The lookahead runs on torch tensors (differentiable, any device; the generic path) or
+on numpy arrays (the query path of the policies, :meth:`Lookahead._step_numpy`): for the
+few hundred elements of a query, numpy's per-operation cost is several times lower than
+torch's, and the float64 geometry reproduces the env's next observation exactly. Tests
+hold the two paths to the same results.
 """
 
 from __future__ import annotations
