@@ -1,0 +1,42 @@
+import json
+
+import gymnasium as gym
+import pytest
+import torch
+
+from agents.sb3 import VLearning
+from agents.training import train
+
+SMALL_ENV = {"area_size": 6.0, "min_travel": 3.0, "v_pref_range": (0.8, 1.2), "time_limit": 12.0}
+TINY = {
+    "init_cases": 3,
+    "init_epochs": 1,
+    "cases_per_episode": 1,
+    "gradient_steps": 2,
+    "eval_interval": 100,
+    "num_validation_cases": 1,
+}
+
+
+@pytest.mark.slow
+def test_a_run_resumes_from_its_checkpoint_with_the_commands_settings(tmp_path):
+    out = tmp_path / "net.pt"
+    first = train(out, norm="right", agents=2, episodes=2, algo_kwargs=TINY, env_kwargs=SMALL_ENV)
+    assert first["episodes"] == 2 and first["resumed_at_episode"] == 0
+    assert out.exists() and out.with_suffix(".zip").exists()
+    # The same call with more episodes continues the checkpoint with the new settings.
+    more = {**TINY, "learning_rate": 5e-5, "gradient_steps": 3, "mirror_both": True}
+    second = train(out, norm="right", agents=2, episodes=3, algo_kwargs=more, env_kwargs=SMALL_ENV)
+    assert second["episodes"] == 3 and second["resumed_at_episode"] == 2
+    env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1, norm="right", **SMALL_ENV)
+    model = VLearning.load(out.with_suffix(".zip"), env=env)
+    assert model.num_timesteps == 3 and model.gradient_steps == 3 and model.mirror_both
+    lrs = {g["lr"] for g in model.policy.optimizer.param_groups}
+    assert lrs == {5e-5}
+    record = json.loads(out.with_suffix(".json").read_text())
+    assert record["episodes"] == 3 and "final_validation_metrics" in record
+    # A third call asks for no more episodes: nothing trains, the weights stay.
+    before = {k: v.clone() for k, v in model.policy.value_net.state_dict().items()}
+    train(out, norm="right", agents=2, episodes=3, algo_kwargs=more, env_kwargs=SMALL_ENV)
+    after = VLearning.load(out.with_suffix(".zip"), env=env).policy.value_net.state_dict()
+    assert all(torch.equal(before[k], after[k]) for k in before)
