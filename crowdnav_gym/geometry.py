@@ -74,6 +74,15 @@ def relative_motion(dpx: Array, dpy: Array, dvx: Array, dvy: Array) -> tuple[Arr
     return dvx * dvx + dvy * dvy, dpx * dvx + dpy * dvy, dpx * dpx + dpy * dpy
 
 
+def _reach_quadratic(
+    dpx: Array, dpy: Array, dvx: Array, dvy: Array, reach: Array, motion: tuple | None
+) -> tuple[Array, Array, Array, Array]:
+    """|dp + dv t|^2 - reach^2 = a t^2 + 2 b t + c, and its discriminant b^2 - a c."""
+    a, b, p2 = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
+    c = p2 - reach * reach
+    return a, b, c, b * b - a * c
+
+
 def time_to_contact(
     dpx: Array,
     dpy: Array,
@@ -86,9 +95,7 @@ def time_to_contact(
     """Earliest time (s) in [0, horizon] at which two points moving linearly come within
     ``reach`` (m) of each other; ``horizon`` + 1 where they never do. ``dp`` relative
     position (m), ``dv`` relative velocity (m/s); ``motion`` see :func:`relative_motion`."""
-    a, b, p2 = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
-    c = p2 - reach * reach
-    disc = b * b - a * c
+    a, b, c, disc = _reach_quadratic(dpx, dpy, dvx, dvy, reach, motion)
     root = (-b - clip(disc, 0.0, None) ** 0.5) / clip(a, 1e-18, None)
     # a ~ 0: no relative motion, so no new contact (also guards denormal speeds).
     hit = (disc >= 0.0) & (b < 0.0) & (a > 1e-12) & (root <= horizon)
@@ -109,9 +116,7 @@ def time_within(
     """How long (s) within [0, horizon] two points moving linearly stay closer than
     ``reach`` (m): the length of the interval where |dp + dv t| < reach. ``dp`` relative
     position (m), ``dv`` relative velocity (m/s); ``motion`` see :func:`relative_motion`."""
-    a, b, p2 = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
-    c = p2 - reach * reach
-    disc = b * b - a * c
+    a, b, c, disc = _reach_quadratic(dpx, dpy, dvx, dvy, reach, motion)
     half = clip(disc, 0.0, None) ** 0.5
     inv = 1.0 / clip(a, 1e-18, None)
     enter = clip((-b - half) * inv, 0.0, horizon)
