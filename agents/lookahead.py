@@ -39,7 +39,6 @@ import torch
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
-    TWO_PI,
     min_distance_over_step,
     relative_motion,
     segment_fraction,
@@ -76,40 +75,6 @@ NORM_REACH = math.hypot(4.0, 2.0)
 Array = Any
 
 
-class _Numpy:
-    atan2, cos, sin, where = np.arctan2, np.cos, np.sin, np.where
-
-    @staticmethod
-    def stack(xs, axis):
-        return np.stack(xs, axis=axis)
-
-    @staticmethod
-    def cat(xs, axis):
-        return np.concatenate(xs, axis=axis)
-
-    @staticmethod
-    def take_min_slot(blocks, dist):
-        idx = dist.argmin(axis=-1)[..., None, None]
-        return np.take_along_axis(blocks, idx, axis=-2)[..., 0, :]
-
-
-class _Torch:
-    atan2, cos, sin, where = torch.atan2, torch.cos, torch.sin, torch.where
-
-    @staticmethod
-    def stack(xs, axis):
-        return torch.stack(xs, dim=axis)
-
-    @staticmethod
-    def cat(xs, axis):
-        return torch.cat(xs, dim=axis)
-
-    @staticmethod
-    def take_min_slot(blocks, dist):
-        idx = dist.argmin(dim=-1)[..., None, None].expand(*dist.shape[:-1], 1, blocks.shape[-1])
-        return blocks.gather(-2, idx)[..., 0, :]
-
-
 @dataclass
 class Lookahead:
     """Scores every candidate action of every joint state in one batch."""
@@ -126,19 +91,22 @@ class Lookahead:
         self.actions_np = unit_actions(self.config)
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
+        self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
 
     def step(self, js: Array, actions: Array | None = None) -> tuple[Array, Array, Array, Array]:
         """Next joint states (B, A, D), rewards (B, A), discounts (B, A) and terminal
         flags (B, A) for joint states ``js`` (B, D) under unit-velocity ``actions`` (A, 2)
         (goal frame, units of v_pref; default: the env's candidate set). numpy in,
         numpy out; torch in, torch out."""
-        is_torch = isinstance(js, torch.Tensor)
-        if not is_torch:
+        if not isinstance(js, torch.Tensor):
             return self._step_numpy(js, self.actions_np if actions is None else actions)
-        xp = _Torch if is_torch else _Numpy
+        return self._step_torch(js, self.actions.to(js.dtype) if actions is None else actions)
+
+    def _step_torch(
+        self, js: torch.Tensor, actions: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`step` on torch tensors: differentiable, on any device."""
         cfg, dt = self.config, self.horizon
-        if actions is None:
-            actions = self.actions.to(js.dtype) if is_torch else self.actions_np
         b, d = js.shape
         k = (d - EGO_DIM) // OTHER_DIM
         ego = js[:, None, :EGO_DIM]  # (B, 1, 6)
@@ -147,12 +115,12 @@ class Lookahead:
         ux, uy = actions[:, 0] * vp, actions[:, 1] * vp  # (B, A) m/s in the old frame
         qx, qy = ux * dt, uy * dt
         gx, gy = dg - qx, -qy
-        theta = xp.atan2(gy, gx)  # the new goal frame's angle in the old one
-        c, s = xp.cos(theta), xp.sin(theta)
+        theta = torch.atan2(gy, gx)  # the new goal frame's angle in the old one
+        c, s = torch.cos(theta), torch.sin(theta)
         moving = (ux * ux + uy * uy) > 1e-12
-        heading = xp.where(moving, xp.atan2(uy, ux), ego[..., PSI] + 0.0 * ux)
+        heading = torch.where(moving, torch.atan2(uy, ux), ego[..., PSI] + 0.0 * ux)
         full = 0.0 * ux  # (B, A) zeros, to broadcast (B, 1) columns
-        new_ego = xp.stack(
+        new_ego = torch.stack(
             [
                 (gx * gx + gy * gy) ** 0.5,
                 vp + full,
@@ -168,7 +136,7 @@ class Lookahead:
         cc, ss, qxx, qyy = c[..., None], s[..., None], qx[..., None], qy[..., None]
         rx, ry = px + ovx * dt - qxx, py + ovy * dt - qyy  # (B, A, K), old frame
         zk = 0.0 * rx
-        new_nb = xp.stack(
+        new_nb = torch.stack(
             [
                 cc * rx + ss * ry,
                 cc * ry - ss * rx,
@@ -181,13 +149,12 @@ class Lookahead:
             ],
             -1,
         )
-        nxt = xp.cat([new_ego, new_nb.reshape(b, ux.shape[1], k * OTHER_DIM)], -1)
+        nxt = torch.cat([new_ego, new_nb.reshape(b, ux.shape[1], k * OTHER_DIM)], -1)
 
         # Least surface gap over the step to every real neighbour (old frame).
         dist = min_distance_over_step(px, py, ovx - ux[..., None], ovy - uy[..., None], dt)
-        gap = xp.where(nb[..., BON] > 0.5, dist - nb[..., OR] - r[..., None], zk + np.inf)
-        min_gap = gap.min(-1)
-        min_gap = min_gap.values if is_torch else min_gap
+        gap = torch.where(nb[..., BON] > 0.5, dist - nb[..., OR] - r[..., None], zk + np.inf)
+        min_gap = gap.min(-1).values
         frac = segment_fraction(full, full, qx, qy, dg + full, full)
         to_goal = ((qx * frac - dg) ** 2 + (qy * frac) ** 2) ** 0.5
         collided = min_gap < 0.0
@@ -206,8 +173,7 @@ class Lookahead:
                 nb[..., OR] + r[..., None] + cfg.comfort_distance,
                 dt,
             )
-            close_for = xp.where(nb[..., BON] > 0.5, near, zk).max(-1)
-            close_for = close_for.values if is_torch else close_for
+            close_for = torch.where(nb[..., BON] > 0.5, near, zk).max(-1).values
         reward = collision_reward(min_gap, reached, cfg, close_for)
         if dt > cfg.dt:
             # Over a horizon of several steps, arrival and collision are worth
@@ -218,12 +184,12 @@ class Lookahead:
             contact = time_to_contact(
                 px, py, ovx - ux[..., None], ovy - uy[..., None], nb[..., OR] + r[..., None], dt
             )
-            contact = xp.where(nb[..., BON] > 0.5, contact, zk + dt + 1.0).min(-1)
-            contact = contact.values if is_torch else contact
+            contact = torch.where(nb[..., BON] > 0.5, contact, zk + dt + 1.0).min(-1).values
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         # Every penalty set lies within 4.5 m (eq. 6-8); skip them when nobody can be.
         if cfg.norm != "none" and bool((new_nb[..., DA] < NORM_REACH).any()):
-            closest = xp.take_min_slot(new_nb, new_nb[..., DA])
+            idx = new_nb[..., DA].argmin(dim=-1)[..., None, None]
+            closest = new_nb.gather(-2, idx.expand(*idx.shape[:-1], OTHER_DIM))[..., 0, :]
             reward = reward + norm_reward(new_ego, closest, cfg, dt)
         discount = self.gamma ** (dt * vp) + full
         return nxt, reward, discount, reached | collided
@@ -235,8 +201,8 @@ class Lookahead:
         hold the two together), computed with about a third of the array operations,
         since for a query's few hundred elements each operation's fixed cost, not its
         arithmetic, sets the time. Column writes into one preallocated array replace
-        stacking, squares and roots become ``hypot``, the action headings come from a
-        table, and each penalty is computed only where someone can incur it."""
+        stacking, the quadratic of the relative motion is shared, and each penalty is
+        computed only where someone can incur it."""
         cfg, dt = self.config, self.horizon
         b, d = js.shape
         k = (d - EGO_DIM) // OTHER_DIM
@@ -257,7 +223,7 @@ class Lookahead:
         # A unit action's own heading; standing still keeps the agent's heading.
         moving = (ax * ax + ay * ay) > 0.0
         heading = np.where(moving, np.arctan2(ay, ax), js[:, PSI, None])
-        nxt[..., PSI] = (heading - theta + math.pi) % TWO_PI - math.pi
+        nxt[..., PSI] = wrap_angle(heading - theta)
         nxt[..., R] = r
 
         nb = js[:, EGO_DIM:].reshape(b, 1, k, OTHER_DIM)
@@ -273,21 +239,20 @@ class Lookahead:
         out[..., OVY] = cc * ovy - ss * ovx
         out[..., OR] = nb[..., OR]
         out[..., DA] = np.hypot(rx, ry)
-        out[..., PHI] = (nb[..., PHI] - theta[..., None] + math.pi) % TWO_PI - math.pi
+        out[..., PHI] = wrap_angle(nb[..., PHI] - theta[..., None])
         out[..., BON] = nb[..., BON]
 
-        # Least surface gap over the step to every real neighbour (old frame):
-        # |p + w t| minimised over t in [0, dt], w the neighbour's relative velocity.
+        # Least surface gap over the step to every real neighbour (old frame), w the
+        # neighbour's velocity relative to the agent; the relative motion's quadratic
+        # serves the contact and proximity times below too.
         wx, wy = ovx - ux[..., None], ovy - uy[..., None]
         motion = relative_motion(px, py, wx, wy)
-        ww, pw, _ = motion
-        t = np.minimum(np.maximum(-pw / np.maximum(ww, 1e-18), 0.0), dt)
         reach = nb[..., OR] + r[..., None]  # (B, 1, K)
         real = nb[..., BON] > 0.5
-        gap = np.where(real, np.hypot(px + wx * t, py + wy * t) - reach, np.inf)
-        min_gap = gap.min(axis=-1)  # (B, A)
+        dist = min_distance_over_step(px, py, wx, wy, dt, motion)
+        min_gap = np.where(real, dist - reach, np.inf).min(axis=-1)  # (B, A)
         # Arrival: the point of the step nearest the goal, as the world judges it.
-        frac = np.minimum(np.maximum(dg * qx / np.maximum(qx * qx + qy * qy, 1e-18), 0.0), 1.0)
+        frac = segment_fraction(0.0, 0.0, qx, qy, dg, 0.0)
         collided = min_gap < 0.0
         reached = (np.hypot(qx * frac - dg, qy * frac) <= cfg.goal_tolerance) & ~collided
         close = min_gap < cfg.comfort_distance
@@ -318,10 +283,9 @@ class Lookahead:
 
     def _grid(self, b: int, na: int) -> tuple[np.ndarray, np.ndarray]:
         """Index arrays (B, 1) and (1, A) that pick one slot per state and action."""
-        grids = self.__dict__.setdefault("_grids", {})
-        if (b, na) not in grids:
-            grids[(b, na)] = (np.arange(b)[:, None], np.arange(na)[None, :])
-        return grids[(b, na)]
+        if (b, na) not in self._grids:
+            self._grids[(b, na)] = (np.arange(b)[:, None], np.arange(na)[None, :])
+        return self._grids[(b, na)]
 
     def action_values(self, value_fn: Any, js: Array) -> Array:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).

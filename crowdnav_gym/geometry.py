@@ -35,15 +35,22 @@ def wrap_angle(a: Array) -> Array:
     return (a + math.pi) % TWO_PI - math.pi
 
 
-def min_distance_over_step(dpx: Array, dpy: Array, dvx: Array, dvy: Array, dt: float) -> Array:
+def min_distance_over_step(
+    dpx: Array,
+    dpy: Array,
+    dvx: Array,
+    dvy: Array,
+    dt: float,
+    motion: tuple[Array, Array, Array] | None = None,
+) -> Array:
     """Least centre distance (m) of two points moving linearly over one step.
 
     ``dp`` is the relative position at the start of the step (m), ``dv`` the relative
     velocity held over the step (m/s). The distance ``|dp + dv t|`` is minimised over
     ``t in [0, dt]``, so a pass-through between the two sampled positions is caught.
+    ``motion``: see :func:`relative_motion`.
     """
-    vv = dvx * dvx + dvy * dvy
-    pv = dpx * dvx + dpy * dvy
+    vv, pv, _ = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
     # t* = -pv / vv clipped to [0, dt]; vv == 0 implies pv == 0, hence t* = 0.
     t = clip(-pv / clip(vv, 1e-18, None), 0.0, dt)
     x = dpx + dvx * t
