@@ -33,6 +33,7 @@ class _Checkpoint(BaseCallback):
 #: VLearning settings that a resumed run takes from the command line.
 RESUME_OVERRIDES = (
     "interacting_fraction",
+    "symmetric_fraction",
     "n_step",
     "gradient_steps",
     "batch_size",

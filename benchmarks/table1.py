@@ -1,9 +1,13 @@
 """Reproduce the paper's Table 1: ORCA, CADRL and SA-CADRL (none / lh / rh) on random
 test cases of 2 and 4 agents, each case plus its reflection in the x-axis.
 
-The cases are interacting random cases by default (every agent's straight run would
-come within 0.2 m of contact with another's): the paper's ORCA row (average minimum
-separation 0.13 m) shows its test set is of that kind. ``--plain`` uses plain ones.
+The paper does not publish its test cases. By default they are drawn as the lab's
+public generator draws them (gym-collision-avoidance, ``gen_rand_testcases.py``): 30 %
+random symmetric cases (head-on swaps and circles, see
+:func:`crowdnav_gym.scenarios.symmetric_case`) and 70 % interacting random cases (every
+agent's straight run would come within 0.2 m of contact with another's; the paper's ORCA
+row, average minimum separation 0.13 m, shows its set is of that kind).
+``--symmetric-fraction 0`` gives interacting random cases only; ``--plain`` plain ones.
 
     python benchmarks/table1.py [--cases 200] [--processes 2] [--out outputs/table1]
 
@@ -19,7 +23,7 @@ from pathlib import Path
 
 import agents
 from agents.evaluation import TABLE_HEADER, evaluate, markdown_row, write_json
-from crowdnav_gym import scenarios
+from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import CrowdNavConfig
 
 LABELS = {
@@ -46,6 +50,29 @@ PAPER = {
 }
 
 
+def _norm_split_row(label: str, n: int, res: dict, cases: list) -> str:
+    """Norm preference on the symmetric cases and on the random ones, apart: where only
+    the convention decides the side, and where geometry and time weigh in too."""
+    cells = []
+    for symmetric in (True, False):
+        picked = [
+            metrics.CaseMetrics(**m)
+            for m, c in zip(res["cases"], cases, strict=True)
+            if c.name.startswith(("random-swap", "random-circle")) == symmetric
+        ]
+        pref = metrics.summarize(picked)["norm_preference"] if picked else {}
+        for kind in ("passing", "crossing", "overtaking"):
+            left, right = pref.get(kind, [float("nan")] * 2)
+            cells.append("-" if left != left else f"{left:.0f} / {right:.0f}")
+    return f"| {n} | {label} | " + " | ".join(cells) + " |"
+
+
+SPLIT_HEADER = (
+    "| agents | method | symmetric: passing L / R | crossing | overtaking | "
+    "random: passing L / R | crossing | overtaking |\n|---|---|---|---|---|---|---|---|"
+)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=200, help="random cases (plus reflections)")
@@ -59,15 +86,26 @@ def main() -> None:
         help="plain random cases instead of interacting ones (see "
         "crowdnav_gym.scenarios.random_case)",
     )
+    ap.add_argument(
+        "--symmetric-fraction",
+        type=float,
+        default=scenarios.LAB_SYMMETRIC_FRACTION,
+        help="share of random symmetric cases (default: the lab's generator's 0.3)",
+    )
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    results, rows, paper_rows = {}, [], []
+    results, rows, paper_rows, split_rows = {}, [], [], []
     start = time.perf_counter()
     for n in args.agents:
         config = CrowdNavConfig(num_agents=n, num_slots=3)
         cases = scenarios.test_set(
-            args.cases, n, seed=args.seed + n, config=config, interacting=not args.plain
+            args.cases,
+            n,
+            seed=args.seed + n,
+            config=config,
+            interacting=not args.plain,
+            symmetric_fraction=args.symmetric_fraction,
         )
         for name in agents.POLICY_NAMES:
             if name != "orca" and not agents.weights_path(name).exists():
@@ -79,16 +117,24 @@ def main() -> None:
             results[f"{n}-agents/{name}"] = res
             label = LABELS[name] + (" minimax" if name == "cadrl" and n > 2 else "")
             rows.append(markdown_row(label, n, res["summary"]))
+            split_rows.append(_norm_split_row(label, n, res, cases))
             paper_rows.append(f"| {n} | {LABELS[name]} | {PAPER[(n, name)]} |")
             print(rows[-1], flush=True)
     seconds = time.perf_counter() - start
     md = "\n".join(
         [
-            f"Ours: {args.cases} {'plain' if args.plain else 'interacting'} random cases + "
-            f"reflections per agent count, seed {args.seed}, {seconds / 60:.1f} min.",
+            f"Ours: {args.cases} cases + reflections per agent count "
+            f"({100 * args.symmetric_fraction:.0f} % symmetric, the rest "
+            f"{'plain' if args.plain else 'interacting'} random), seed {args.seed}, "
+            f"{seconds / 60:.1f} min.",
             "",
             TABLE_HEADER,
             *rows,
+            "",
+            "Norm preference (%) on the symmetric cases and on the random cases apart:",
+            "",
+            SPLIT_HEADER,
+            *split_rows,
             "",
             "Paper (Chen et al., IROS 2017, Table 1):",
             "",

@@ -143,6 +143,78 @@ def random_case(
     raise ValueError(f"no interacting case of {num_agents} agents found in 10,000 draws")
 
 
+#: Share of symmetric cases (half swaps, half circles) in the lab's public test-case
+#: generator (gym-collision-avoidance, ``gen_rand_testcases.py``: 15 % swap, 15 % circle,
+#: 70 % random cases whose straight runs conflict), which draws its training cases too.
+LAB_SYMMETRIC_FRACTION = 0.3
+#: Uniform jitter (m) of the starts and goals of a symmetric case: an exactly symmetric
+#: head-on case deadlocks ORCA, and a few centimetres decide its side without changing
+#: the encounter for the learned policies (robust to offsets of +-0.2 m by test).
+SYMMETRIC_JITTER = 0.05
+
+
+def symmetric_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConfig) -> Case:
+    """A random symmetric case, where only the policy's convention decides the side.
+
+    With equal odds (the lab's generator's 15 % / 15 %):
+
+    * **swap**: agents 0 and 1 swap places head-on, 3-7 m apart; the other agents swap
+      antipodal points of a circle of radius U(n/2, n/2 + 2) m whose centre lies
+      1 + n/2 + U(0, 2) m to one side of the pair's line;
+    * **circle**: every agent bound for the antipode of a random point of a circle of
+      radius U(n/2, n/2 + 2) m.
+
+    Radii and speeds are drawn as in :func:`random_case`; starts and goals jitter by
+    ``SYMMETRIC_JITTER`` and keep ``MIN_SPACING`` (the circle grows 1 % after every ten
+    refusals); the whole case is turned by a random angle.
+    """
+    n = num_agents
+    radius = rng.uniform(*config.radius_range, size=n)
+    v_pref = rng.uniform(*config.v_pref_range, size=n)
+    swap_pair = bool(rng.random() < 0.5) and n >= 2
+    circle_r = rng.uniform(n / 2.0, n / 2.0 + 2.0)
+    centre = np.zeros(2)
+    starts, goals = np.zeros((n, 2)), np.zeros((n, 2))
+    first = 0
+    if swap_pair:
+        half = rng.uniform(1.5, 3.5)
+        starts[:2] = [[-half, 0.0], [half, 0.0]]
+        goals[:2] = -starts[:2]
+        centre[1] = (1.0 + n / 2.0 + rng.uniform(0.0, 2.0)) * rng.choice([-1.0, 1.0])
+        first = 2
+    jitter = rng.uniform(-SYMMETRIC_JITTER, SYMMETRIC_JITTER, size=(2, n, 2))
+    starts[:first] += jitter[0, :first]
+    goals[:first] += jitter[1, :first]
+    for i in range(first, n):
+        for attempt in range(1, 10_001):
+            a = rng.uniform(-math.pi, math.pi)
+            s = centre + circle_r * np.array([math.cos(a), math.sin(a)])
+            g = 2.0 * centre - s
+            s, g = s + jitter[0, i], g + jitter[1, i]
+            if _keeps_spacing(starts[:i], goals[:i], radius[:i], s, g, radius[i]):
+                break
+            if attempt % 10 == 0:
+                circle_r *= 1.01
+        else:
+            raise ValueError(f"cannot place {n} agents on a circle of {circle_r:.1f} m")
+        starts[i], goals[i] = s, g
+    turn = rng.uniform(-math.pi, math.pi)
+    rot = np.array([[math.cos(turn), math.sin(turn)], [-math.sin(turn), math.cos(turn)]])
+    name = "random-swap" if swap_pair else "random-circle"
+    return Case(starts @ rot, goals @ rot, radius, v_pref, name=name)
+
+
+def _keeps_spacing(
+    starts: np.ndarray, goals: np.ndarray, radii: np.ndarray, s: np.ndarray, g: np.ndarray, r: float
+) -> bool:
+    """Whether start ``s`` and goal ``g`` of an agent of radius ``r`` keep a surface gap of
+    ``MIN_SPACING`` to every start and every goal already placed."""
+    need = radii + r + MIN_SPACING
+    return bool(
+        np.all(np.hypot(*(starts - s).T) >= need) and np.all(np.hypot(*(goals - g).T) >= need)
+    )
+
+
 def _random_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConfig) -> Case:
     half = config.area_size / 2.0
 
@@ -179,10 +251,7 @@ def place_agents(
             s, g = draw(radius[i])
             if not accept(s, g, radius[i]):
                 continue
-            need = radius[:i] + radius[i] + MIN_SPACING
-            if np.all(np.hypot(*(starts[:i] - s).T) >= need) and np.all(
-                np.hypot(*(goals[:i] - g).T) >= need
-            ):
+            if _keeps_spacing(starts[:i], goals[:i], radius[:i], s, g, radius[i]):
                 break
         else:
             raise ValueError(
@@ -323,14 +392,36 @@ def test_set(
     seed: int,
     config: CrowdNavConfig | None = None,
     interacting: bool = False,
+    symmetric_fraction: float = 0.0,
 ) -> list[Case]:
     """``num_cases`` random cases followed by their reflections in the x-axis: the
     paper's left-right balanced test set (2 * num_cases cases); ``interacting`` as in
-    :func:`random_case`."""
+    :func:`random_case`. Each case is a :func:`symmetric_case` with probability
+    ``symmetric_fraction`` (the lab's generator: ``LAB_SYMMETRIC_FRACTION``)."""
+    if not 0.0 <= symmetric_fraction <= 1.0:
+        raise ValueError(f"symmetric_fraction {symmetric_fraction!r}; allowed: [0, 1]")
     config = config or CrowdNavConfig(num_agents=max(num_agents, 1))
     rng = np.random.default_rng(seed)
-    cases = [random_case(rng, num_agents, config, interacting) for _ in range(num_cases)]
+    cases = [
+        mixed_case(rng, num_agents, config, interacting, symmetric_fraction)
+        for _ in range(num_cases)
+    ]
     return cases + [c.reflected() for c in cases]
+
+
+def mixed_case(
+    rng: np.random.Generator,
+    num_agents: int,
+    config: CrowdNavConfig,
+    interacting: bool = False,
+    symmetric_fraction: float = 0.0,
+) -> Case:
+    """A :func:`symmetric_case` with probability ``symmetric_fraction``, else a
+    :func:`random_case` (``interacting`` as there). With a zero fraction no extra number
+    is drawn, so the sequence of random cases of a seed is unchanged."""
+    if symmetric_fraction > 0.0 and num_agents >= 2 and rng.random() < symmetric_fraction:
+        return symmetric_case(rng, num_agents, config)
+    return random_case(rng, num_agents, config, interacting)
 
 
 # pytest would otherwise collect ``test_set`` when a test module imports it by name.

@@ -57,6 +57,13 @@ def main() -> None:
         default=0.0,
         help="share of interacting training cases",
     )
+    ap.add_argument(
+        "--symmetric-fraction",
+        type=float,
+        default=0.0,
+        help="share of random symmetric training cases (head-on swaps, circles); "
+        "the lab's generator: 0.3",
+    )
     a = ap.parse_args()
     env_kwargs = {
         k: v
@@ -89,6 +96,7 @@ def main() -> None:
             "bad_fraction": a.bad_fraction,
             "mirror_both": a.mirror_both,
             "interacting_fraction": a.interacting_fraction,
+            "symmetric_fraction": a.symmetric_fraction,
         },
     )
     print(json.dumps(rec["final_validation_metrics"], indent=1, default=str))

@@ -67,6 +67,10 @@ class VLearning(BaseAlgorithm):
             returns, bootstrapped only at a time-out).
         interacting_fraction: share of training cases drawn as interacting cases
             (every agent must avoid someone), the rest plain random cases.
+        symmetric_fraction: share of training cases drawn as random symmetric cases
+            (:func:`crowdnav_gym.scenarios.symmetric_case`: head-on swaps and circles,
+            where only the convention decides the side); the lab's own generator draws
+            30 % (``scenarios.LAB_SYMMETRIC_FRACTION``).
     """
 
     policy_aliases = {"ValueNetPolicy": ValueNetPolicy}
@@ -95,6 +99,7 @@ class VLearning(BaseAlgorithm):
         gamma: float = GAMMA_PER_METRE,
         n_step: int | None = None,
         interacting_fraction: float = 0.0,
+        symmetric_fraction: float = 0.0,
         policy_kwargs: dict[str, Any] | None = None,
         tensorboard_log: str | None = None,
         verbose: int = 0,
@@ -153,6 +158,8 @@ class VLearning(BaseAlgorithm):
         self.n_step = n_step
         _check("interacting_fraction", interacting_fraction, 0.0, 1.0)
         self.interacting_fraction = interacting_fraction
+        _check("symmetric_fraction", symmetric_fraction, 0.0, 1.0)
+        self.symmetric_fraction = symmetric_fraction
         self.initialised = False
         self.exploration_rate = exploration_initial_eps
         self.eval_history: list[dict[str, Any]] = []
@@ -247,7 +254,9 @@ class VLearning(BaseAlgorithm):
         for _ in range(k):
             p = int(self.rng.integers(2, self.max_agents + 1))
             busy = bool(self.rng.random() < getattr(self, "interacting_fraction", 0.0))
-            out.append(scenarios.random_case(self.rng, p, self.config, interacting=busy))
+            # Models saved before the option existed load without the attribute.
+            share = getattr(self, "symmetric_fraction", 0.0)
+            out.append(scenarios.mixed_case(self.rng, p, self.config, busy, share))
         return out
 
     def _fit(self, states: np.ndarray, values: np.ndarray) -> float:

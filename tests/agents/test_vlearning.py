@@ -65,6 +65,7 @@ def test_experience_set_is_bounded_and_keeps_the_newest():
         ({"cases_per_episode": 0}, "cases_per_episode"),
         ({"bad_fraction": -0.1}, "bad_fraction"),
         ({"max_agents": 1}, "max_agents"),
+        ({"symmetric_fraction": 1.2}, "symmetric_fraction"),
     ],
 )
 def test_bad_hyperparameters_raise(kw, field):
@@ -173,3 +174,15 @@ def test_mirror_both_assimilates_each_trajectory_and_its_reflection():
     # The right-handed penalty falls on one side only: the two halves differ in value.
     assert np.allclose(model.experience.values[n : 2 * n], v_flipped)
     assert not np.allclose(v_plain, v_flipped)
+
+
+def test_training_cases_mix_in_symmetric_cases_in_the_share_asked():
+    env = gym.make("CrowdNav-v0", num_agents=4, num_slots=3)
+    model = VLearning("ValueNetPolicy", env, seed=3, symmetric_fraction=0.3, init_cases=0)
+    cases = model._random_cases(300)
+    symmetric = [c for c in cases if c.name in ("random-swap", "random-circle")]
+    assert 0.22 < len(symmetric) / len(cases) < 0.38
+    # p ~ U(2, n) holds for symmetric cases too.
+    assert {c.num_agents for c in symmetric} == {2, 3, 4}
+    plain = VLearning("ValueNetPolicy", env, seed=3, init_cases=0)._random_cases(50)
+    assert all(c.name == "random" for c in plain)

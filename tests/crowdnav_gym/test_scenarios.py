@@ -106,3 +106,63 @@ def test_straight_line_conflicts_and_interacting_cases():
     cfg = CrowdNavConfig(num_agents=4)
     for c in sc.test_set(10, 4, seed=3, config=cfg, interacting=True):
         assert sc.straight_line_conflicts(c).any(axis=1).all()
+
+
+def _symmetric_cases(n, count, seed=5):
+    rng = np.random.default_rng(seed)
+    return [sc.symmetric_case(rng, n, CrowdNavConfig(num_agents=n)) for _ in range(count)]
+
+
+@pytest.mark.parametrize("n", [2, 4, 6])
+def test_symmetric_cases_are_antipodal_spaced_and_in_range(n):
+    cases = _symmetric_cases(n, 40)
+    assert {c.name for c in cases} == {"random-swap", "random-circle"}
+    for c in cases:
+        assert np.all((c.radius >= 0.2) & (c.radius <= 0.5))
+        assert np.all((c.v_pref >= 0.3) & (c.v_pref <= 1.8))
+        assert np.all(_gaps(c.start, c.radius) >= sc.MIN_SPACING - 1e-12)
+        assert np.all(_gaps(c.goal, c.radius) >= sc.MIN_SPACING - 1e-12)
+        # Every run goes through the case's centre, up to the jitter of its two ends
+        # (at most sqrt(2) * jitter from the exact midpoint, in any turned frame).
+        centre = (c.start + c.goal) / 2.0
+        tol = 2**0.5 * sc.SYMMETRIC_JITTER + 1e-9
+        if c.name == "random-circle":
+            assert np.hypot(*(centre - centre.mean(0)).T).max() <= 2 * tol
+        else:
+            # The swapping pair: head-on along one line, 3-7 m apart.
+            assert np.hypot(*centre[:2].T).max() <= tol
+            assert np.hypot(*(c.start[0] - c.goal[1])) <= 2 * tol
+            assert 3.0 - 0.2 <= np.hypot(*(c.start[1] - c.start[0])) <= 7.0 + 0.2
+            if n > 2:
+                assert np.hypot(*(centre[2:] - centre[2:].mean(0)).T).max() <= 2 * tol
+
+
+def test_symmetric_two_agent_swaps_conflict_head_on():
+    for c in _symmetric_cases(2, 30):
+        if c.name == "random-swap":
+            assert sc.straight_line_conflicts(c).any(axis=1).all()
+            d0, d1 = c.goal[0] - c.start[0], c.goal[1] - c.start[1]
+            cos = d0 @ d1 / np.hypot(*d0) / np.hypot(*d1)
+            assert cos < -0.999
+
+
+def test_symmetric_cases_are_seeded_and_turned():
+    a, b = _symmetric_cases(4, 5, seed=9), _symmetric_cases(4, 5, seed=9)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.start, y.start) and np.array_equal(x.goal, y.goal)
+    # Pair lines point every way, not only along x.
+    dirs = [np.arctan2(*(c.goal[0] - c.start[0])[::-1]) for c in _symmetric_cases(2, 40)]
+    assert np.ptp(np.mod(dirs, np.pi)) > 2.0
+
+
+def test_test_set_mixes_symmetric_cases_in_the_share_asked():
+    cfg = CrowdNavConfig(num_agents=2)
+    cases = sc.test_set(200, 2, seed=1, config=cfg, interacting=True, symmetric_fraction=0.3)
+    share = np.mean([c.name.startswith(("random-swap", "random-circle")) for c in cases[:200]])
+    assert 0.22 < share < 0.38
+    # Without symmetric cases the seed's random cases are exactly those of before.
+    plain = sc.test_set(20, 2, seed=1, config=cfg, interacting=True)
+    again = sc.test_set(20, 2, seed=1, config=cfg, interacting=True, symmetric_fraction=0.0)
+    assert all(np.array_equal(x.start, y.start) for x, y in zip(plain, again, strict=True))
+    with pytest.raises(ValueError, match="symmetric_fraction"):
+        sc.test_set(2, 2, seed=0, symmetric_fraction=1.5)
