@@ -8,6 +8,7 @@ scales to n > 2 agents. Both act for any number of agents in one batched forward
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -18,10 +19,25 @@ from agents.fast_inference import NumpyValueNet
 from agents.lookahead import Lookahead
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.joint_state import BON, EGO_DIM, OTHER_DIM
+from crowdnav_gym.geometry import clip, wrap_angle
+from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, PSI, VPREF, VX, VY
 
 #: Lookahead horizon of the value policies (s): see :mod:`agents.lookahead`.
 DEFAULT_HORIZON = 2.0
+#: Turning cost of the value policies: seconds of travel per radian of turn. With none,
+#: two candidate headings of nearly equal value can alternate from one 0.1 s step to the
+#: next (3-4 % of the steps of our self-play turned by more than 45 degrees), each
+#: agent's constant-velocity model of the others then fails, and close encounters end
+#: in contact. Measured with SA-CADRL(rh) weights trained without it, on interacting
+#: random cases (30 % symmetric) and their reflections: collisions 9.2 % -> 0.8 % on 60
+#: four-agent cases at 1 s/rad (2.5 % at 2 s/rad), 3.0 % -> 2.0 % on 100 two-agent
+#: cases; extra time unchanged (0.89 s at 4 agents). The paper's eq. 3 has no such term;
+#: the lab's public CADRL code adds a smoothness cost to its action choice.
+DEFAULT_TURN_COST = 1.0
+#: Turns up to this angle (rad) are free: one step of the candidate headings' grid
+#: (15 degrees), so an agent may steer steadily, and only jumps across the grid pay (the
+#: lab's smoothness cost has the same free band of pi/12).
+FREE_TURN = math.pi / 12.0
 
 
 class ValuePolicy(Policy):
@@ -40,12 +56,22 @@ class ValuePolicy(Policy):
         config: CrowdNavConfig | None = None,
         name: str = "value",
         horizon: float = DEFAULT_HORIZON,
+        turn_cost: float = DEFAULT_TURN_COST,
     ) -> None:
         super().__init__(config)
+        if not (isinstance(turn_cost, (int, float)) and 0.0 <= turn_cost <= 100.0):
+            raise ValueError(f"{name}: turn_cost {turn_cost!r}; allowed: [0, 100] s/rad")
         self.net = net
         self.name = name
         self.horizon = horizon
+        self.turn_cost = float(turn_cost)
         self.lookahead = Lookahead(self.config, horizon=horizon)
+        # The turning cost's per-action terms: each candidate's heading in the goal frame
+        # and whether it moves at all (stopping turns nothing).
+        ua = self.lookahead.actions_np
+        self._action_heading = np.arctan2(ua[:, 1], ua[:, 0])
+        self._action_moves = np.hypot(ua[:, 0], ua[:, 1]) > 0.0
+        self._rate_per_metre = -math.log(self.lookahead.gamma)
         self.epsilon = 0.0
         self.rng = np.random.default_rng(0)
         self.numpy_net = NumpyValueNet(net) if NumpyValueNet.supports(net) else None
@@ -65,9 +91,35 @@ class ValuePolicy(Policy):
         return via_torch
 
     def action_values(self, obs: Any) -> Any:
-        """(B, A) action values of joint states (B, D): numpy in, numpy out (fast
-        path); torch in, torch out (differentiable, geometry in torch too)."""
+        """(B, A) scores of the candidate actions of joint states (B, D): the lookahead's
+        R(s, u) + gamma^(horizon v_pref) V(s_next), less the turning cost. numpy in,
+        numpy out (fast path); torch in, torch out (differentiable)."""
+        q = self.lookahead_values(obs)
+        if self.turn_cost == 0.0:
+            return q
+        return q - self.turning_cost(obs)
+
+    def lookahead_values(self, obs: Any) -> Any:
+        """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action (B, A)."""
         return self.lookahead.action_values(self.value_fn(obs), obs)
+
+    def turning_cost(self, obs: Any) -> Any:
+        """(B, A) cost of turning from the current heading to each candidate's.
+
+        ``turn_cost`` seconds of travel per radian of turn beyond ``FREE_TURN``, valued
+        at the rate the discounted goal value gamma^(d_g) falls per second at preferred
+        speed, -ln(gamma) v_pref gamma^(d_g); nothing for an agent at rest or for
+        stopping.
+        """
+        if isinstance(obs, torch.Tensor):
+            lib, heading = torch, torch.as_tensor(self._action_heading, dtype=obs.dtype)
+            moves = torch.as_tensor(self._action_moves)
+        else:
+            lib, heading, moves = np, self._action_heading, self._action_moves
+        turn = clip(abs(wrap_angle(heading[None, :] - obs[:, PSI, None])) - FREE_TURN, 0.0, None)
+        moving = (obs[:, VX] ** 2 + obs[:, VY] ** 2 > 1e-6)[:, None] & moves[None, :]
+        rate = self._rate_per_metre * obs[:, VPREF] * self.lookahead.gamma ** obs[:, DG]
+        return lib.where(moving, turn, 0.0 * turn) * (self.turn_cost * rate)[:, None]
 
     def act_batch(self, obs: np.ndarray, action_mask: Any = None) -> np.ndarray:
         q = self.action_values(obs)
@@ -110,6 +162,7 @@ class SACADRLPolicy(ValuePolicy):
         config: CrowdNavConfig | None = None,
         name: str = "sa-cadrl",
         horizon: float = DEFAULT_HORIZON,
+        turn_cost: float = DEFAULT_TURN_COST,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else SymmetricValueNet(num_slots=config.num_slots)
@@ -118,7 +171,7 @@ class SACADRLPolicy(ValuePolicy):
                 f"{name}: network built for {net.num_slots} neighbour slots, env config has "
                 f"num_slots={config.num_slots}; make the env with num_slots={net.num_slots}"
             )
-        super().__init__(net, config, name, horizon)
+        super().__init__(net, config, name, horizon, turn_cost)
 
 
 class CADRLPolicy(ValuePolicy):
@@ -134,12 +187,14 @@ class CADRLPolicy(ValuePolicy):
         config: CrowdNavConfig | None = None,
         name: str = "cadrl",
         horizon: float = DEFAULT_HORIZON,
+        turn_cost: float = DEFAULT_TURN_COST,
     ) -> None:
         config = config or CrowdNavConfig()
-        super().__init__(net if net is not None else CADRLValueNet(), config, name, horizon)
+        net = net if net is not None else CADRLValueNet()
+        super().__init__(net, config, name, horizon, turn_cost)
         self.pair_lookahead = Lookahead(self.config.replace(num_slots=1), horizon=horizon)
 
-    def action_values(self, obs: Any) -> Any:
+    def lookahead_values(self, obs: Any) -> Any:
         is_torch = isinstance(obs, torch.Tensor)
         b, k = obs.shape[0], self.config.num_slots
         nb = obs[:, EGO_DIM:].reshape(b, k, OTHER_DIM)

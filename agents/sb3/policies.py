@@ -11,7 +11,13 @@ from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
 
 from agents.networks import CADRLValueNet, SymmetricValueNet
-from agents.value_policy import DEFAULT_HORIZON, CADRLPolicy, SACADRLPolicy, ValuePolicy
+from agents.value_policy import (
+    DEFAULT_HORIZON,
+    DEFAULT_TURN_COST,
+    CADRLPolicy,
+    SACADRLPolicy,
+    ValuePolicy,
+)
 from crowdnav_gym.actions import num_actions
 from crowdnav_gym.config import CrowdNavConfig
 
@@ -39,6 +45,7 @@ class ValueNetPolicy(BasePolicy):
         optimizer_class: type[torch.optim.Optimizer] = torch.optim.RMSprop,
         optimizer_kwargs: dict[str, Any] | None = None,
         horizon: float = DEFAULT_HORIZON,
+        turn_cost: float = DEFAULT_TURN_COST,
     ) -> None:
         super().__init__(
             observation_space,
@@ -64,15 +71,18 @@ class ValueNetPolicy(BasePolicy):
             )
         self.network = network
         self.horizon = horizon
+        self.turn_cost = turn_cost
         self.net_kwargs = dict(net_kwargs or {})
         if network == "symmetric":
             self.value_net = SymmetricValueNet(num_slots=self.config.num_slots, **self.net_kwargs)
             self.agent_policy: ValuePolicy = SACADRLPolicy(
-                self.value_net, self.config, horizon=horizon
+                self.value_net, self.config, horizon=horizon, turn_cost=turn_cost
             )
         else:
             self.value_net = CADRLValueNet(**self.net_kwargs)
-            self.agent_policy = CADRLPolicy(self.value_net, self.config, horizon=horizon)
+            self.agent_policy = CADRLPolicy(
+                self.value_net, self.config, horizon=horizon, turn_cost=turn_cost
+            )
         self.value_net_target = copy.deepcopy(self.value_net)
         self.value_net_target.requires_grad_(False)
         lr = lr_schedule(1.0) if callable(lr_schedule) else 1e-3
@@ -96,6 +106,7 @@ class ValueNetPolicy(BasePolicy):
             net_kwargs=self.net_kwargs,
             config=self.config.to_dict(),
             horizon=self.horizon,
+            turn_cost=self.turn_cost,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )

@@ -1,0 +1,86 @@
+"""The value policies' turning cost: its values, and the chattering it removes."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import agents
+from agents.lookahead import GAMMA_PER_METRE
+from agents.rollout import simulate
+from crowdnav_gym import CrowdNavConfig, scenarios
+from crowdnav_gym.joint_state import DG, PSI, VPREF, VX, VY
+
+
+def _obs(cfg, psi, speed, dg=5.0, vp=1.2):
+    js = np.zeros((1, cfg.obs_dim))
+    js[0, [DG, VPREF, PSI]] = dg, vp, psi
+    js[0, [VX, VY]] = speed * math.cos(psi), speed * math.sin(psi)
+    js[0, 6 + 7] = 0.0  # virtual neighbours only
+    js[0, 6:8] = [-10.0, 0.0]
+    return js
+
+
+def test_turning_cost_is_seconds_of_travel_per_radian_of_turn():
+    cfg = CrowdNavConfig(num_agents=2, num_slots=1)
+    policy = agents.load_policy("sa-cadrl-right", cfg, untrained=True)
+    policy.turn_cost = 1.5
+    js = _obs(cfg, psi=0.4, speed=1.0)
+    cost = policy.turning_cost(js)[0]
+    ua = policy.unit_actions
+    heading = np.arctan2(ua[:, 1], ua[:, 0])
+    rate = -math.log(GAMMA_PER_METRE) * 1.2 * GAMMA_PER_METRE**5.0
+    moving = np.hypot(ua[:, 0], ua[:, 1]) > 0
+    beyond = np.maximum(np.abs(heading[moving] - 0.4) - math.pi / 12, 0.0)
+    assert np.allclose(cost[moving], 1.5 * rate * beyond)
+    assert (cost[moving] == 0).sum() >= 2  # the grid's neighbours of the heading are free
+    assert cost[~moving].tolist() == [0.0]  # stopping turns nothing
+    # An agent at rest pays nothing whichever way it sets off.
+    assert not policy.turning_cost(_obs(cfg, psi=0.4, speed=0.0)).any()
+    # The scores are the lookahead's values less the cost, in numpy and in torch.
+    q = policy.action_values(js)
+    assert np.allclose(q, policy.lookahead_values(js) - cost)
+    qt = policy.action_values(torch.as_tensor(js, dtype=torch.float32))
+    assert np.allclose(qt.detach().numpy(), q, atol=1e-5)
+
+
+def test_turning_cost_zero_leaves_the_lookahead_values():
+    cfg = CrowdNavConfig(num_agents=2, num_slots=1)
+    policy = agents.load_policy("cadrl", cfg, untrained=True)
+    policy.turn_cost = 0.0
+    js = _obs(cfg, psi=-0.7, speed=0.8)
+    assert np.array_equal(policy.action_values(js), policy.lookahead_values(js))
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), "1", 1e3])
+def test_bad_turning_cost_is_rejected(bad):
+    from agents.value_policy import SACADRLPolicy
+
+    with pytest.raises(ValueError, match="turn_cost"):
+        SACADRLPolicy(config=CrowdNavConfig(), turn_cost=bad)
+
+
+def _sharp_turns(policy, cases, cfg):
+    """Share of moving steps whose heading turns by more than 45 degrees."""
+    sharp = total = 0
+    for i, case in enumerate(cases):
+        tr = simulate(case, policy, cfg, np.random.default_rng(i)).trajectory
+        v = tr.velocity
+        ang = np.arctan2(v[..., 1], v[..., 0])
+        moving = np.hypot(v[..., 0], v[..., 1]) > 0.05
+        ok = moving[1:] & moving[:-1] & tr.active[1:] & tr.active[:-1]
+        turn = np.abs((ang[1:] - ang[:-1] + np.pi) % (2 * np.pi) - np.pi)[ok]
+        sharp += int((turn > np.pi / 4).sum())
+        total += turn.size
+    return sharp / total
+
+
+@pytest.mark.slow
+def test_turning_cost_stops_heading_chatter_in_self_play():
+    cfg = CrowdNavConfig(num_agents=2, num_slots=3)
+    cases = scenarios.test_set(6, 2, seed=2019, config=cfg, symmetric_fraction=1.0)
+    smooth = agents.load_policy("sa-cadrl-right", cfg)
+    free = agents.load_policy("sa-cadrl-right", cfg)
+    free.turn_cost = 0.0
+    assert _sharp_turns(smooth, cases, cfg) < 0.5 * _sharp_turns(free, cases, cfg)
