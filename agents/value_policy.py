@@ -24,15 +24,15 @@ from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, PSI, VPREF, VX
 
 #: Lookahead horizon of the value policies (s): see :mod:`agents.lookahead`.
 DEFAULT_HORIZON = 2.0
-#: Turning cost of the value policies: seconds of travel per radian of turn. With none,
-#: two candidate headings of nearly equal value can alternate from one 0.1 s step to the
-#: next (3-4 % of the steps of our self-play turned by more than 45 degrees), each
-#: agent's constant-velocity model of the others then fails, and close encounters end
-#: in contact. Measured with SA-CADRL(rh) weights trained without it, on interacting
-#: random cases (30 % symmetric) and their reflections: collisions 9.2 % -> 0.8 % on 60
-#: four-agent cases at 1 s/rad (2.5 % at 2 s/rad), 3.0 % -> 2.0 % on 100 two-agent
-#: cases; extra time unchanged (0.89 s at 4 agents). The paper's eq. 3 has no such term;
-#: the lab's public CADRL code adds a smoothness cost to its action choice.
+#: Turning cost of the value policies: seconds of travel per radian of turn beyond
+#: ``FREE_TURN``. With none, two candidate headings of nearly equal value can alternate
+#: from one 0.1 s step to the next (3-4 % of the steps of our self-play turned by more
+#: than 45 degrees), each agent's constant-velocity model of the others then fails, and
+#: close encounters end in contact. Measured with SA-CADRL(rh) weights trained without
+#: it, on interacting random cases (30 % symmetric) and their reflections: collisions
+#: 9.2 % -> 0.8 % on 60 four-agent cases at 1 s/rad (2.5 % at 2 s/rad), 3.0 % -> 2.0 %
+#: on 100 two-agent cases; extra time unchanged (0.89 s at 4 agents). The paper's eq. 3
+#: has no such term; the lab's public CADRL code adds a smoothness cost to its choice.
 DEFAULT_TURN_COST = 1.0
 #: Turns up to this angle (rad) are free: one step of the candidate headings' grid
 #: (15 degrees), so an agent may steer steadily, and only jumps across the grid pay (the
