@@ -12,6 +12,7 @@ from functools import cached_property
 from typing import Any
 
 NORMS = ("none", "left", "right")
+PROXIMITY_PENALTIES = ("monotone", "literal")
 ACTION_TYPES = ("discrete", "continuous")
 VEHICLES = ("holonomic", "diff_drive")
 #: Scenarios with walls (their maps are in :mod:`crowdnav_gym.maps`).
@@ -116,6 +117,12 @@ class CrowdNavConfig:
         comfort_distance: desired minimum separation (m, default 0.2, paper).
         reward_goal: R_col on arrival (default 1, CADRL).
         reward_collision: R_col on collision (default -0.25, CADRL).
+        proximity_penalty: R_col's penalty for a gap d below ``comfort_distance`` c:
+            ``"monotone"`` (default) -0.1 - (c - d) / 2, from -0.1 at the comfort distance
+            to -0.2 at contact, so that, as the paper says, R_col "penalizes an agent for
+            getting too close"; ``"literal"`` -0.1 - d / 2, the formula as CADRL prints it,
+            which within the comfort distance pays more the wider the gap (the shipped
+            weights were trained with it).
         norm: ``"none" | "left" | "right"`` (default ``"none"``).
         norm_penalty: q_n of eq. 6, paid while the joint state with the closest
             neighbour is inside S_norm (default -0.25; the paper gives no value; the
@@ -192,6 +199,7 @@ class CrowdNavConfig:
     comfort_distance: float = 0.2
     reward_goal: float = 1.0
     reward_collision: float = -0.25
+    proximity_penalty: str = "monotone"
     norm: str = "none"
     norm_penalty: float = -0.25
     penalty_interval: float = 0.5
@@ -238,6 +246,7 @@ class CrowdNavConfig:
         _check_number("reward_goal", self.reward_goal, -100.0, 100.0)
         _check_number("reward_collision", self.reward_collision, -100.0, 100.0)
         _check_choice("norm", self.norm, NORMS)
+        _check_choice("proximity_penalty", self.proximity_penalty, PROXIMITY_PENALTIES)
         _check_number("norm_penalty", self.norm_penalty, -100.0, 0.0)
         _check_number("penalty_interval", self.penalty_interval, 0.0, 100.0, lo_open=True)
         _check_choice("action_type", self.action_type, ACTION_TYPES)

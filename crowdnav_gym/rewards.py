@@ -21,8 +21,10 @@ def collision_reward(
     """R_col of CADRL (Chen et al., ICRA 2017), judged on the step's least surface gap.
 
     ``reward_collision`` (-0.25) if the gap fell below 0 m during the step; else
-    ``reward_goal`` (+1) on arrival; else ``-0.1 - gap / 2`` if the gap came within the
-    ``comfort_distance`` (0.2 m); else 0. ``min_gap`` in m, ``reached`` boolean.
+    ``reward_goal`` (+1) on arrival; else, if the gap came within the
+    ``comfort_distance`` c (0.2 m), ``-0.1 - (c - gap) / 2`` (``proximity_penalty``
+    "monotone") or ``-0.1 - gap / 2`` ("literal", as CADRL prints it); else 0.
+    ``min_gap`` in m, ``reached`` boolean.
 
     The proximity penalty is counted per ``config.penalty_interval`` seconds: a step of
     ``duration`` seconds (default: one whole interval) pays ``duration / interval`` of
@@ -35,6 +37,8 @@ def collision_reward(
     close = min_gap < config.comfort_distance
     # Clipping first keeps an infinite gap (nobody around) from making 0 * inf = NaN.
     gap = clip(min_gap, 0.0, config.comfort_distance)
+    if config.proximity_penalty == "monotone":
+        gap = config.comfort_distance - gap
     r = close * (-0.1 - gap / 2.0) * share
     # "r + flag * (value - r)" selects without negating the flag, so the same line
     # serves numpy and torch masks and plain Python bools.

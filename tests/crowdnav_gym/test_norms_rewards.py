@@ -112,6 +112,35 @@ def test_norms_work_batched_in_torch_too():
         (0.1, True, 1.0),
     ],
 )
-def test_collision_reward_at_the_boundaries(gap, reached, expected):
+def test_literal_collision_reward_at_the_boundaries(gap, reached, expected):
+    cfg = CrowdNavConfig(proximity_penalty="literal")
+    r = collision_reward(np.array([gap]), np.array([reached]), cfg)
+    assert r[0] == pytest.approx(expected)
+
+
+@pytest.mark.parametrize(
+    ("gap", "reached", "expected"),
+    [
+        (-0.001, False, -0.25),
+        (0.0, False, -0.2),
+        (0.1, False, -0.15),
+        (0.1999, False, -0.1 - 0.0001 / 2),
+        (0.2, False, 0.0),
+        (np.inf, True, 1.0),
+    ],
+)
+def test_monotone_collision_reward_at_the_boundaries(gap, reached, expected):
     r = collision_reward(np.array([gap]), np.array([reached]), CrowdNavConfig())
     assert r[0] == pytest.approx(expected)
+
+
+def test_monotone_proximity_penalty_grows_as_the_gap_shrinks():
+    gaps = np.linspace(0.0, 0.1999, 200)
+    for mode, sign in (("monotone", 1.0), ("literal", -1.0)):
+        cfg = CrowdNavConfig(proximity_penalty=mode)
+        r = collision_reward(gaps, np.zeros(200, dtype=bool), cfg)
+        # monotone: wider gaps pay less; literal (as printed): wider gaps pay more
+        assert np.all(sign * np.diff(r) > 0)
+        assert np.all(r > cfg.reward_collision)
+    with pytest.raises(ValueError, match="proximity_penalty"):
+        CrowdNavConfig(proximity_penalty="linear")
