@@ -40,7 +40,6 @@ from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
     min_distance_over_step,
-    relative_motion,
     segment_fraction,
     time_to_contact,
     time_within,
@@ -75,6 +74,57 @@ NORM_REACH = math.hypot(4.0, 2.0)
 Array = Any
 
 
+#: The columns a step leaves unchanged: v_pref and r of the ego block, r~ and b~on of a
+#: neighbour block (one strided slice each, so one copy).
+_EGO_KEPT = slice(VPREF, R + 1, R - VPREF)
+_NB_KEPT = slice(OR, BON + 1, BON - OR)
+assert list(range(EGO_DIM))[_EGO_KEPT] == [VPREF, R]
+assert list(range(OTHER_DIM))[_NB_KEPT] == [OR, BON]
+
+
+@dataclass(frozen=True)
+class _ActionTerms:
+    """What the query path needs of a candidate set beyond the velocities themselves."""
+
+    heading: np.ndarray  # (A,) each action's direction in the goal frame (rad)
+    moving: np.ndarray  # (A,) False for the stop action, which keeps the agent's heading
+    max_speed: float  # the largest speed in the set, in units of v_pref
+
+    @classmethod
+    def of(cls, actions: np.ndarray) -> _ActionTerms:
+        ax, ay = actions[:, 0], actions[:, 1]
+        speed = np.hypot(ax, ay)
+        return cls(np.arctan2(ay, ax), (ax * ax + ay * ay) > 0.0, float(speed.max(initial=0.0)))
+
+
+def _rotate(
+    pairs: np.ndarray, c: np.ndarray, s: np.ndarray, out_x: np.ndarray, out_y: np.ndarray
+) -> None:
+    """Write the vectors ``pairs`` (..., 2) expressed in a frame turned by the angle with
+    cosine ``c`` and sine ``s`` (broadcasting to ``pairs[..., 0]``) into ``out_x`` and
+    ``out_y``: four array operations for any number of vectors."""
+    cp, sp = c[..., None] * pairs, s[..., None] * pairs
+    np.add(cp[..., 0], sp[..., 1], out=out_x)
+    np.subtract(cp[..., 1], sp[..., 0], out=out_y)
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a_x b_x + a_y b_y of vectors (..., 2), as the component-wise expression rounds it."""
+    prod = a * b
+    return prod[..., 0] + prod[..., 1]
+
+
+def _over_slots(ufunc: np.ufunc, x: np.ndarray) -> np.ndarray:
+    """``ufunc`` folded over the last (slot) axis: (..., K) -> (...). K - 1 calls on slot
+    views cost a fraction of a reduction over a short last axis."""
+    if x.shape[-1] == 1:
+        return x[..., 0]
+    acc = ufunc(x[..., 0], x[..., 1])
+    for j in range(2, x.shape[-1]):
+        ufunc(acc, x[..., j], out=acc)
+    return acc
+
+
 @dataclass
 class Lookahead:
     """Scores every candidate action of every joint state in one batch."""
@@ -92,6 +142,7 @@ class Lookahead:
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
         self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._terms: _ActionTerms | None = None
 
     def step(self, js: Array, actions: Array | None = None) -> tuple[Array, Array, Array, Array]:
         """Next joint states (B, A, D), rewards (B, A), discounts (B, A) and terminal
@@ -198,78 +249,76 @@ class Lookahead:
         self, js: np.ndarray, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` for numpy input: the same quantities as the generic path (tests
-        hold the two together), computed with about a third of the array operations,
-        since for a query's few hundred elements each operation's fixed cost, not its
-        arithmetic, sets the time. Column writes into one preallocated array replace
-        stacking, the quadratic of the relative motion is shared, and each penalty is
-        computed only where someone can incur it."""
+        hold the two together), computed with a fraction of its array operations, since
+        for a query's few hundred elements each operation's fixed cost, not its
+        arithmetic, sets the time. x and y components travel together as the last axis
+        of one array, results are written into one preallocated array, the relative
+        motion's quadratic is shared, and each term is computed only where it can occur."""
         cfg, dt = self.config, self.horizon
         b, d = js.shape
         k = (d - EGO_DIM) // OTHER_DIM
         na = actions.shape[0]
-        ax, ay = actions[:, 0], actions[:, 1]
+        terms = self._action_terms(actions)
         vp, dg, r = js[:, VPREF, None], js[:, DG, None], js[:, R, None]  # (B, 1)
-        ux, uy = ax * vp, ay * vp  # (B, A)
-        qx, qy = ux * dt, uy * dt
+        u = actions * vp[..., None]  # (B, A, 2) m/s in the old frame
+        q = u * dt
+        qx, qy = q[..., 0], q[..., 1]
         gx = dg - qx
-        dg_new = np.hypot(gx, qy)
+        nxt = np.empty((b, na, d))
+        np.hypot(gx, qy, out=nxt[..., DG])
         theta = np.arctan2(-qy, gx)
         c, s = np.cos(theta), np.sin(theta)
-        nxt = np.empty((b, na, d))
-        nxt[..., DG] = dg_new
-        nxt[..., VPREF] = vp
-        nxt[..., VX] = c * ux + s * uy
-        nxt[..., VY] = c * uy - s * ux
+        nxt[..., _EGO_KEPT] = js[:, None, _EGO_KEPT]
+        _rotate(u, c, s, nxt[..., VX], nxt[..., VY])
         # A unit action's own heading; standing still keeps the agent's heading.
-        moving = (ax * ax + ay * ay) > 0.0
-        heading = np.where(moving, np.arctan2(ay, ax), js[:, PSI, None])
+        heading = np.where(terms.moving, terms.heading, js[:, PSI, None])
         nxt[..., PSI] = wrap_angle(heading - theta)
-        nxt[..., R] = r
 
         nb = js[:, EGO_DIM:].reshape(b, 1, k, OTHER_DIM)
-        px, py, ovx, ovy = nb[..., PX], nb[..., PY], nb[..., OVX], nb[..., OVY]  # (B, 1, K)
-        qxx, qyy = qx[..., None], qy[..., None]
-        rx = (px + ovx * dt) - qxx  # (B, A, K), old frame
-        ry = (py + ovy * dt) - qyy
-        cc, ss = c[..., None], s[..., None]
+        p, ov = nb[..., PX : PY + 1], nb[..., OVX : OVY + 1]  # (B, 1, K, 2)
+        # Relative position at the end of the step and neighbour velocity, (B, A, K, 2, 2),
+        # rotated into the new frame together.
+        pairs = np.empty((b, na, k, 2, 2))
+        np.subtract(p + ov * dt, q[:, :, None], out=pairs[..., 0, :])
+        pairs[..., 1, :] = ov
         out = nxt[..., EGO_DIM:].reshape(b, na, k, OTHER_DIM)
-        out[..., PX] = cc * rx + ss * ry
-        out[..., PY] = cc * ry - ss * rx
-        out[..., OVX] = cc * ovx + ss * ovy
-        out[..., OVY] = cc * ovy - ss * ovx
-        out[..., OR] = nb[..., OR]
-        out[..., DA] = np.hypot(rx, ry)
+        cc, ss = c[..., None, None], s[..., None, None]
+        _rotate(pairs, cc, ss, out[..., PX : OVY + 1 : 2], out[..., PY : OVY + 1 : 2])
+        out[..., _NB_KEPT] = nb[..., _NB_KEPT]
+        np.hypot(pairs[..., 0, 0], pairs[..., 0, 1], out=out[..., DA])
         out[..., PHI] = wrap_angle(nb[..., PHI] - theta[..., None])
-        out[..., BON] = nb[..., BON]
 
         # Least surface gap over the step to every real neighbour (old frame), w the
         # neighbour's velocity relative to the agent; the relative motion's quadratic
         # serves the contact and proximity times below too.
-        wx, wy = ovx - ux[..., None], ovy - uy[..., None]
-        motion = relative_motion(px, py, wx, wy)
+        w = ov - u[:, :, None]  # (B, A, K, 2)
+        px, py, wx, wy = p[..., 0], p[..., 1], w[..., 0], w[..., 1]
+        motion = _dot(w, w), _dot(p, w), _dot(p, p)
         reach = nb[..., OR] + r[..., None]  # (B, 1, K)
         real = nb[..., BON] > 0.5
         dist = min_distance_over_step(px, py, wx, wy, dt, motion)
-        min_gap = np.where(real, dist - reach, np.inf).min(axis=-1)  # (B, A)
-        # Arrival: the point of the step nearest the goal, as the world judges it.
-        frac = segment_fraction(0.0, 0.0, qx, qy, dg, 0.0)
+        # A virtual slot's reach of -inf makes its gap +inf, out of every minimum.
+        min_gap = _over_slots(np.minimum, dist - np.where(real, reach, -np.inf))  # (B, A)
         collided = min_gap < 0.0
-        reached = (np.hypot(qx * frac - dg, qy * frac) <= cfg.goal_tolerance) & ~collided
+        reached, frac = self._arrival(q, dg, vp, terms.max_speed, collided)
         close = min_gap < cfg.comfort_distance
         any_close = bool(close.any())
+        any_reached = reached is not None and bool(reached.any())
+        reached = np.zeros((b, na), dtype=bool) if reached is None else reached
         close_for: Any = dt
         if dt > cfg.dt and any_close:
             near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, dt, motion)
-            close_for = np.where(real, near, 0.0).max(axis=-1)
-        if any_close or bool(reached.any()):
+            close_for = _over_slots(np.maximum, np.where(real, near, 0.0))
+        if any_close or any_reached:
             reward = collision_reward(min_gap, reached, cfg, close_for)
         else:
             reward = np.zeros((b, na))
-        if dt > cfg.dt and bool(reached.any()):
+        if dt > cfg.dt and any_reached:
             reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
-        if dt > cfg.dt and bool(collided.any()):
+        # A collision is a near miss too: without one, no action collides.
+        if dt > cfg.dt and any_close and bool(collided.any()):
             contact = time_to_contact(px, py, wx, wy, reach, dt, motion)
-            contact = np.where(real, contact, dt + 1.0).min(axis=-1)
+            contact = _over_slots(np.minimum, np.where(real, contact, dt + 1.0))
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         if cfg.norm != "none":
             da = out[..., DA]
@@ -280,6 +329,30 @@ class Lookahead:
         discount = np.empty((b, na))
         discount[:] = self.gamma ** (dt * vp)
         return nxt, reward, discount, reached | collided
+
+    def _arrival(
+        self, q: np.ndarray, dg: np.ndarray, vp: np.ndarray, max_speed: float, collided: np.ndarray
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Arrival flags (B, A) and the fraction of the step at which the point nearest
+        the goal is passed, as the world judges arrival; (None, None) when no state is
+        near enough its goal for any action to arrive (the common case, at a few array
+        operations instead of a dozen)."""
+        # No point of a step of length <= max_speed * vp * dt comes nearer the goal than
+        # dg - max_speed * vp * dt; the margin covers the rounding of these bounds.
+        if bool((dg - vp * (max_speed * self.horizon) > self.config.goal_tolerance + 1e-9).all()):
+            return None, None
+        qx, qy = q[..., 0], q[..., 1]
+        frac = segment_fraction(0.0, 0.0, qx, qy, dg, 0.0)
+        reached = (np.hypot(qx * frac - dg, qy * frac) <= self.config.goal_tolerance) & ~collided
+        return reached, frac
+
+    def _action_terms(self, actions: np.ndarray) -> _ActionTerms:
+        """Per-action constants of a candidate set; cached for the env's own set."""
+        if actions is self.actions_np:
+            if self._terms is None:
+                self._terms = _ActionTerms.of(actions)
+            return self._terms
+        return _ActionTerms.of(actions)
 
     def _grid(self, b: int, na: int) -> tuple[np.ndarray, np.ndarray]:
         """Index arrays (B, 1) and (1, A) that pick one slot per state and action."""
