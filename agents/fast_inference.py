@@ -22,37 +22,50 @@ TORCH_ROWS = 128
 
 
 def _forward_torch(x: torch.Tensor, layers: list, head: list, k: int) -> torch.Tensor:
-    """The mirror's forward pass, on torch tensors (N, D) -> (N,)."""
+    """The mirror's forward pass, on torch tensors (N, D) -> (N,); see
+    :meth:`NumpyValueNet._symmetric_layers` for the layout of the symmetric layers."""
     m = x.shape[0]
-    if layers:
-        w, b, ws, u = layers[0]
-        both = torch.addmm(b, x, w)
-        n = (x[:, EGO_DIM:].reshape(-1, OTHER_DIM) @ ws).view(m, k, u)
-        for i in range(len(layers)):
-            n.add_(both[:, None, u:]).relu_()
-            buf = torch.empty(m, 2 * u)
-            torch.clamp(both[:, :u], min=0.0, out=buf[:, :u])
-            pooled = buf[:, u:]
-            pooled.copy_(n[:, 0])
-            last = i + 1 == len(layers)
-            for j in range(1, k):
-                if last:
-                    torch.maximum(pooled, n[:, j], out=pooled)
-                else:
-                    pooled.add_(n[:, j])
-            if last:
-                break
-            w, b, ws, u = layers[i + 1]
-            both = torch.addmm(b, buf, w)
-            n = (n.reshape(-1, n.shape[-1]) @ ws).view(m, k, u)
-        h = buf
-    else:
-        h = x
+    h, n = x, x[:, EGO_DIM:].reshape(-1, OTHER_DIM) if layers else None
+    for i, (w, b, ws, u) in enumerate(layers):
+        both = torch.addmm(b, h, w)
+        n = (n @ ws).view(m, k, u)
+        pooled = both[:, u:]
+        if i + 1 == len(layers):
+            pooled.add_(_fold_slots_torch(torch.maximum, n))
+        else:
+            n.add_(pooled[:, None]).relu_()
+            _fold_slots_torch(torch.add, n, out=pooled)
+            n = n.view(-1, u)
+        h = both.relu_()
     for i, (w, b) in enumerate(head):
         h = torch.addmm(b, h, w)
         if i < len(head) - 1:
             h.relu_()
     return h[:, 0]
+
+
+def _fold_slots_torch(op, n: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+    """``op`` folded over the slots of n (M, K, U) -> (M, U), into ``out`` if given."""
+    if n.shape[1] == 1:
+        return n[:, 0] if out is None else out.copy_(n[:, 0])
+    acc = op(n[:, 0], n[:, 1]) if out is None else op(n[:, 0], n[:, 1], out=out)
+    for j in range(2, n.shape[1]):
+        op(acc, n[:, j], out=acc)
+    return acc
+
+
+def _fold_slots(ufunc: np.ufunc, n: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``ufunc`` folded over the slots of n (M, K, U) -> (M, U), into ``out`` if given:
+    K - 1 element-wise calls on slot views, cheaper than a reduction over a middle axis."""
+    if n.shape[1] == 1:
+        if out is None:
+            return n[:, 0]
+        np.copyto(out, n[:, 0])
+        return out
+    acc = ufunc(n[:, 0], n[:, 1], out=out)
+    for j in range(2, n.shape[1]):
+        ufunc(acc, n[:, j], out=acc)
+    return acc
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
@@ -179,31 +192,28 @@ class NumpyValueNet:
     def _symmetric_layers(x: np.ndarray, layers: list, k: int) -> np.ndarray:
         """The symmetric layers and the max-pool: (N, D) -> (N, 2u).
 
-        Each layer's [ego, sum over slots] input and the pooled output are written into
-        the halves of one buffer, and the slot sum and maximum are K - 1 element-wise
-        operations on slot views: numpy's reductions over a middle axis and the
-        concatenations they would feed cost more than the matmuls at a 10-agent scene.
+        Each layer's matmul output holds the ego half and the pooled-input half; once
+        the pooled half has been added to every slot, the slot sum (or, after the last
+        layer, the maximum) overwrites it, so the buffer is the next layer's input with
+        no copy, and one rectifier serves both halves (slot sums of rectified values are
+        already non-negative). The last layer's maximum is taken before its pooled bias
+        is added and the rectifier applied: max_j relu(n_j + c) = relu(max_j n_j + c)
+        exactly (rounding is monotone), on one slot's elements instead of K.
         """
         m = len(x)
-        w, b, ws, u = layers[0]
-        both = x @ w
-        both += b
-        n = (x[:, EGO_DIM:].reshape(-1, OTHER_DIM) @ ws).reshape(m, k, u)
-        for i in range(len(layers)):
-            n += both[:, None, u:]
-            np.maximum(n, 0.0, out=n)
-            buf = np.empty((m, 2 * u), dtype=np.float32)
-            np.maximum(both[:, :u], 0.0, out=buf[:, :u])
-            pooled = buf[:, u:]
-            last = i + 1 == len(layers)
-            np.copyto(pooled, n[:, 0])
-            for j in range(1, k):
-                (np.maximum if last else np.add)(pooled, n[:, j], out=pooled)
-            if last:
-                return buf
-            w, b, ws, u = layers[i + 1]
-            both = buf @ w
+        h, n = x, x[:, EGO_DIM:].reshape(-1, OTHER_DIM)
+        for i, (w, b, ws, u) in enumerate(layers):
+            both = h @ w
             both += b
             # A 2-D matmul: numpy loops over the leading axis of a 3-D one.
-            n = (n.reshape(-1, n.shape[-1]) @ ws).reshape(m, k, u)
-        raise AssertionError("unreachable")
+            n = (n @ ws).reshape(m, k, u)
+            pooled = both[:, u:]
+            if i + 1 == len(layers):
+                pooled += _fold_slots(np.maximum, n)
+            else:
+                n += pooled[:, None]
+                np.maximum(n, 0.0, out=n)
+                _fold_slots(np.add, n, out=pooled)
+                n = n.reshape(-1, u)
+            h = np.maximum(both, 0.0, out=both)
+        return h
