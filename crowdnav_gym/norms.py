@@ -42,34 +42,53 @@ def right_handed_violations(ego: Array, other: Array) -> dict[str, Array]:
     return _violations(ego, other, 1.0)
 
 
+#: The boxes of p~ of eq. 7 (passing) and eq. 8 (overtaking), as strict lower and upper
+#: bounds (kind, coordinate), per side. The left sets test -p~y against the right sets'
+#: bounds, which is the test of p~y against the bounds negated and swapped, exactly.
+_BOXES = {
+    1.0: (np.array([[1.0, -2.0], [0.0, 0.0]]), np.array([[4.0, 0.0], [3.0, 1.0]])),
+    -1.0: (np.array([[1.0, 0.0], [0.0, -1.0]]), np.array([[4.0, 2.0], [3.0, 0.0]])),
+}
+#: Eq. 8's -3 pi / 4 < phi~ - psi < -pi / 4, per side (the left side reflects phi~ - psi).
+_CROSSING_DPHI = {1.0: (-3 * math.pi / 4, -math.pi / 4), -1.0: (math.pi / 4, 3 * math.pi / 4)}
+
+
+def _speed2(v: Array) -> Array:
+    """|v|^2 of velocities (..., 2), rounded as v_x ** 2 + v_y ** 2."""
+    sq = v * v
+    return sq[..., 0] + sq[..., 1]
+
+
 def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
     """Eq. 6-8 on the joint state reflected in the x-axis when ``side`` is -1.
 
     The reflection negates the lateral coordinates (p~y, v_y, v~y) and the headings
-    (psi, phi~); rather than copy and negate the blocks, the tests below negate the
-    three quantities they read: p~y, the heading difference phi~ - psi and the
-    lateral relative velocity of phi~_rot. The comparisons are those of eq. 6-8 with the
-    paper's strict bounds, so the left sets are the right sets' mirror image exactly.
+    (psi, phi~); rather than copy and negate the blocks, the tests below use bounds
+    mirrored for the quantities they read: p~y, the heading difference phi~ - psi and
+    the lateral relative velocity of phi~_rot. The comparisons are those of eq. 6-8 with
+    the paper's strict bounds, so the left sets are the right sets' mirror image exactly.
+    Both position boxes are tested at once on the (p~x, p~y) pair: on the few hundred
+    elements of a lookahead, the number of array operations sets the time.
     """
     far = (ego[..., DG] > GOAL_MARGIN) & (other[..., BON] > 0.5)
-    px = other[..., PX]
-    py = other[..., PY] if side > 0 else -other[..., PY]
     dphi = wrap_angle(other[..., PHI] - ego[..., PSI])
-    dphi = dphi if side > 0 else -dphi
-    # Where nobody is in front (passing, overtaking) or within 2 m (crossing), the
+    lo, hi = _BOXES[side]
+    if not isinstance(other, np.ndarray):
+        lo, hi = other.new_tensor(lo), other.new_tensor(hi)
+    pos = other[..., None, PX : PY + 1]
+    inside = (pos > lo) & (pos < hi)
+    # Where nobody is in either box (passing, overtaking) or within 2 m (crossing), the
     # remaining tests cannot hold: skipping them is most of the saving on a query.
-    ahead = far & (px > 0) & (px < 4)
-    passing = overtaking = ahead
-    if bool(ahead.any()):
+    boxed = far[..., None] & inside[..., 0] & inside[..., 1]  # (..., 2): passing, overtaking
+    passing = overtaking = boxed[..., 0]  # nobody boxed: all False
+    if bool(boxed.any()):
         adphi = abs(dphi)
-        passing = ahead & (px > 1) & (py > -2) & (py < 0) & (adphi > 3 * math.pi / 4)
+        passing = boxed[..., 0] & (adphi > 3 * math.pi / 4)
         # |v| > |v~| compared as squares: the square root is monotone.
-        speed2 = ego[..., VX] ** 2 + ego[..., VY] ** 2
-        other_speed2 = other[..., OVX] ** 2 + other[..., OVY] ** 2
-        overtaking = (
-            ahead & (px < 3) & (py > 0) & (py < 1) & (adphi < math.pi / 4) & (speed2 > other_speed2)
-        )
-    crossing = far & (other[..., DA] < 2) & (dphi > -3 * math.pi / 4) & (dphi < -math.pi / 4)
+        faster = _speed2(ego[..., VX : VY + 1]) > _speed2(other[..., OVX : OVY + 1])
+        overtaking = boxed[..., 1] & (adphi < math.pi / 4) & faster
+    lo_phi, hi_phi = _CROSSING_DPHI[side]
+    crossing = far & (other[..., DA] < 2) & (dphi > lo_phi) & (dphi < hi_phi)
     if bool(crossing.any()):
         # phi~_rot = atan((v~x - v_x) / (v~y - v_y)) > 0 exactly when the ratio is > 0
         # (atan is odd and increasing; the paper's one-argument form). 0/0 gives NaN,
