@@ -363,9 +363,19 @@ class Lookahead:
     def action_values(self, value_fn: Any, js: Array) -> Array:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).
 
-        ``value_fn`` maps next joint states (B, A, D) to values (B, A): a torch network
+        ``value_fn`` maps next joint states (..., D) to values (...): a torch network
         for torch input, a numpy callable (:class:`agents.fast_inference.NumpyValueNet`)
-        for numpy input."""
+        for numpy input, which is given the (N, D) states of the non-terminal actions."""
         nxt, reward, discount, terminal = self.step(js)
-        v = value_fn(nxt if isinstance(js, torch.Tensor) else nxt.astype(np.float32))
-        return reward + ~terminal * discount * v
+        if isinstance(js, torch.Tensor):
+            return reward + ~terminal * discount * value_fn(nxt)
+        live = ~terminal
+        if live.all():
+            v = value_fn(nxt.astype(np.float32))
+        else:
+            # A terminal action has no future value: only the others go through the
+            # network (in a crowded scene, a fifth of the rows collide or arrive).
+            v = np.zeros(live.shape, dtype=np.float32)
+            if live.any():
+                v[live] = value_fn(nxt[live].astype(np.float32))
+        return reward + live * discount * v
