@@ -39,6 +39,7 @@ import torch
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
+    RelativeMotion,
     min_distance_over_step,
     segment_fraction,
     time_to_contact,
@@ -74,54 +75,31 @@ NORM_REACH = math.hypot(4.0, 2.0)
 Array = Any
 
 
-#: The columns a step leaves unchanged: v_pref and r of the ego block, r~ and b~on of a
-#: neighbour block (one strided slice each, so one copy).
-_EGO_KEPT = slice(VPREF, R + 1, R - VPREF)
-_NB_KEPT = slice(OR, BON + 1, BON - OR)
-assert list(range(EGO_DIM))[_EGO_KEPT] == [VPREF, R]
-assert list(range(OTHER_DIM))[_NB_KEPT] == [OR, BON]
-
-
 @dataclass(frozen=True)
 class _ActionTerms:
     """What the query path needs of a candidate set beyond the velocities themselves."""
 
+    ax: np.ndarray  # (A,) contiguous x and y components of the unit velocities
+    ay: np.ndarray
     heading: np.ndarray  # (A,) each action's direction in the goal frame (rad)
     moving: np.ndarray  # (A,) False for the stop action, which keeps the agent's heading
     max_speed: float  # the largest speed in the set, in units of v_pref
 
     @classmethod
     def of(cls, actions: np.ndarray) -> _ActionTerms:
-        ax, ay = actions[:, 0], actions[:, 1]
-        speed = np.hypot(ax, ay)
-        return cls(np.arctan2(ay, ax), (ax * ax + ay * ay) > 0.0, float(speed.max(initial=0.0)))
+        ax, ay = np.ascontiguousarray(actions[:, 0]), np.ascontiguousarray(actions[:, 1])
+        speed = float(np.hypot(ax, ay).max(initial=0.0))
+        return cls(ax, ay, np.arctan2(ay, ax), (ax * ax + ay * ay) > 0.0, speed)
 
 
-def _rotate(
-    pairs: np.ndarray, c: np.ndarray, s: np.ndarray, out_x: np.ndarray, out_y: np.ndarray
-) -> None:
-    """Write the vectors ``pairs`` (..., 2) expressed in a frame turned by the angle with
-    cosine ``c`` and sine ``s`` (broadcasting to ``pairs[..., 0]``) into ``out_x`` and
-    ``out_y``: four array operations for any number of vectors."""
-    cp, sp = c[..., None] * pairs, s[..., None] * pairs
-    np.add(cp[..., 0], sp[..., 1], out=out_x)
-    np.subtract(cp[..., 1], sp[..., 0], out=out_y)
-
-
-def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a_x b_x + a_y b_y of vectors (..., 2), as the component-wise expression rounds it."""
-    prod = a * b
-    return prod[..., 0] + prod[..., 1]
-
-
-def _over_slots(ufunc: np.ufunc, x: np.ndarray) -> np.ndarray:
-    """``ufunc`` folded over the last (slot) axis: (..., K) -> (...). K - 1 calls on slot
-    views cost a fraction of a reduction over a short last axis."""
-    if x.shape[-1] == 1:
-        return x[..., 0]
-    acc = ufunc(x[..., 0], x[..., 1])
-    for j in range(2, x.shape[-1]):
-        ufunc(acc, x[..., j], out=acc)
+def _fold(ufunc: np.ufunc, x: np.ndarray) -> np.ndarray:
+    """``ufunc`` folded over the leading (slot) axis: (K, ...) -> (...), in K - 1 calls
+    on contiguous slot blocks."""
+    if len(x) == 1:
+        return x[0]
+    acc = ufunc(x[0], x[1])
+    for j in range(2, len(x)):
+        ufunc(acc, x[j], out=acc)
     return acc
 
 
@@ -249,89 +227,121 @@ class Lookahead:
         self, js: np.ndarray, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` for numpy input: the same quantities as the generic path (tests
-        hold the two together), computed with a fraction of its array operations, since
-        for a query's few hundred elements each operation's fixed cost, not its
-        arithmetic, sets the time. x and y components travel together as the last axis
-        of one array, results are written into one preallocated array, the relative
-        motion's quadratic is shared, and each term is computed only where it can occur."""
+        hold the two together) with the same floating-point operations, arranged for
+        numpy's per-operation cost, which on a query's few hundred elements sets the
+        time. Every quantity is a contiguous block, fields first: (B, A) per action,
+        (K, B, A) per action and neighbour slot, so that element-wise operations meet
+        operands of one shape or broadcast along a leading axis (several times cheaper
+        than broadcasting along a trailing one or striding through interleaved fields);
+        the blocks are interleaved into the joint-state layout once, at the end. The
+        relative motion's quadratic is shared, and each term is computed only where it
+        can occur."""
         cfg, dt = self.config, self.horizon
         b, d = js.shape
         k = (d - EGO_DIM) // OTHER_DIM
         na = actions.shape[0]
         terms = self._action_terms(actions)
         vp, dg, r = js[:, VPREF, None], js[:, DG, None], js[:, R, None]  # (B, 1)
-        u = actions * vp[..., None]  # (B, A, 2) m/s in the old frame
-        q = u * dt
-        qx, qy = q[..., 0], q[..., 1]
+        ux, uy = terms.ax * vp, terms.ay * vp  # (B, A) m/s in the old frame
+        qx, qy = ux * dt, uy * dt
         gx = dg - qx
-        nxt = np.empty((b, na, d))
-        np.hypot(gx, qy, out=nxt[..., DG])
-        theta = np.arctan2(-qy, gx)
+        ego = np.empty((EGO_DIM, b, na))
+        np.hypot(gx, qy, out=ego[DG])
+        theta = np.arctan2(-qy, gx)  # the new goal frame's angle in the old one
         c, s = np.cos(theta), np.sin(theta)
-        nxt[..., _EGO_KEPT] = js[:, None, _EGO_KEPT]
-        _rotate(u, c, s, nxt[..., VX], nxt[..., VY])
+        ego[VPREF], ego[R] = vp, r
+        np.add(c * ux, s * uy, out=ego[VX])
+        np.subtract(c * uy, s * ux, out=ego[VY])
         # A unit action's own heading; standing still keeps the agent's heading.
-        heading = np.where(terms.moving, terms.heading, js[:, PSI, None])
-        nxt[..., PSI] = wrap_angle(heading - theta)
+        ego[PSI] = wrap_angle(np.where(terms.moving, terms.heading, js[:, PSI, None]) - theta)
 
-        nb = js[:, EGO_DIM:].reshape(b, 1, k, OTHER_DIM)
-        p, ov = nb[..., PX : PY + 1], nb[..., OVX : OVY + 1]  # (B, 1, K, 2)
-        # Relative position at the end of the step and neighbour velocity, (B, A, K, 2, 2),
-        # rotated into the new frame together.
-        pairs = np.empty((b, na, k, 2, 2))
-        np.subtract(p + ov * dt, q[:, :, None], out=pairs[..., 0, :])
-        pairs[..., 1, :] = ov
-        out = nxt[..., EGO_DIM:].reshape(b, na, k, OTHER_DIM)
-        cc, ss = c[..., None, None], s[..., None, None]
-        _rotate(pairs, cc, ss, out[..., PX : OVY + 1 : 2], out[..., PY : OVY + 1 : 2])
-        out[..., _NB_KEPT] = nb[..., _NB_KEPT]
-        np.hypot(pairs[..., 0, 0], pairs[..., 0, 1], out=out[..., DA])
-        out[..., PHI] = wrap_angle(nb[..., PHI] - theta[..., None])
+        old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
+        px, py, ovx, ovy = old[PX], old[PY], old[OVX], old[OVY]  # (K, B, 1)
+        rx = (px + ovx * dt) - qx  # (K, B, A), old frame
+        ry = (py + ovy * dt) - qy
+        nb = np.empty((OTHER_DIM, k, b, na))
+        np.add(c * rx, s * ry, out=nb[PX])
+        np.subtract(c * ry, s * rx, out=nb[PY])
+        np.add(c * ovx, s * ovy, out=nb[OVX])
+        np.subtract(c * ovy, s * ovx, out=nb[OVY])
+        nb[OR], nb[BON] = old[OR], old[BON]
+        np.hypot(rx, ry, out=nb[DA])
+        nb[PHI] = wrap_angle(old[PHI] - theta)
+        nxt = np.empty((b, na, d))
+        nxt[..., :EGO_DIM] = ego.transpose(1, 2, 0)
+        nxt[..., EGO_DIM:].reshape(b, na, k, OTHER_DIM)[:] = nb.transpose(2, 3, 1, 0)
 
+        reward, terminal = self._step_reward(qx, qy, dg, vp, r, old, ux, uy, terms.max_speed)
+        if cfg.norm != "none" and bool((nb[DA] < NORM_REACH).any()):
+            closest = self._closest(nb)
+            reward = reward + norm_reward(ego.transpose(1, 2, 0), closest, cfg, dt)
+        discount = np.empty((b, na))
+        discount[:] = self.gamma ** (dt * vp)
+        return nxt, reward, discount, terminal
+
+    def _step_reward(
+        self,
+        qx: np.ndarray,
+        qy: np.ndarray,
+        dg: np.ndarray,
+        vp: np.ndarray,
+        r: np.ndarray,
+        old: np.ndarray,
+        ux: np.ndarray,
+        uy: np.ndarray,
+        max_speed: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """R_col of every action (B, A) and whether it ends the episode, from the step
+        ``q`` (B, A) and the neighbours' blocks ``old`` (8, K, B, 1), fields first."""
+        cfg, dt = self.config, self.horizon
+        px, py, ovx, ovy = old[PX], old[PY], old[OVX], old[OVY]
         # Least surface gap over the step to every real neighbour (old frame), w the
         # neighbour's velocity relative to the agent; the relative motion's quadratic
         # serves the contact and proximity times below too.
-        w = ov - u[:, :, None]  # (B, A, K, 2)
-        px, py, wx, wy = p[..., 0], p[..., 1], w[..., 0], w[..., 1]
-        motion = _dot(w, w), _dot(p, w), _dot(p, p)
-        reach = nb[..., OR] + r[..., None]  # (B, 1, K)
-        real = nb[..., BON] > 0.5
+        wx, wy = ovx - ux, ovy - uy  # (K, B, A)
+        motion = RelativeMotion(wx * wx + wy * wy, px * wx + py * wy, px * px + py * py)
+        reach = old[OR] + r  # (K, B, 1)
+        real = old[BON] > 0.5
         dist = min_distance_over_step(px, py, wx, wy, dt, motion)
         # A virtual slot's reach of -inf makes its gap +inf, out of every minimum.
-        min_gap = _over_slots(np.minimum, dist - np.where(real, reach, -np.inf))  # (B, A)
+        min_gap = _fold(np.minimum, dist - np.where(real, reach, -np.inf))  # (B, A)
         collided = min_gap < 0.0
-        reached, frac = self._arrival(q, dg, vp, terms.max_speed, collided)
-        close = min_gap < cfg.comfort_distance
-        any_close = bool(close.any())
+        reached, frac = self._arrival(qx, qy, dg, vp, max_speed, collided)
+        any_close = bool((min_gap < cfg.comfort_distance).any())
         any_reached = reached is not None and bool(reached.any())
-        reached = np.zeros((b, na), dtype=bool) if reached is None else reached
+        reached = np.zeros(min_gap.shape, dtype=bool) if reached is None else reached
         close_for: Any = dt
         if dt > cfg.dt and any_close:
             near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, dt, motion)
-            close_for = _over_slots(np.maximum, np.where(real, near, 0.0))
+            close_for = _fold(np.maximum, np.where(real, near, 0.0))
         if any_close or any_reached:
             reward = collision_reward(min_gap, reached, cfg, close_for)
         else:
-            reward = np.zeros((b, na))
+            reward = np.zeros(min_gap.shape)
         if dt > cfg.dt and any_reached:
             reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
         # A collision is a near miss too: without one, no action collides.
         if dt > cfg.dt and any_close and bool(collided.any()):
             contact = time_to_contact(px, py, wx, wy, reach, dt, motion)
-            contact = _over_slots(np.minimum, np.where(real, contact, dt + 1.0))
+            contact = _fold(np.minimum, np.where(real, contact, dt + 1.0))
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
-        if cfg.norm != "none":
-            da = out[..., DA]
-            if bool((da < NORM_REACH).any()):
-                rows, cols = self._grid(b, na)
-                closest = out[rows, cols, da.argmin(axis=-1)]
-                reward = reward + norm_reward(nxt[..., :EGO_DIM], closest, cfg, dt)
-        discount = np.empty((b, na))
-        discount[:] = self.gamma ** (dt * vp)
-        return nxt, reward, discount, reached | collided
+        return reward, reached | collided
+
+    def _closest(self, nb: np.ndarray) -> np.ndarray:
+        """The block of each action's closest neighbour (B, A, 8), from the next
+        neighbour blocks ``nb`` (8, K, B, A); a view whose fields are contiguous."""
+        _, _, b, na = nb.shape
+        rows, cols = self._grid(b, na)
+        return nb[:, nb[DA].argmin(axis=0), rows, cols].transpose(1, 2, 0)
 
     def _arrival(
-        self, q: np.ndarray, dg: np.ndarray, vp: np.ndarray, max_speed: float, collided: np.ndarray
+        self,
+        qx: np.ndarray,
+        qy: np.ndarray,
+        dg: np.ndarray,
+        vp: np.ndarray,
+        max_speed: float,
+        collided: np.ndarray,
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """Arrival flags (B, A) and the fraction of the step at which the point nearest
         the goal is passed, as the world judges arrival; (None, None) when no state is
@@ -341,7 +351,6 @@ class Lookahead:
         # dg - max_speed * vp * dt; the margin covers the rounding of these bounds.
         if bool((dg - vp * (max_speed * self.horizon) > self.config.goal_tolerance + 1e-9).all()):
             return None, None
-        qx, qy = q[..., 0], q[..., 1]
         frac = segment_fraction(0.0, 0.0, qx, qy, dg, 0.0)
         reached = (np.hypot(qx * frac - dg, qy * frac) <= self.config.goal_tolerance) & ~collided
         return reached, frac

@@ -7,6 +7,7 @@ so one implementation serves the simulation and the batched value lookahead.
 from __future__ import annotations
 
 import math
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -35,24 +36,57 @@ def wrap_angle(a: Array) -> Array:
     return (a + math.pi) % TWO_PI - math.pi
 
 
+class RelativeMotion:
+    """The quadratic |dp + dv t|^2 = a t^2 + 2 b t + p2 of two points moving linearly,
+    (a, b, p2) = (|dv|^2, dp . dv, |dp|^2), and the terms derived from it that
+    :func:`min_distance_over_step`, :func:`time_to_contact` and :func:`time_within`
+    share, each computed once, on first use. Pass one as their ``motion=`` to share it."""
+
+    def __init__(self, a: Array, b: Array, p2: Array) -> None:
+        self.a, self.b, self.p2 = a, b, p2
+
+    @cached_property
+    def neg_b(self) -> Array:
+        return -self.b
+
+    @cached_property
+    def b2(self) -> Array:
+        return self.b * self.b
+
+    @cached_property
+    def a_safe(self) -> Array:
+        """``a`` kept off zero, as a divisor."""
+        return clip(self.a, 1e-18, None)
+
+    @cached_property
+    def moving(self) -> Array:
+        """Relative motion to speak of (also rules out denormal speeds)."""
+        return self.a > 1e-12
+
+
+def relative_motion(dpx: Array, dpy: Array, dvx: Array, dvy: Array) -> RelativeMotion:
+    """The :class:`RelativeMotion` of relative position ``dp`` and velocity ``dv``."""
+    return RelativeMotion(dvx * dvx + dvy * dvy, dpx * dvx + dpy * dvy, dpx * dpx + dpy * dpy)
+
+
 def min_distance_over_step(
     dpx: Array,
     dpy: Array,
     dvx: Array,
     dvy: Array,
     dt: float,
-    motion: tuple[Array, Array, Array] | None = None,
+    motion: RelativeMotion | None = None,
 ) -> Array:
     """Least centre distance (m) of two points moving linearly over one step.
 
     ``dp`` is the relative position at the start of the step (m), ``dv`` the relative
     velocity held over the step (m/s). The distance ``|dp + dv t|`` is minimised over
     ``t in [0, dt]``, so a pass-through between the two sampled positions is caught.
-    ``motion``: see :func:`relative_motion`.
+    ``motion``: see :class:`RelativeMotion`.
     """
-    vv, pv, _ = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
+    m = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
     # t* = -pv / vv clipped to [0, dt]; vv == 0 implies pv == 0, hence t* = 0.
-    t = clip(-pv / clip(vv, 1e-18, None), 0.0, dt)
+    t = clip(m.neg_b / m.a_safe, 0.0, dt)
     x = dpx + dvx * t
     y = dpy + dvy * t
     return (x * x + y * y) ** 0.5
@@ -74,20 +108,14 @@ def point_segment_distance(
     return (x * x + y * y) ** 0.5
 
 
-def relative_motion(dpx: Array, dpy: Array, dvx: Array, dvy: Array) -> tuple[Array, Array, Array]:
-    """The quadratic |dp + dv t|^2 = a t^2 + 2 b t + p2 of two points moving linearly:
-    ``(a, b, p2)`` = (|dv|^2, dp . dv, |dp|^2). :func:`time_to_contact` and
-    :func:`time_within` take it precomputed (``motion=``) to share it."""
-    return dvx * dvx + dvy * dvy, dpx * dvx + dpy * dvy, dpx * dpx + dpy * dpy
-
-
 def _reach_quadratic(
-    dpx: Array, dpy: Array, dvx: Array, dvy: Array, reach: Array, motion: tuple | None
-) -> tuple[Array, Array, Array, Array]:
-    """|dp + dv t|^2 - reach^2 = a t^2 + 2 b t + c, and its discriminant b^2 - a c."""
-    a, b, p2 = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
-    c = p2 - reach * reach
-    return a, b, c, b * b - a * c
+    dpx: Array, dpy: Array, dvx: Array, dvy: Array, reach: Array, motion: RelativeMotion | None
+) -> tuple[RelativeMotion, Array, Array]:
+    """|dp + dv t|^2 - reach^2 = a t^2 + 2 b t + c: the motion, c and the discriminant
+    b^2 - a c."""
+    m = motion if motion is not None else relative_motion(dpx, dpy, dvx, dvy)
+    c = m.p2 - reach * reach
+    return m, c, m.b2 - m.a * c
 
 
 def time_to_contact(
@@ -97,15 +125,15 @@ def time_to_contact(
     dvy: Array,
     reach: Array,
     horizon: float,
-    motion: tuple[Array, Array, Array] | None = None,
+    motion: RelativeMotion | None = None,
 ) -> Array:
     """Earliest time (s) in [0, horizon] at which two points moving linearly come within
     ``reach`` (m) of each other; ``horizon`` + 1 where they never do. ``dp`` relative
-    position (m), ``dv`` relative velocity (m/s); ``motion`` see :func:`relative_motion`."""
-    a, b, c, disc = _reach_quadratic(dpx, dpy, dvx, dvy, reach, motion)
-    root = (-b - clip(disc, 0.0, None) ** 0.5) / clip(a, 1e-18, None)
-    # a ~ 0: no relative motion, so no new contact (also guards denormal speeds).
-    hit = (disc >= 0.0) & (b < 0.0) & (a > 1e-12) & (root <= horizon)
+    position (m), ``dv`` relative velocity (m/s); ``motion`` see :class:`RelativeMotion`."""
+    m, c, disc = _reach_quadratic(dpx, dpy, dvx, dvy, reach, motion)
+    root = (m.neg_b - clip(disc, 0.0, None) ** 0.5) / m.a_safe
+    # a ~ 0: no relative motion, so no new contact.
+    hit = (disc >= 0.0) & (m.b < 0.0) & m.moving & (root <= horizon)
     never = horizon + 1.0
     t = root * hit + never * ~hit
     return t * (c > 0.0)  # already within reach: contact at t = 0
@@ -118,16 +146,16 @@ def time_within(
     dvy: Array,
     reach: Array,
     horizon: float,
-    motion: tuple[Array, Array, Array] | None = None,
+    motion: RelativeMotion | None = None,
 ) -> Array:
     """How long (s) within [0, horizon] two points moving linearly stay closer than
     ``reach`` (m): the length of the interval where |dp + dv t| < reach. ``dp`` relative
-    position (m), ``dv`` relative velocity (m/s); ``motion`` see :func:`relative_motion`."""
-    a, b, c, disc = _reach_quadratic(dpx, dpy, dvx, dvy, reach, motion)
+    position (m), ``dv`` relative velocity (m/s); ``motion`` see :class:`RelativeMotion`."""
+    m, c, disc = _reach_quadratic(dpx, dpy, dvx, dvy, reach, motion)
     half = clip(disc, 0.0, None) ** 0.5
-    inv = 1.0 / clip(a, 1e-18, None)
-    enter = clip((-b - half) * inv, 0.0, horizon)
-    leave = clip((-b + half) * inv, 0.0, horizon)
-    moving = a > 1e-12
+    inv = 1.0 / m.a_safe
+    enter = clip((m.neg_b - half) * inv, 0.0, horizon)
+    leave = clip((m.neg_b + half) * inv, 0.0, horizon)
+    moving = m.moving
     # At rest relative to each other: close for the whole horizon, or never.
     return (leave - enter) * (moving & (disc > 0.0)) + horizon * (~moving & (c < 0.0))

@@ -171,3 +171,36 @@ def test_fast_numpy_path_matches_the_generic_torch_path_on_crowded_scenes(norm, 
                 break
     assert seen["close"] and seen["collided"] and seen["reached"]
     assert seen["norm"] == (norm != "none")
+
+
+def test_a_custom_action_set_scores_as_the_same_actions_of_the_env_set():
+    from crowdnav_gym.joint_state import world_joint_states
+
+    cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", num_slots=3, norm="right")
+    env = CrowdNavEnv(config=cfg.replace(area_size=4.0, min_travel=1.0))
+    env.reset(seed=1)
+    js = world_joint_states(env.unwrapped.world, np.arange(6), cfg)
+    la = Lookahead(cfg, horizon=2.0)
+    full = la.step(js)
+    some = la.step(js, la.actions_np[::3].copy())
+    for a, b in zip(full, some, strict=True):
+        assert np.array_equal(a[:, ::3], b)
+
+
+def test_terminal_actions_are_worth_their_reward_and_the_others_add_the_discounted_value():
+    from agents.fast_inference import NumpyValueNet
+    from agents.networks import SymmetricValueNet
+    from crowdnav_gym.joint_state import world_joint_states
+
+    torch.manual_seed(0)
+    cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", num_slots=3)
+    env = CrowdNavEnv(config=cfg.replace(area_size=4.0, min_travel=1.0))
+    env.reset(seed=0)
+    js = world_joint_states(env.unwrapped.world, np.arange(6), cfg)
+    la, net = Lookahead(cfg, horizon=2.0), NumpyValueNet(SymmetricValueNet(3))
+    nxt, reward, discount, terminal = la.step(js)
+    assert terminal.any() and not terminal.all()
+    q = la.action_values(net, js)
+    assert np.array_equal(q[terminal], reward[terminal])
+    want = reward + discount * net(nxt.astype(np.float32))
+    assert np.allclose(q[~terminal], want[~terminal], atol=1e-6)
