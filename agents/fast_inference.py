@@ -18,23 +18,29 @@ from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM
 #: From this many rows (a scene of several agents), the forward pass runs on torch
 #: tensors: its matmuls (MKL) and in-place element-wise operations are faster than
 #: numpy's at that size, and its higher per-call cost no longer matters.
-TORCH_ROWS = 128
+TORCH_ROWS = 96
 
 
-def _forward_torch(x: torch.Tensor, layers: list, head: list, k: int) -> torch.Tensor:
-    """The mirror's forward pass, on torch tensors (N, D) -> (N,); see
-    :meth:`NumpyValueNet._symmetric_layers` for the layout of the symmetric layers."""
+def _forward_torch(
+    x: torch.Tensor, nbr: torch.Tensor, layers: list, head: list, k: int
+) -> torch.Tensor:
+    """The mirror's forward pass, on torch tensors (N, D) -> (N,), as
+    :meth:`NumpyValueNet._symmetric_layers` computes it, but with the neighbour rows
+    ``nbr`` (K N, 8) slot-major (slot 0 of every state, then slot 1, ...): the slot sums
+    and maxima and the pooled input's broadcast then run on contiguous blocks, at a
+    fraction of torch's cost on interleaved slot views. (MKL's matmul rows do not depend
+    on their order, so the values are those of the state-major order.)"""
     m = x.shape[0]
-    h, n = x, x[:, EGO_DIM:].reshape(-1, OTHER_DIM) if layers else None
+    h, n = x, nbr
     for i, (w, b, ws, u) in enumerate(layers):
         both = torch.addmm(b, h, w)
-        n = (n @ ws).view(m, k, u)
+        n = (n @ ws).view(k, m, u)
         pooled = both[:, u:]
         if i + 1 == len(layers):
-            pooled.add_(_fold_slots_torch(torch.maximum, n))
+            pooled.add_(_fold(torch.maximum, n))
         else:
-            n.add_(pooled[:, None]).relu_()
-            _fold_slots_torch(torch.add, n, out=pooled)
+            n.add_(pooled).relu_()
+            _fold(torch.add, n, out=pooled)
             n = n.view(-1, u)
         h = both.relu_()
     for i, (w, b) in enumerate(head):
@@ -44,13 +50,14 @@ def _forward_torch(x: torch.Tensor, layers: list, head: list, k: int) -> torch.T
     return h[:, 0]
 
 
-def _fold_slots_torch(op, n: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
-    """``op`` folded over the slots of n (M, K, U) -> (M, U), into ``out`` if given."""
-    if n.shape[1] == 1:
-        return n[:, 0] if out is None else out.copy_(n[:, 0])
-    acc = op(n[:, 0], n[:, 1]) if out is None else op(n[:, 0], n[:, 1], out=out)
-    for j in range(2, n.shape[1]):
-        op(acc, n[:, j], out=acc)
+def _fold(op, n: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+    """``op`` folded over the leading (slot) axis of n (K, M, U) -> (M, U), into ``out``
+    if given."""
+    if len(n) == 1:
+        return n[0] if out is None else out.copy_(n[0])
+    acc = op(n[0], n[1]) if out is None else op(n[0], n[1], out=out)
+    for j in range(2, len(n)):
+        op(acc, n[j], out=acc)
     return acc
 
 
@@ -162,9 +169,13 @@ class NumpyValueNet:
         k = (x.shape[1] - EGO_DIM) // OTHER_DIM
         layers, head = self._layer_weights(k)
         if len(x) >= TORCH_ROWS:
+            # The slot-major neighbour rows are copied out by numpy, several times faster
+            # than torch's copy of a strided view.
+            nbr = x[:, EGO_DIM:].reshape(len(x), k, OTHER_DIM).transpose(1, 0, 2)
+            nbr = torch.from_numpy(nbr.reshape(-1, OTHER_DIM) if layers else nbr[:0, 0])
             with torch.inference_mode():
-                out = _forward_torch(torch.from_numpy(x), *self._torch_weights(k), k).numpy()
-            return out.reshape(lead)
+                out = _forward_torch(torch.from_numpy(x), nbr, *self._torch_weights(k), k)
+            return out.numpy().reshape(lead)
         if layers:
             h = self._symmetric_layers(x, layers, k)
         else:
