@@ -22,7 +22,7 @@ TORCH_ROWS = 96
 
 
 def _forward_torch(
-    x: torch.Tensor, nbr: torch.Tensor, layers: list, head: list, k: int
+    x: torch.Tensor, nbr: torch.Tensor | None, layers: list, head: list, k: int
 ) -> torch.Tensor:
     """The mirror's forward pass, on torch tensors (N, D) -> (N,), as
     :meth:`NumpyValueNet._symmetric_layers` computes it, but with the neighbour rows
@@ -166,26 +166,41 @@ class NumpyValueNet:
         x = np.asarray(x, dtype=np.float32)
         lead = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
-        k = (x.shape[1] - EGO_DIM) // OTHER_DIM
-        layers, head = self._layer_weights(k)
-        if len(x) >= TORCH_ROWS:
-            # The slot-major neighbour rows are copied out by numpy, several times faster
-            # than torch's copy of a strided view.
-            nbr = x[:, EGO_DIM:].reshape(len(x), k, OTHER_DIM).transpose(1, 0, 2)
-            nbr = torch.from_numpy(nbr.reshape(-1, OTHER_DIM) if layers else nbr[:0, 0])
+        m, k = len(x), (x.shape[1] - EGO_DIM) // OTHER_DIM
+        if m >= TORCH_ROWS:
+            layers, head = self._torch_weights(k)
+            nbr = None
+            if layers:
+                # The slot-major neighbour rows are copied out by numpy, several times
+                # faster than torch's copy of a strided view.
+                nbr = x[:, EGO_DIM:].reshape(m, k, OTHER_DIM).transpose(1, 0, 2)
+                nbr = torch.from_numpy(nbr.reshape(-1, OTHER_DIM))
             with torch.inference_mode():
-                out = _forward_torch(torch.from_numpy(x), nbr, *self._torch_weights(k), k)
+                out = _forward_torch(torch.from_numpy(x), nbr, layers, head, k)
             return out.numpy().reshape(lead)
-        if layers:
-            h = self._symmetric_layers(x, layers, k)
-        else:
-            h = x
+        layers, head = self._numpy_weights(k, m)
+        h = self._symmetric_layers(x, layers, k) if layers else x
         for i, (w, b) in enumerate(head):
             h = h @ w
-            h += b
+            h += b[:m]
             if i < len(head) - 1:
                 np.maximum(h, 0.0, out=h)
         return h[:, 0].reshape(lead)
+
+    def _numpy_weights(self, k: int, rows: int) -> tuple[list, list]:
+        """:meth:`_layer_weights` with each bias repeated over at least ``rows`` rows:
+        on a query's few dozen rows, adding a block of the same shape costs half of
+        broadcasting one row."""
+        key = ("numpy", k)
+        if key not in self._k_cache or self._k_cache[key][0] < rows:
+            layers, head = self._layer_weights(k)
+            n = max(rows, TORCH_ROWS)
+            self._k_cache[key] = (
+                n,
+                [(w, np.tile(b, (n, 1)), ws, u) for w, b, ws, u in layers],
+                [(w, np.tile(b, (n, 1))) for w, b in head],
+            )
+        return self._k_cache[key][1:]
 
     def _torch_weights(self, k: int) -> tuple[list, list]:
         """:meth:`_layer_weights` as torch tensors sharing the numpy arrays' memory."""
@@ -201,7 +216,8 @@ class NumpyValueNet:
 
     @staticmethod
     def _symmetric_layers(x: np.ndarray, layers: list, k: int) -> np.ndarray:
-        """The symmetric layers and the max-pool: (N, D) -> (N, 2u).
+        """The symmetric layers and the max-pool: (N, D) -> (N, 2u), with the weights of
+        :meth:`_numpy_weights`.
 
         Each layer's matmul output holds the ego half and the pooled-input half; once
         the pooled half has been added to every slot, the slot sum (or, after the last
@@ -215,7 +231,7 @@ class NumpyValueNet:
         h, n = x, x[:, EGO_DIM:].reshape(-1, OTHER_DIM)
         for i, (w, b, ws, u) in enumerate(layers):
             both = h @ w
-            both += b
+            both += b[:m]
             # A 2-D matmul: numpy loops over the leading axis of a 3-D one.
             n = (n @ ws).reshape(m, k, u)
             pooled = both[:, u:]

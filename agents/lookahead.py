@@ -302,9 +302,11 @@ class Lookahead:
         motion = RelativeMotion(wx * wx + wy * wy, px * wx + py * wy, px * px + py * py)
         reach = old[OR] + r  # (K, B, 1)
         real = old[BON] > 0.5
+        # With every slot real (in a crowd), masking out virtual slots is the identity.
+        every = bool(real.all())
         dist = min_distance_over_step(px, py, wx, wy, dt, motion)
         # A virtual slot's reach of -inf makes its gap +inf, out of every minimum.
-        min_gap = _fold(np.minimum, dist - np.where(real, reach, -np.inf))  # (B, A)
+        min_gap = _fold(np.minimum, dist - (reach if every else np.where(real, reach, -np.inf)))
         collided = min_gap < 0.0
         reached, frac = self._arrival(qx, qy, dg, vp, max_speed, collided)
         any_close = bool((min_gap < cfg.comfort_distance).any())
@@ -313,7 +315,7 @@ class Lookahead:
         close_for: Any = dt
         if dt > cfg.dt and any_close:
             near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, dt, motion)
-            close_for = _fold(np.maximum, np.where(real, near, 0.0))
+            close_for = _fold(np.maximum, near if every else np.where(real, near, 0.0))
         if any_close or any_reached:
             reward = collision_reward(min_gap, reached, cfg, close_for)
         else:
@@ -323,7 +325,7 @@ class Lookahead:
         # A collision is a near miss too: without one, no action collides.
         if dt > cfg.dt and any_close and bool(collided.any()):
             contact = time_to_contact(px, py, wx, wy, reach, dt, motion)
-            contact = _fold(np.minimum, np.where(real, contact, dt + 1.0))
+            contact = _fold(np.minimum, contact if every else np.where(real, contact, dt + 1.0))
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         return reward, reached | collided
 

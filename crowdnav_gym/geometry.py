@@ -157,5 +157,8 @@ def time_within(
     enter = clip((m.neg_b - half) * inv, 0.0, horizon)
     leave = clip((m.neg_b + half) * inv, 0.0, horizon)
     moving = m.moving
+    within = (leave - enter) * (moving & (disc > 0.0))
+    if bool(moving.all()):  # the usual case; the term below adds zeros
+        return within
     # At rest relative to each other: close for the whole horizon, or never.
-    return (leave - enter) * (moving & (disc > 0.0)) + horizon * (~moving & (c < 0.0))
+    return within + horizon * (~moving & (c < 0.0))
