@@ -147,7 +147,9 @@ class CADRLPolicy(ValuePolicy):
         if is_torch:
             pairs = torch.cat([ego.expand(b, k, EGO_DIM), nb], dim=-1)
         else:
-            pairs = np.concatenate([np.broadcast_to(ego, (b, k, EGO_DIM)), nb], axis=-1)
+            # Two block writes cost a fraction of concatenating a broadcast view.
+            pairs = np.empty((b, k, EGO_DIM + OTHER_DIM))
+            pairs[..., :EGO_DIM], pairs[..., EGO_DIM:] = ego, nb
         q = self.pair_lookahead.action_values(self.value_fn(obs), pairs.reshape(b * k, -1))
         q = q.reshape(b, k, -1)
         # Virtual slots copy the closest neighbour, so they never change the minimum;
@@ -156,4 +158,15 @@ class CADRLPolicy(ValuePolicy):
         real[:, 0] = True
         if is_torch:
             return torch.where(real[..., None], q, torch.full_like(q, float("inf"))).amin(1)
-        return np.where(real[..., None], q, np.inf).min(axis=1)
+        return _min_over_real_slots(q, real)
+
+
+def _min_over_real_slots(q: np.ndarray, real: np.ndarray) -> np.ndarray:
+    """Minimum over the real slots of q (B, K, A) -> (B, A): no mask where every slot is
+    real, and K - 1 element-wise calls on slot blocks rather than a middle-axis reduction."""
+    if not real.all():
+        q = np.where(real[..., None], q, np.inf)
+    worst = q[:, 0].copy()
+    for j in range(1, q.shape[1]):
+        np.minimum(worst, q[:, j], out=worst)
+    return worst
