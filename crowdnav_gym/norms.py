@@ -42,21 +42,12 @@ def right_handed_violations(ego: Array, other: Array) -> dict[str, Array]:
     return _violations(ego, other, 1.0)
 
 
-#: The boxes of p~ of eq. 7 (passing) and eq. 8 (overtaking), as strict lower and upper
-#: bounds (kind, coordinate), per side. The left sets test -p~y against the right sets'
-#: bounds, which is the test of p~y against the bounds negated and swapped, exactly.
-_BOXES = {
-    1.0: (np.array([[1.0, -2.0], [0.0, 0.0]]), np.array([[4.0, 0.0], [3.0, 1.0]])),
-    -1.0: (np.array([[1.0, 0.0], [0.0, -1.0]]), np.array([[4.0, 2.0], [3.0, 0.0]])),
-}
+#: Strict bounds on p~y of the passing (eq. 7) and overtaking (eq. 8) sets, per side. The
+#: left sets test -p~y against the right sets' bounds, which is the test of p~y against
+#: those bounds negated and swapped, exactly.
+_PY_BOUNDS = {1.0: ((-2.0, 0.0), (0.0, 1.0)), -1.0: ((0.0, 2.0), (-1.0, 0.0))}
 #: Eq. 8's -3 pi / 4 < phi~ - psi < -pi / 4, per side (the left side reflects phi~ - psi).
 _CROSSING_DPHI = {1.0: (-3 * math.pi / 4, -math.pi / 4), -1.0: (math.pi / 4, 3 * math.pi / 4)}
-
-
-def _speed2(v: Array) -> Array:
-    """|v|^2 of velocities (..., 2), rounded as v_x ** 2 + v_y ** 2."""
-    sq = v * v
-    return sq[..., 0] + sq[..., 1]
 
 
 def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
@@ -67,26 +58,29 @@ def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
     mirrored for the quantities they read: p~y, the heading difference phi~ - psi and
     the lateral relative velocity of phi~_rot. The comparisons are those of eq. 6-8 with
     the paper's strict bounds, so the left sets are the right sets' mirror image exactly.
-    Both position boxes are tested at once on the (p~x, p~y) pair: on the few hundred
-    elements of a lookahead, the number of array operations sets the time.
     """
     far = (ego[..., DG] > GOAL_MARGIN) & (other[..., BON] > 0.5)
+    px, py = other[..., PX], other[..., PY]
     dphi = wrap_angle(other[..., PHI] - ego[..., PSI])
-    lo, hi = _BOXES[side]
-    if not isinstance(other, np.ndarray):
-        lo, hi = other.new_tensor(lo), other.new_tensor(hi)
-    pos = other[..., None, PX : PY + 1]
-    inside = (pos > lo) & (pos < hi)
-    # Where nobody is in either box (passing, overtaking) or within 2 m (crossing), the
+    # Where nobody is in front (passing, overtaking) or within 2 m (crossing), the
     # remaining tests cannot hold: skipping them is most of the saving on a query.
-    boxed = far[..., None] & inside[..., 0] & inside[..., 1]  # (..., 2): passing, overtaking
-    passing = overtaking = boxed[..., 0]  # nobody boxed: all False
-    if bool(boxed.any()):
+    ahead = far & (px > 0) & (px < 4)
+    passing = overtaking = ahead
+    if bool(ahead.any()):
+        (pass_lo, pass_hi), (ovtk_lo, ovtk_hi) = _PY_BOUNDS[side]
         adphi = abs(dphi)
-        passing = boxed[..., 0] & (adphi > 3 * math.pi / 4)
+        passing = ahead & (px > 1) & (py > pass_lo) & (py < pass_hi) & (adphi > 3 * math.pi / 4)
         # |v| > |v~| compared as squares: the square root is monotone.
-        faster = _speed2(ego[..., VX : VY + 1]) > _speed2(other[..., OVX : OVY + 1])
-        overtaking = boxed[..., 1] & (adphi < math.pi / 4) & faster
+        speed2 = ego[..., VX] ** 2 + ego[..., VY] ** 2
+        other_speed2 = other[..., OVX] ** 2 + other[..., OVY] ** 2
+        overtaking = (
+            ahead
+            & (px < 3)
+            & (py > ovtk_lo)
+            & (py < ovtk_hi)
+            & (adphi < math.pi / 4)
+            & (speed2 > other_speed2)
+        )
     lo_phi, hi_phi = _CROSSING_DPHI[side]
     crossing = far & (other[..., DA] < 2) & (dphi > lo_phi) & (dphi < hi_phi)
     if bool(crossing.any()):
