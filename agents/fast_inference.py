@@ -18,41 +18,61 @@ from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM
 #: From this many rows (a scene of several agents), the forward pass runs on torch
 #: tensors: its matmuls (MKL) and in-place element-wise operations are faster than
 #: numpy's at that size, and its higher per-call cost no longer matters.
-TORCH_ROWS = 128
+TORCH_ROWS = 96
 
 
-def _forward_torch(x: torch.Tensor, layers: list, head: list, k: int) -> torch.Tensor:
-    """The mirror's forward pass, on torch tensors (N, D) -> (N,)."""
+def _forward_torch(
+    x: torch.Tensor, nbr: torch.Tensor | None, layers: list, head: list, k: int
+) -> torch.Tensor:
+    """The mirror's forward pass, on torch tensors (N, D) -> (N,), as
+    :meth:`NumpyValueNet._symmetric_layers` computes it, but with the neighbour rows
+    ``nbr`` (K N, 8) slot-major (slot 0 of every state, then slot 1, ...): the slot sums
+    and maxima and the pooled input's broadcast then run on contiguous blocks, at a
+    fraction of torch's cost on interleaved slot views. (MKL's matmul rows do not depend
+    on their order, so the values are those of the state-major order.)"""
     m = x.shape[0]
-    if layers:
-        w, b, ws, u = layers[0]
-        both = torch.addmm(b, x, w)
-        n = (x[:, EGO_DIM:].reshape(-1, OTHER_DIM) @ ws).view(m, k, u)
-        for i in range(len(layers)):
-            n.add_(both[:, None, u:]).relu_()
-            buf = torch.empty(m, 2 * u)
-            torch.clamp(both[:, :u], min=0.0, out=buf[:, :u])
-            pooled = buf[:, u:]
-            pooled.copy_(n[:, 0])
-            last = i + 1 == len(layers)
-            for j in range(1, k):
-                if last:
-                    torch.maximum(pooled, n[:, j], out=pooled)
-                else:
-                    pooled.add_(n[:, j])
-            if last:
-                break
-            w, b, ws, u = layers[i + 1]
-            both = torch.addmm(b, buf, w)
-            n = (n.reshape(-1, n.shape[-1]) @ ws).view(m, k, u)
-        h = buf
-    else:
-        h = x
+    h, n = x, nbr
+    for i, (w, b, ws, u) in enumerate(layers):
+        both = torch.addmm(b, h, w)
+        n = (n @ ws).view(k, m, u)
+        pooled = both[:, u:]
+        if i + 1 == len(layers):
+            pooled.add_(_fold(torch.maximum, n))
+        else:
+            n.add_(pooled).relu_()
+            _fold(torch.add, n, out=pooled)
+            n = n.view(-1, u)
+        h = both.relu_()
     for i, (w, b) in enumerate(head):
         h = torch.addmm(b, h, w)
         if i < len(head) - 1:
             h.relu_()
     return h[:, 0]
+
+
+def _fold(op, n: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
+    """``op`` folded over the leading (slot) axis of n (K, M, U) -> (M, U), into ``out``
+    if given."""
+    if len(n) == 1:
+        return n[0] if out is None else out.copy_(n[0])
+    acc = op(n[0], n[1]) if out is None else op(n[0], n[1], out=out)
+    for j in range(2, len(n)):
+        op(acc, n[j], out=acc)
+    return acc
+
+
+def _fold_slots(ufunc: np.ufunc, n: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """``ufunc`` folded over the slots of n (M, K, U) -> (M, U), into ``out`` if given:
+    K - 1 element-wise calls on slot views, cheaper than a reduction over a middle axis."""
+    if n.shape[1] == 1:
+        if out is None:
+            return n[:, 0]
+        np.copyto(out, n[:, 0])
+        return out
+    acc = ufunc(n[:, 0], n[:, 1], out=out)
+    for j in range(2, n.shape[1]):
+        ufunc(acc, n[:, j], out=acc)
+    return acc
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
@@ -146,22 +166,41 @@ class NumpyValueNet:
         x = np.asarray(x, dtype=np.float32)
         lead = x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
-        k = (x.shape[1] - EGO_DIM) // OTHER_DIM
-        layers, head = self._layer_weights(k)
-        if len(x) >= TORCH_ROWS:
+        m, k = len(x), (x.shape[1] - EGO_DIM) // OTHER_DIM
+        if m >= TORCH_ROWS:
+            layers, head = self._torch_weights(k)
+            nbr = None
+            if layers:
+                # The slot-major neighbour rows are copied out by numpy, several times
+                # faster than torch's copy of a strided view.
+                nbr = x[:, EGO_DIM:].reshape(m, k, OTHER_DIM).transpose(1, 0, 2)
+                nbr = torch.from_numpy(nbr.reshape(-1, OTHER_DIM))
             with torch.inference_mode():
-                out = _forward_torch(torch.from_numpy(x), *self._torch_weights(k), k).numpy()
-            return out.reshape(lead)
-        if layers:
-            h = self._symmetric_layers(x, layers, k)
-        else:
-            h = x
+                out = _forward_torch(torch.from_numpy(x), nbr, layers, head, k)
+            return out.numpy().reshape(lead)
+        layers, head = self._numpy_weights(k, m)
+        h = self._symmetric_layers(x, layers, k) if layers else x
         for i, (w, b) in enumerate(head):
             h = h @ w
-            h += b
+            h += b[:m]
             if i < len(head) - 1:
                 np.maximum(h, 0.0, out=h)
         return h[:, 0].reshape(lead)
+
+    def _numpy_weights(self, k: int, rows: int) -> tuple[list, list]:
+        """:meth:`_layer_weights` with each bias repeated over at least ``rows`` rows:
+        on a query's few dozen rows, adding a block of the same shape costs half of
+        broadcasting one row."""
+        key = ("numpy", k)
+        if key not in self._k_cache or self._k_cache[key][0] < rows:
+            layers, head = self._layer_weights(k)
+            n = max(rows, TORCH_ROWS)
+            self._k_cache[key] = (
+                n,
+                [(w, np.tile(b, (n, 1)), ws, u) for w, b, ws, u in layers],
+                [(w, np.tile(b, (n, 1))) for w, b in head],
+            )
+        return self._k_cache[key][1:]
 
     def _torch_weights(self, k: int) -> tuple[list, list]:
         """:meth:`_layer_weights` as torch tensors sharing the numpy arrays' memory."""
@@ -177,33 +216,31 @@ class NumpyValueNet:
 
     @staticmethod
     def _symmetric_layers(x: np.ndarray, layers: list, k: int) -> np.ndarray:
-        """The symmetric layers and the max-pool: (N, D) -> (N, 2u).
+        """The symmetric layers and the max-pool: (N, D) -> (N, 2u), with the weights of
+        :meth:`_numpy_weights`.
 
-        Each layer's [ego, sum over slots] input and the pooled output are written into
-        the halves of one buffer, and the slot sum and maximum are K - 1 element-wise
-        operations on slot views: numpy's reductions over a middle axis and the
-        concatenations they would feed cost more than the matmuls at a 10-agent scene.
+        Each layer's matmul output holds the ego half and the pooled-input half; once
+        the pooled half has been added to every slot, the slot sum (or, after the last
+        layer, the maximum) overwrites it, so the buffer is the next layer's input with
+        no copy, and one rectifier serves both halves (slot sums of rectified values are
+        already non-negative). The last layer's maximum is taken before its pooled bias
+        is added and the rectifier applied: max_j relu(n_j + c) = relu(max_j n_j + c)
+        exactly (rounding is monotone), on one slot's elements instead of K.
         """
         m = len(x)
-        w, b, ws, u = layers[0]
-        both = x @ w
-        both += b
-        n = (x[:, EGO_DIM:].reshape(-1, OTHER_DIM) @ ws).reshape(m, k, u)
-        for i in range(len(layers)):
-            n += both[:, None, u:]
-            np.maximum(n, 0.0, out=n)
-            buf = np.empty((m, 2 * u), dtype=np.float32)
-            np.maximum(both[:, :u], 0.0, out=buf[:, :u])
-            pooled = buf[:, u:]
-            last = i + 1 == len(layers)
-            np.copyto(pooled, n[:, 0])
-            for j in range(1, k):
-                (np.maximum if last else np.add)(pooled, n[:, j], out=pooled)
-            if last:
-                return buf
-            w, b, ws, u = layers[i + 1]
-            both = buf @ w
-            both += b
+        h, n = x, x[:, EGO_DIM:].reshape(-1, OTHER_DIM)
+        for i, (w, b, ws, u) in enumerate(layers):
+            both = h @ w
+            both += b[:m]
             # A 2-D matmul: numpy loops over the leading axis of a 3-D one.
-            n = (n.reshape(-1, n.shape[-1]) @ ws).reshape(m, k, u)
-        raise AssertionError("unreachable")
+            n = (n @ ws).reshape(m, k, u)
+            pooled = both[:, u:]
+            if i + 1 == len(layers):
+                pooled += _fold_slots(np.maximum, n)
+            else:
+                n += pooled[:, None]
+                np.maximum(n, 0.0, out=n)
+                _fold_slots(np.add, n, out=pooled)
+                n = n.reshape(-1, u)
+            h = np.maximum(both, 0.0, out=both)
+        return h

@@ -39,8 +39,8 @@ import torch
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
+    RelativeMotion,
     min_distance_over_step,
-    relative_motion,
     segment_fraction,
     time_to_contact,
     time_within,
@@ -75,6 +75,34 @@ NORM_REACH = math.hypot(4.0, 2.0)
 Array = Any
 
 
+@dataclass(frozen=True)
+class _ActionTerms:
+    """What the query path needs of a candidate set beyond the velocities themselves."""
+
+    ax: np.ndarray  # (A,) contiguous x and y components of the unit velocities
+    ay: np.ndarray
+    heading: np.ndarray  # (A,) each action's direction in the goal frame (rad)
+    moving: np.ndarray  # (A,) False for the stop action, which keeps the agent's heading
+    max_speed: float  # the largest speed in the set, in units of v_pref
+
+    @classmethod
+    def of(cls, actions: np.ndarray) -> _ActionTerms:
+        ax, ay = np.ascontiguousarray(actions[:, 0]), np.ascontiguousarray(actions[:, 1])
+        speed = float(np.hypot(ax, ay).max(initial=0.0))
+        return cls(ax, ay, np.arctan2(ay, ax), (ax * ax + ay * ay) > 0.0, speed)
+
+
+def _fold(ufunc: np.ufunc, x: np.ndarray) -> np.ndarray:
+    """``ufunc`` folded over the leading (slot) axis: (K, ...) -> (...), in K - 1 calls
+    on contiguous slot blocks."""
+    if len(x) == 1:
+        return x[0]
+    acc = ufunc(x[0], x[1])
+    for j in range(2, len(x)):
+        ufunc(acc, x[j], out=acc)
+    return acc
+
+
 @dataclass
 class Lookahead:
     """Scores every candidate action of every joint state in one batch."""
@@ -92,6 +120,7 @@ class Lookahead:
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
         self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._terms: _ActionTerms | None = None
 
     def step(self, js: Array, actions: Array | None = None) -> tuple[Array, Array, Array, Array]:
         """Next joint states (B, A, D), rewards (B, A), discounts (B, A) and terminal
@@ -198,88 +227,143 @@ class Lookahead:
         self, js: np.ndarray, actions: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` for numpy input: the same quantities as the generic path (tests
-        hold the two together), computed with about a third of the array operations,
-        since for a query's few hundred elements each operation's fixed cost, not its
-        arithmetic, sets the time. Column writes into one preallocated array replace
-        stacking, the quadratic of the relative motion is shared, and each penalty is
-        computed only where someone can incur it."""
+        hold the two together) with the same floating-point operations, arranged for
+        numpy's per-operation cost, which on a query's few hundred elements sets the
+        time. Every quantity is a contiguous block, fields first: (B, A) per action,
+        (K, B, A) per action and neighbour slot, so that element-wise operations meet
+        operands of one shape or broadcast along a leading axis (several times cheaper
+        than broadcasting along a trailing one or striding through interleaved fields);
+        the blocks are interleaved into the joint-state layout once, at the end. The
+        relative motion's quadratic is shared, and each term is computed only where it
+        can occur."""
         cfg, dt = self.config, self.horizon
         b, d = js.shape
         k = (d - EGO_DIM) // OTHER_DIM
         na = actions.shape[0]
-        ax, ay = actions[:, 0], actions[:, 1]
+        terms = self._action_terms(actions)
         vp, dg, r = js[:, VPREF, None], js[:, DG, None], js[:, R, None]  # (B, 1)
-        ux, uy = ax * vp, ay * vp  # (B, A)
+        ux, uy = terms.ax * vp, terms.ay * vp  # (B, A) m/s in the old frame
         qx, qy = ux * dt, uy * dt
         gx = dg - qx
-        dg_new = np.hypot(gx, qy)
-        theta = np.arctan2(-qy, gx)
+        ego = np.empty((EGO_DIM, b, na))
+        np.hypot(gx, qy, out=ego[DG])
+        theta = np.arctan2(-qy, gx)  # the new goal frame's angle in the old one
         c, s = np.cos(theta), np.sin(theta)
-        nxt = np.empty((b, na, d))
-        nxt[..., DG] = dg_new
-        nxt[..., VPREF] = vp
-        nxt[..., VX] = c * ux + s * uy
-        nxt[..., VY] = c * uy - s * ux
+        ego[VPREF], ego[R] = vp, r
+        np.add(c * ux, s * uy, out=ego[VX])
+        np.subtract(c * uy, s * ux, out=ego[VY])
         # A unit action's own heading; standing still keeps the agent's heading.
-        moving = (ax * ax + ay * ay) > 0.0
-        heading = np.where(moving, np.arctan2(ay, ax), js[:, PSI, None])
-        nxt[..., PSI] = wrap_angle(heading - theta)
-        nxt[..., R] = r
+        ego[PSI] = wrap_angle(np.where(terms.moving, terms.heading, js[:, PSI, None]) - theta)
 
-        nb = js[:, EGO_DIM:].reshape(b, 1, k, OTHER_DIM)
-        px, py, ovx, ovy = nb[..., PX], nb[..., PY], nb[..., OVX], nb[..., OVY]  # (B, 1, K)
-        qxx, qyy = qx[..., None], qy[..., None]
-        rx = (px + ovx * dt) - qxx  # (B, A, K), old frame
-        ry = (py + ovy * dt) - qyy
-        cc, ss = c[..., None], s[..., None]
-        out = nxt[..., EGO_DIM:].reshape(b, na, k, OTHER_DIM)
-        out[..., PX] = cc * rx + ss * ry
-        out[..., PY] = cc * ry - ss * rx
-        out[..., OVX] = cc * ovx + ss * ovy
-        out[..., OVY] = cc * ovy - ss * ovx
-        out[..., OR] = nb[..., OR]
-        out[..., DA] = np.hypot(rx, ry)
-        out[..., PHI] = wrap_angle(nb[..., PHI] - theta[..., None])
-        out[..., BON] = nb[..., BON]
+        old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
+        px, py, ovx, ovy = old[PX], old[PY], old[OVX], old[OVY]  # (K, B, 1)
+        rx = (px + ovx * dt) - qx  # (K, B, A), old frame
+        ry = (py + ovy * dt) - qy
+        nb = np.empty((OTHER_DIM, k, b, na))
+        np.add(c * rx, s * ry, out=nb[PX])
+        np.subtract(c * ry, s * rx, out=nb[PY])
+        np.add(c * ovx, s * ovy, out=nb[OVX])
+        np.subtract(c * ovy, s * ovx, out=nb[OVY])
+        nb[OR], nb[BON] = old[OR], old[BON]
+        np.hypot(rx, ry, out=nb[DA])
+        nb[PHI] = wrap_angle(old[PHI] - theta)
+        nxt = np.empty((b, na, d))
+        nxt[..., :EGO_DIM] = ego.transpose(1, 2, 0)
+        nxt[..., EGO_DIM:].reshape(b, na, k, OTHER_DIM)[:] = nb.transpose(2, 3, 1, 0)
 
+        reward, terminal = self._step_reward(qx, qy, dg, vp, r, old, ux, uy, terms.max_speed)
+        if cfg.norm != "none" and bool((nb[DA] < NORM_REACH).any()):
+            closest = self._closest(nb)
+            reward = reward + norm_reward(ego.transpose(1, 2, 0), closest, cfg, dt)
+        discount = np.empty((b, na))
+        discount[:] = self.gamma ** (dt * vp)
+        return nxt, reward, discount, terminal
+
+    def _step_reward(
+        self,
+        qx: np.ndarray,
+        qy: np.ndarray,
+        dg: np.ndarray,
+        vp: np.ndarray,
+        r: np.ndarray,
+        old: np.ndarray,
+        ux: np.ndarray,
+        uy: np.ndarray,
+        max_speed: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """R_col of every action (B, A) and whether it ends the episode, from the step
+        ``q`` (B, A) and the neighbours' blocks ``old`` (8, K, B, 1), fields first."""
+        cfg, dt = self.config, self.horizon
+        px, py, ovx, ovy = old[PX], old[PY], old[OVX], old[OVY]
         # Least surface gap over the step to every real neighbour (old frame), w the
         # neighbour's velocity relative to the agent; the relative motion's quadratic
         # serves the contact and proximity times below too.
-        wx, wy = ovx - ux[..., None], ovy - uy[..., None]
-        motion = relative_motion(px, py, wx, wy)
-        reach = nb[..., OR] + r[..., None]  # (B, 1, K)
-        real = nb[..., BON] > 0.5
+        wx, wy = ovx - ux, ovy - uy  # (K, B, A)
+        motion = RelativeMotion(wx * wx + wy * wy, px * wx + py * wy, px * px + py * py)
+        reach = old[OR] + r  # (K, B, 1)
+        real = old[BON] > 0.5
+        # With every slot real (in a crowd), masking out virtual slots is the identity.
+        every = bool(real.all())
         dist = min_distance_over_step(px, py, wx, wy, dt, motion)
-        min_gap = np.where(real, dist - reach, np.inf).min(axis=-1)  # (B, A)
-        # Arrival: the point of the step nearest the goal, as the world judges it.
-        frac = segment_fraction(0.0, 0.0, qx, qy, dg, 0.0)
+        # A virtual slot's reach of -inf makes its gap +inf, out of every minimum.
+        min_gap = _fold(np.minimum, dist - (reach if every else np.where(real, reach, -np.inf)))
         collided = min_gap < 0.0
-        reached = (np.hypot(qx * frac - dg, qy * frac) <= cfg.goal_tolerance) & ~collided
-        close = min_gap < cfg.comfort_distance
-        any_close = bool(close.any())
+        reached, frac = self._arrival(qx, qy, dg, vp, max_speed, collided)
+        any_close = bool((min_gap < cfg.comfort_distance).any())
+        any_reached = reached is not None and bool(reached.any())
+        reached = np.zeros(min_gap.shape, dtype=bool) if reached is None else reached
         close_for: Any = dt
         if dt > cfg.dt and any_close:
             near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, dt, motion)
-            close_for = np.where(real, near, 0.0).max(axis=-1)
-        if any_close or bool(reached.any()):
+            close_for = _fold(np.maximum, near if every else np.where(real, near, 0.0))
+        if any_close or any_reached:
             reward = collision_reward(min_gap, reached, cfg, close_for)
         else:
-            reward = np.zeros((b, na))
-        if dt > cfg.dt and bool(reached.any()):
+            reward = np.zeros(min_gap.shape)
+        if dt > cfg.dt and any_reached:
             reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
-        if dt > cfg.dt and bool(collided.any()):
+        # A collision is a near miss too: without one, no action collides.
+        if dt > cfg.dt and any_close and bool(collided.any()):
             contact = time_to_contact(px, py, wx, wy, reach, dt, motion)
-            contact = np.where(real, contact, dt + 1.0).min(axis=-1)
+            contact = _fold(np.minimum, contact if every else np.where(real, contact, dt + 1.0))
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
-        if cfg.norm != "none":
-            da = out[..., DA]
-            if bool((da < NORM_REACH).any()):
-                rows, cols = self._grid(b, na)
-                closest = out[rows, cols, da.argmin(axis=-1)]
-                reward = reward + norm_reward(nxt[..., :EGO_DIM], closest, cfg, dt)
-        discount = np.empty((b, na))
-        discount[:] = self.gamma ** (dt * vp)
-        return nxt, reward, discount, reached | collided
+        return reward, reached | collided
+
+    def _closest(self, nb: np.ndarray) -> np.ndarray:
+        """The block of each action's closest neighbour (B, A, 8), from the next
+        neighbour blocks ``nb`` (8, K, B, A); a view whose fields are contiguous."""
+        _, _, b, na = nb.shape
+        rows, cols = self._grid(b, na)
+        return nb[:, nb[DA].argmin(axis=0), rows, cols].transpose(1, 2, 0)
+
+    def _arrival(
+        self,
+        qx: np.ndarray,
+        qy: np.ndarray,
+        dg: np.ndarray,
+        vp: np.ndarray,
+        max_speed: float,
+        collided: np.ndarray,
+    ) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Arrival flags (B, A) and the fraction of the step at which the point nearest
+        the goal is passed, as the world judges arrival; (None, None) when no state is
+        near enough its goal for any action to arrive (the common case, at a few array
+        operations instead of a dozen)."""
+        # No point of a step of length <= max_speed * vp * dt comes nearer the goal than
+        # dg - max_speed * vp * dt; the margin covers the rounding of these bounds.
+        if bool((dg - vp * (max_speed * self.horizon) > self.config.goal_tolerance + 1e-9).all()):
+            return None, None
+        frac = segment_fraction(0.0, 0.0, qx, qy, dg, 0.0)
+        reached = (np.hypot(qx * frac - dg, qy * frac) <= self.config.goal_tolerance) & ~collided
+        return reached, frac
+
+    def _action_terms(self, actions: np.ndarray) -> _ActionTerms:
+        """Per-action constants of a candidate set; cached for the env's own set."""
+        if actions is self.actions_np:
+            if self._terms is None:
+                self._terms = _ActionTerms.of(actions)
+            return self._terms
+        return _ActionTerms.of(actions)
 
     def _grid(self, b: int, na: int) -> tuple[np.ndarray, np.ndarray]:
         """Index arrays (B, 1) and (1, A) that pick one slot per state and action."""
@@ -290,9 +374,19 @@ class Lookahead:
     def action_values(self, value_fn: Any, js: Array) -> Array:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).
 
-        ``value_fn`` maps next joint states (B, A, D) to values (B, A): a torch network
+        ``value_fn`` maps next joint states (..., D) to values (...): a torch network
         for torch input, a numpy callable (:class:`agents.fast_inference.NumpyValueNet`)
-        for numpy input."""
+        for numpy input, which is given the (N, D) states of the non-terminal actions."""
         nxt, reward, discount, terminal = self.step(js)
-        v = value_fn(nxt if isinstance(js, torch.Tensor) else nxt.astype(np.float32))
-        return reward + ~terminal * discount * v
+        if isinstance(js, torch.Tensor):
+            return reward + ~terminal * discount * value_fn(nxt)
+        live = ~terminal
+        if live.all():
+            v = value_fn(nxt.astype(np.float32))
+        else:
+            # A terminal action has no future value: only the others go through the
+            # network (in a crowded scene, a fifth of the rows collide or arrive).
+            v = np.zeros(live.shape, dtype=np.float32)
+            if live.any():
+                v[live] = value_fn(nxt[live].astype(np.float32))
+        return reward + live * discount * v

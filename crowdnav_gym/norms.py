@@ -42,34 +42,47 @@ def right_handed_violations(ego: Array, other: Array) -> dict[str, Array]:
     return _violations(ego, other, 1.0)
 
 
+#: Strict bounds on p~y of the passing (eq. 7) and overtaking (eq. 8) sets, per side. The
+#: left sets test -p~y against the right sets' bounds, which is the test of p~y against
+#: those bounds negated and swapped, exactly.
+_PY_BOUNDS = {1.0: ((-2.0, 0.0), (0.0, 1.0)), -1.0: ((0.0, 2.0), (-1.0, 0.0))}
+#: Eq. 8's -3 pi / 4 < phi~ - psi < -pi / 4, per side (the left side reflects phi~ - psi).
+_CROSSING_DPHI = {1.0: (-3 * math.pi / 4, -math.pi / 4), -1.0: (math.pi / 4, 3 * math.pi / 4)}
+
+
 def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
     """Eq. 6-8 on the joint state reflected in the x-axis when ``side`` is -1.
 
     The reflection negates the lateral coordinates (p~y, v_y, v~y) and the headings
-    (psi, phi~); rather than copy and negate the blocks, the tests below negate the
-    three quantities they read: p~y, the heading difference phi~ - psi and the
-    lateral relative velocity of phi~_rot. The comparisons are those of eq. 6-8 with the
-    paper's strict bounds, so the left sets are the right sets' mirror image exactly.
+    (psi, phi~); rather than copy and negate the blocks, the tests below use bounds
+    mirrored for the quantities they read: p~y, the heading difference phi~ - psi and
+    the lateral relative velocity of phi~_rot. The comparisons are those of eq. 6-8 with
+    the paper's strict bounds, so the left sets are the right sets' mirror image exactly.
     """
     far = (ego[..., DG] > GOAL_MARGIN) & (other[..., BON] > 0.5)
-    px = other[..., PX]
-    py = other[..., PY] if side > 0 else -other[..., PY]
+    px, py = other[..., PX], other[..., PY]
     dphi = wrap_angle(other[..., PHI] - ego[..., PSI])
-    dphi = dphi if side > 0 else -dphi
     # Where nobody is in front (passing, overtaking) or within 2 m (crossing), the
     # remaining tests cannot hold: skipping them is most of the saving on a query.
     ahead = far & (px > 0) & (px < 4)
     passing = overtaking = ahead
     if bool(ahead.any()):
+        (pass_lo, pass_hi), (ovtk_lo, ovtk_hi) = _PY_BOUNDS[side]
         adphi = abs(dphi)
-        passing = ahead & (px > 1) & (py > -2) & (py < 0) & (adphi > 3 * math.pi / 4)
+        passing = ahead & (px > 1) & (py > pass_lo) & (py < pass_hi) & (adphi > 3 * math.pi / 4)
         # |v| > |v~| compared as squares: the square root is monotone.
         speed2 = ego[..., VX] ** 2 + ego[..., VY] ** 2
         other_speed2 = other[..., OVX] ** 2 + other[..., OVY] ** 2
         overtaking = (
-            ahead & (px < 3) & (py > 0) & (py < 1) & (adphi < math.pi / 4) & (speed2 > other_speed2)
+            ahead
+            & (px < 3)
+            & (py > ovtk_lo)
+            & (py < ovtk_hi)
+            & (adphi < math.pi / 4)
+            & (speed2 > other_speed2)
         )
-    crossing = far & (other[..., DA] < 2) & (dphi > -3 * math.pi / 4) & (dphi < -math.pi / 4)
+    lo_phi, hi_phi = _CROSSING_DPHI[side]
+    crossing = far & (other[..., DA] < 2) & (dphi > lo_phi) & (dphi < hi_phi)
     if bool(crossing.any()):
         # phi~_rot = atan((v~x - v_x) / (v~y - v_y)) > 0 exactly when the ratio is > 0
         # (atan is odd and increasing; the paper's one-argument form). 0/0 gives NaN,
