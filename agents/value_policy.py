@@ -70,7 +70,7 @@ class ValuePolicy(Policy):
         # and whether it moves at all (stopping turns nothing).
         ua = self.lookahead.actions_np
         self._action_heading = np.arctan2(ua[:, 1], ua[:, 0])
-        self._action_moves = np.hypot(ua[:, 0], ua[:, 1]) > 0.0
+        self._action_moves = (np.hypot(ua[:, 0], ua[:, 1]) > 0.0).astype(np.float64)
         self._rate_per_metre = -math.log(self.lookahead.gamma)
         self.epsilon = 0.0
         self.rng = np.random.default_rng(0)
@@ -111,15 +111,17 @@ class ValuePolicy(Policy):
         speed, -ln(gamma) v_pref gamma^(d_g); nothing for an agent at rest or for
         stopping.
         """
+        heading, moves = self._action_heading, self._action_moves
         if isinstance(obs, torch.Tensor):
-            lib, heading = torch, torch.as_tensor(self._action_heading, dtype=obs.dtype)
-            moves = torch.as_tensor(self._action_moves)
+            heading = torch.as_tensor(heading, dtype=obs.dtype)
+            moves = torch.as_tensor(moves, dtype=obs.dtype)
+            moving = torch.hypot(obs[:, VX], obs[:, VY]) > 1e-3
         else:
-            lib, heading, moves = np, self._action_heading, self._action_moves
-        turn = clip(abs(wrap_angle(heading[None, :] - obs[:, PSI, None])) - FREE_TURN, 0.0, None)
-        moving = (obs[:, VX] ** 2 + obs[:, VY] ** 2 > 1e-6)[:, None] & moves[None, :]
-        rate = self._rate_per_metre * obs[:, VPREF] * self.lookahead.gamma ** obs[:, DG]
-        return lib.where(moving, turn, 0.0 * turn) * (self.turn_cost * rate)[:, None]
+            moving = np.hypot(obs[:, VX], obs[:, VY]) > 1e-3
+        turn = clip(abs(wrap_angle(heading - obs[:, PSI, None])), FREE_TURN, None) - FREE_TURN
+        scale = self.turn_cost * self._rate_per_metre
+        per_agent = scale * obs[:, VPREF] * self.lookahead.gamma ** obs[:, DG] * moving
+        return turn * moves * per_agent[:, None]
 
     def act_batch(self, obs: np.ndarray, action_mask: Any = None) -> np.ndarray:
         q = self.action_values(obs)
