@@ -1,6 +1,6 @@
 """Time to choose an action: one agent with three neighbours, and a whole 10-agent scene.
 
-    python benchmarks/policy_speed.py [--repeats 2000]
+    python benchmarks/policy_speed.py [--repeats 2000] [--clock wall|thread]
 
 Single thread, median over many calls, after warm-up. For each value policy it prints
 one query (one agent, 3 neighbours, all candidate actions), one batched call for all
@@ -24,22 +24,28 @@ from crowdnav_gym import CrowdNavEnv
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.joint_state import world_joint_states
 
+#: ``--clock thread`` counts only this thread's CPU time: on a machine shared with other
+#: jobs, wall-clock medians move by up to 2x from run to run, thread time far less.
+CLOCKS = {"wall": time.perf_counter, "thread": time.thread_time}
 
-def median_ms(fn, repeats: int) -> float:
+
+def median_ms(fn, repeats: int, clock=time.perf_counter) -> float:
     for _ in range(min(50, repeats)):
         fn()
     times = []
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        times.append(time.perf_counter() - t0)
+        times.append(clock() - t0)
     return 1e3 * float(np.median(times))
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=2000)
+    ap.add_argument("--clock", choices=sorted(CLOCKS), default="wall")
     args = ap.parse_args()
+    clock = CLOCKS[args.clock]
     torch.set_num_threads(1)
     cfg4 = CrowdNavConfig(num_agents=4, crowd="noncooperative")
     env = CrowdNavEnv(config=cfg4)
@@ -60,9 +66,11 @@ def main() -> None:
         shipped = name == "orca" or agents.weights_path(name).exists()
         policy = agents.load_policy(name, cfg4, untrained=not shipped)
         reps = args.repeats if name != "orca" else args.repeats // 10
-        one = median_ms(lambda p=policy: p.act(obs), reps)
-        many = median_ms(lambda p=policy: p.act(scene), reps // 2)
-        loop = median_ms(lambda p=policy: [p.act(s) for s in scene], max(reps // 10, 20))
+        one = median_ms(lambda p=policy: p.act(obs), reps, clock=clock)
+        many = median_ms(lambda p=policy: p.act(scene), reps // 2, clock=clock)
+        loop = median_ms(
+            lambda p=policy: [p.act(s) for s in scene], max(reps // 10, 20), clock=clock
+        )
         label = "shipped" if shipped and name != "orca" else "-" if name == "orca" else "fresh"
         row = f"{name:>15} {label:>8} {one:>11.3f} {many:>13.3f} {loop:>10.3f} {loop / many:>10.1f}"
         if hasattr(policy, "action_values"):
@@ -72,10 +80,10 @@ def main() -> None:
                 with torch.inference_mode():
                     return int(p.action_values(x).argmax())
 
-            base = median_ms(torch_query, reps // 4)
+            base = median_ms(torch_query, reps // 4, clock=clock)
             row += f" {base:>10.3f} {base / one:>7.1f}x"
         print(row)
-    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}")
+    print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, clock {args.clock}")
 
 
 if __name__ == "__main__":
