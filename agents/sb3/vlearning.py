@@ -172,7 +172,9 @@ class VLearning(BaseAlgorithm):
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         config = self._env_config()
-        kwargs = {"config": config.to_dict(), **self.policy_kwargs}
+        # Saved with the model, so that a saved model loads without an env.
+        self.env_config = config.to_dict()
+        kwargs = {"config": self.env_config, **self.policy_kwargs}
         self.policy = self.policy_class(
             self.observation_space, self.action_space, self.lr_schedule, **kwargs
         )
@@ -193,9 +195,17 @@ class VLearning(BaseAlgorithm):
         self._holdout: tuple[np.ndarray, np.ndarray] | None = None
 
     def _env_config(self) -> CrowdNavConfig:
-        if self.env is None:
-            raise ValueError("VLearning needs an env (CrowdNav-v0) to read its config from")
-        return self.env.get_attr("config")[0]
+        """The env's config; for a model loaded without an env, the config it was saved
+        with."""
+        if self.env is not None:
+            return self.env.get_attr("config")[0]
+        saved = getattr(self, "env_config", None)
+        if saved is None:
+            raise ValueError(
+                "VLearning needs an env (CrowdNav-v0) to read its config from (models saved "
+                "before the config was stored with them load only with env=...)"
+            )
+        return CrowdNavConfig.from_kwargs(**saved)
 
     def _excluded_save_params(self) -> list[str]:
         return [

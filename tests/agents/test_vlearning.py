@@ -137,6 +137,10 @@ def test_tiny_v_learning_run_learns(tmp_path):
     again = VLearning.load(path, env=env)
     obs = np.stack([env.reset(seed=s)[0] for s in range(5)])
     assert np.array_equal(model.predict(obs)[0], again.predict(obs)[0])
+    # without an env, from the config saved with the model
+    bare = VLearning.load(path)
+    assert bare.config == model.config
+    assert np.array_equal(model.predict(obs)[0], bare.predict(obs)[0])
     model.policy.save(tmp_path / "policy.pt")
     alone = ValueNetPolicy.load(tmp_path / "policy.pt")
     assert np.array_equal(alone.predict(obs)[0], model.predict(obs)[0])
