@@ -9,6 +9,8 @@ compute what the torch network computes (tests hold them to float32 rounding).
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 
@@ -37,10 +39,10 @@ def _forward_torch(
         n = (n @ ws).view(k, m, u)
         pooled = both[:, u:]
         if i + 1 == len(layers):
-            pooled.add_(_fold(torch.maximum, n))
+            pooled.add_(fold(torch.maximum, n))
         else:
             n.add_(pooled).relu_()
-            _fold(torch.add, n, out=pooled)
+            fold(torch.add, n, out=pooled)
             n = n.view(-1, u)
         h = both.relu_()
     for i, (w, b) in enumerate(head):
@@ -50,28 +52,19 @@ def _forward_torch(
     return h[:, 0]
 
 
-def _fold(op, n: torch.Tensor, out: torch.Tensor | None = None) -> torch.Tensor:
-    """``op`` folded over the leading (slot) axis of n (K, M, U) -> (M, U), into ``out``
-    if given."""
-    if len(n) == 1:
-        return n[0] if out is None else out.copy_(n[0])
-    acc = op(n[0], n[1]) if out is None else op(n[0], n[1], out=out)
-    for j in range(2, len(n)):
-        op(acc, n[j], out=acc)
-    return acc
-
-
-def _fold_slots(ufunc: np.ufunc, n: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-    """``ufunc`` folded over the slots of n (M, K, U) -> (M, U), into ``out`` if given:
-    K - 1 element-wise calls on slot views, cheaper than a reduction over a middle axis."""
-    if n.shape[1] == 1:
+def fold(op: Any, x: Any, out: Any = None) -> Any:
+    """``op`` (a numpy ufunc or a torch function taking ``out=``) folded over the leading
+    axis of ``x``: (K, ...) -> (...), into ``out`` if given. K - 1 element-wise calls on
+    contiguous blocks cost less than a reduction over a short axis on a query's arrays;
+    pass a transposed view to fold another axis."""
+    if len(x) == 1:
         if out is None:
-            return n[:, 0]
-        np.copyto(out, n[:, 0])
+            return x[0]
+        out[...] = x[0]
         return out
-    acc = ufunc(n[:, 0], n[:, 1], out=out)
-    for j in range(2, n.shape[1]):
-        ufunc(acc, n[:, j], out=acc)
+    acc = op(x[0], x[1]) if out is None else op(x[0], x[1], out=out)
+    for j in range(2, len(x)):
+        op(acc, x[j], out=acc)
     return acc
 
 
@@ -236,11 +229,11 @@ class NumpyValueNet:
             n = (n @ ws).reshape(m, k, u)
             pooled = both[:, u:]
             if i + 1 == len(layers):
-                pooled += _fold_slots(np.maximum, n)
+                pooled += fold(np.maximum, n.swapaxes(0, 1))
             else:
                 n += pooled[:, None]
                 np.maximum(n, 0.0, out=n)
-                _fold_slots(np.add, n, out=pooled)
+                fold(np.add, n.swapaxes(0, 1), out=pooled)
                 n = n.reshape(-1, u)
             h = np.maximum(both, 0.0, out=both)
         return h

@@ -36,11 +36,12 @@ from typing import Any
 import numpy as np
 import torch
 
+from agents.fast_inference import fold
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
-    RelativeMotion,
     min_distance_over_step,
+    relative_motion,
     segment_fraction,
     time_to_contact,
     time_within,
@@ -90,17 +91,6 @@ class _ActionTerms:
         ax, ay = np.ascontiguousarray(actions[:, 0]), np.ascontiguousarray(actions[:, 1])
         speed = float(np.hypot(ax, ay).max(initial=0.0))
         return cls(ax, ay, np.arctan2(ay, ax), (ax * ax + ay * ay) > 0.0, speed)
-
-
-def _fold(ufunc: np.ufunc, x: np.ndarray) -> np.ndarray:
-    """``ufunc`` folded over the leading (slot) axis: (K, ...) -> (...), in K - 1 calls
-    on contiguous slot blocks."""
-    if len(x) == 1:
-        return x[0]
-    acc = ufunc(x[0], x[1])
-    for j in range(2, len(x)):
-        ufunc(acc, x[j], out=acc)
-    return acc
 
 
 @dataclass
@@ -299,14 +289,14 @@ class Lookahead:
         # neighbour's velocity relative to the agent; the relative motion's quadratic
         # serves the contact and proximity times below too.
         wx, wy = ovx - ux, ovy - uy  # (K, B, A)
-        motion = RelativeMotion(wx * wx + wy * wy, px * wx + py * wy, px * px + py * py)
+        motion = relative_motion(px, py, wx, wy)
         reach = old[OR] + r  # (K, B, 1)
         real = old[BON] > 0.5
         # With every slot real (in a crowd), masking out virtual slots is the identity.
         every = bool(real.all())
         dist = min_distance_over_step(px, py, wx, wy, dt, motion)
         # A virtual slot's reach of -inf makes its gap +inf, out of every minimum.
-        min_gap = _fold(np.minimum, dist - (reach if every else np.where(real, reach, -np.inf)))
+        min_gap = fold(np.minimum, dist - (reach if every else np.where(real, reach, -np.inf)))
         collided = min_gap < 0.0
         reached, frac = self._arrival(qx, qy, dg, vp, max_speed, collided)
         any_close = bool((min_gap < cfg.comfort_distance).any())
@@ -315,7 +305,7 @@ class Lookahead:
         close_for: Any = dt
         if dt > cfg.dt and any_close:
             near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, dt, motion)
-            close_for = _fold(np.maximum, near if every else np.where(real, near, 0.0))
+            close_for = fold(np.maximum, near if every else np.where(real, near, 0.0))
         if any_close or any_reached:
             reward = collision_reward(min_gap, reached, cfg, close_for)
         else:
@@ -325,7 +315,7 @@ class Lookahead:
         # A collision is a near miss too: without one, no action collides.
         if dt > cfg.dt and any_close and bool(collided.any()):
             contact = time_to_contact(px, py, wx, wy, reach, dt, motion)
-            contact = _fold(np.minimum, contact if every else np.where(real, contact, dt + 1.0))
+            contact = fold(np.minimum, contact if every else np.where(real, contact, dt + 1.0))
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         return reward, reached | collided
 
