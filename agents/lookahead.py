@@ -17,8 +17,11 @@ step (measured on 30 random 4-agent cases with the ORCA-initialised network: 0.7
 extra time at 2 s against 1.4 s at 1 s, and fewer collisions). With ``horizon = dt`` the
 predicted next state is exactly the env's next observation. Over a longer horizon the
 proximity penalty is charged for the time actually spent within the comfort distance
-(charged for the whole horizon, a near miss would cost more than a collision), and
-arrival and collision are worth gamma^(t v_pref) at the time t they happen.
+(charged for the whole horizon, a near miss would cost more than a collision), R_norm
+for the time spent in a penalty set, sampled every ``NORM_INTERVAL`` (judged at the end
+of the horizon only, a pass on the wrong side that is over within 2 s would cost nothing,
+one just beginning the whole horizon's penalty), and arrival and collision are worth
+gamma^(t v_pref) at the time t they happen.
 
 The lookahead runs on torch tensors (differentiable, any device; the generic path) or
 on numpy arrays (the query path of the policies, :meth:`Lookahead._step_numpy`): for the
@@ -65,6 +68,7 @@ from crowdnav_gym.joint_state import (
     VY,
     R,
 )
+from crowdnav_gym.norms import SIDES, violations_of
 from crowdnav_gym.rewards import collision_reward, norm_reward
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
@@ -72,6 +76,17 @@ from crowdnav_gym.rewards import collision_reward, norm_reward
 GAMMA_PER_METRE = 0.97**2
 #: No penalty set of eq. 6-8 reaches beyond this distance (m): max |p~| over the sets.
 NORM_REACH = math.hypot(4.0, 2.0)
+#: Default spacing of the samples of R_norm over a long horizon (s). Measured with the
+#: shipped SA-CADRL(rh) weights on 100 two-agent gate cases (interacting, 30 % symmetric,
+#: with reflections): judged at the end of the 2 s horizon only, 74 / 53 / 44 %
+#: right-handed passing / crossing / overtaking and 2.0 % collisions; sampled every
+#: 0.5 s, 89 / 62 / 59 % and 0.5 %; every 0.25 s, 92 / 68 / 69 % and 0.5 %.
+NORM_INTERVAL = 0.25
+#: Up to this many neighbour slots, the norm sampling skips the test of which of them
+#: can come within reach: for a query's few slots the test costs more than it saves.
+_FEW_SLOTS = 3
+#: The neighbour fields that stay as observed over the horizon and that eq. 6-8 read.
+_HELD_FIELDS = [OVX, OVY, PHI, BON]
 
 Array = Any
 
@@ -100,6 +115,9 @@ class Lookahead:
     config: CrowdNavConfig
     gamma: float = GAMMA_PER_METRE
     horizon: float | None = None  # s; None means one env step (config.dt)
+    #: R_norm is sampled every this many seconds of the horizon (see
+    #: :meth:`_norm_over_horizon`); None means ``NORM_INTERVAL``.
+    norm_interval: float | None = None
 
     def __post_init__(self) -> None:
         if self.horizon is None:
@@ -110,6 +128,17 @@ class Lookahead:
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
         self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
+        self._ranges: dict[int, np.ndarray] = {}
+        if self.norm_interval is None:
+            self.norm_interval = NORM_INTERVAL
+        if not 0.0 < self.norm_interval <= 10.0:
+            raise ValueError(f"norm_interval {self.norm_interval!r}; allowed: (0, 10] s")
+        # R_norm is sampled every norm interval of the horizon (at least at its end),
+        # each sample in a penalty set charged for its share of the horizon.
+        samples = max(1, round(self.horizon / self.norm_interval))
+        self._norm_times = [self.horizon * (j + 1) / samples for j in range(samples)]
+        self._norm_share = self.horizon / samples
+        self._norm_t = np.array(self._norm_times)[:, None, None]  # (T, 1, 1)
         self._terms: _ActionTerms | None = None
 
     def step(self, js: Array, actions: Array | None = None) -> tuple[Array, Array, Array, Array]:
@@ -133,42 +162,11 @@ class Lookahead:
         vp, dg, r = ego[..., VPREF], ego[..., DG], ego[..., R]
         ux, uy = actions[:, 0] * vp, actions[:, 1] * vp  # (B, A) m/s in the old frame
         qx, qy = ux * dt, uy * dt
-        gx, gy = dg - qx, -qy
-        theta = torch.atan2(gy, gx)  # the new goal frame's angle in the old one
-        c, s = torch.cos(theta), torch.sin(theta)
-        moving = (ux * ux + uy * uy) > 1e-12
-        heading = torch.where(moving, torch.atan2(uy, ux), ego[..., PSI] + 0.0 * ux)
         full = 0.0 * ux  # (B, A) zeros, to broadcast (B, 1) columns
-        new_ego = torch.stack(
-            [
-                (gx * gx + gy * gy) ** 0.5,
-                vp + full,
-                c * ux + s * uy,
-                c * uy - s * ux,
-                wrap_angle(heading - theta),
-                r + full,
-            ],
-            -1,
-        )
-
-        px, py, ovx, ovy = nb[..., PX], nb[..., PY], nb[..., OVX], nb[..., OVY]  # (B, 1, K)
-        cc, ss, qxx, qyy = c[..., None], s[..., None], qx[..., None], qy[..., None]
-        rx, ry = px + ovx * dt - qxx, py + ovy * dt - qyy  # (B, A, K), old frame
-        zk = 0.0 * rx
-        new_nb = torch.stack(
-            [
-                cc * rx + ss * ry,
-                cc * ry - ss * rx,
-                cc * ovx + ss * ovy,
-                cc * ovy - ss * ovx,
-                nb[..., OR] + zk,
-                (rx * rx + ry * ry) ** 0.5,
-                wrap_angle(nb[..., PHI] - theta[..., None]),
-                nb[..., BON] + zk,
-            ],
-            -1,
-        )
+        new_ego, new_nb = self._blocks_torch(ego, nb, ux, uy, dt)
         nxt = torch.cat([new_ego, new_nb.reshape(b, ux.shape[1], k * OTHER_DIM)], -1)
+        px, py, ovx, ovy = nb[..., PX], nb[..., PY], nb[..., OVX], nb[..., OVY]  # (B, 1, K)
+        zk = 0.0 * new_nb[..., PX]  # (B, A, K) zeros
 
         # Least surface gap over the step to every real neighbour (old frame).
         dist = min_distance_over_step(px, py, ovx - ux[..., None], ovy - uy[..., None], dt)
@@ -205,13 +203,63 @@ class Lookahead:
             )
             contact = torch.where(nb[..., BON] > 0.5, contact, zk + dt + 1.0).min(-1).values
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
-        # Every penalty set lies within 4.5 m (eq. 6-8); skip them when nobody can be.
-        if cfg.norm != "none" and bool((new_nb[..., DA] < NORM_REACH).any()):
-            idx = new_nb[..., DA].argmin(dim=-1)[..., None, None]
-            closest = new_nb.gather(-2, idx.expand(*idx.shape[:-1], OTHER_DIM))[..., 0, :]
-            reward = reward + norm_reward(new_ego, closest, cfg, dt)
+        if cfg.norm != "none":
+            for t in self._norm_times:
+                at_ego, at_nb = (
+                    (new_ego, new_nb) if t == dt else self._blocks_torch(ego, nb, ux, uy, t)
+                )
+                # Every penalty set lies within 4.5 m (eq. 6-8): skip when nobody can be.
+                if bool((at_nb[..., DA] < NORM_REACH).any()):
+                    idx = at_nb[..., DA].argmin(dim=-1)[..., None, None]
+                    closest = at_nb.gather(-2, idx.expand(*idx.shape[:-1], OTHER_DIM))[..., 0, :]
+                    reward = reward + norm_reward(at_ego, closest, cfg, self._norm_share)
         discount = self.gamma ** (dt * vp) + full
         return nxt, reward, discount, reached | collided
+
+    def _blocks_torch(
+        self, ego: torch.Tensor, nb: torch.Tensor, ux: torch.Tensor, uy: torch.Tensor, t: float
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The ego blocks (B, A, 6) and neighbour blocks (B, A, K, 8) predicted ``t`` s
+        ahead, every action (velocity ``ux``, ``uy`` (B, A), old frame) held and the
+        neighbours moving at their observed velocity, in the new goal frame."""
+        vp, dg, r = ego[..., VPREF], ego[..., DG], ego[..., R]
+        qx, qy = ux * t, uy * t
+        gx, gy = dg - qx, -qy
+        theta = torch.atan2(gy, gx)  # the new goal frame's angle in the old one
+        c, s = torch.cos(theta), torch.sin(theta)
+        moving = (ux * ux + uy * uy) > 1e-12
+        heading = torch.where(moving, torch.atan2(uy, ux), ego[..., PSI] + 0.0 * ux)
+        full = 0.0 * ux
+        new_ego = torch.stack(
+            [
+                (gx * gx + gy * gy) ** 0.5,
+                vp + full,
+                c * ux + s * uy,
+                c * uy - s * ux,
+                wrap_angle(heading - theta),
+                r + full,
+            ],
+            -1,
+        )
+
+        px, py, ovx, ovy = nb[..., PX], nb[..., PY], nb[..., OVX], nb[..., OVY]  # (B, 1, K)
+        cc, ss, qxx, qyy = c[..., None], s[..., None], qx[..., None], qy[..., None]
+        rx, ry = px + ovx * t - qxx, py + ovy * t - qyy  # (B, A, K), old frame
+        zk = 0.0 * rx
+        new_nb = torch.stack(
+            [
+                cc * rx + ss * ry,
+                cc * ry - ss * rx,
+                cc * ovx + ss * ovy,
+                cc * ovy - ss * ovx,
+                nb[..., OR] + zk,
+                (rx * rx + ry * ry) ** 0.5,
+                wrap_angle(nb[..., PHI] - theta[..., None]),
+                nb[..., BON] + zk,
+            ],
+            -1,
+        )
+        return new_ego, new_nb
 
     def _step_numpy(
         self, js: np.ndarray, actions: np.ndarray
@@ -262,9 +310,15 @@ class Lookahead:
         nxt[..., EGO_DIM:].reshape(b, na, k, OTHER_DIM)[:] = nb.transpose(2, 3, 1, 0)
 
         reward, terminal = self._step_reward(qx, qy, dg, vp, r, old, ux, uy, terms.max_speed)
-        if cfg.norm != "none" and bool((nb[DA] < NORM_REACH).any()):
-            closest = self._closest(nb)
-            reward = reward + norm_reward(ego.transpose(1, 2, 0), closest, cfg, dt)
+        if cfg.norm != "none":
+            if len(self._norm_times) == 1:
+                if bool((nb[DA] < NORM_REACH).any()):
+                    closest = self._closest(nb)
+                    reward = reward + norm_reward(ego.transpose(1, 2, 0), closest, cfg, dt)
+            else:
+                penalty = self._norm_over_horizon(js, terms, ux, uy, dg, old)
+                if penalty is not None:
+                    reward = reward + penalty
         discount = np.empty((b, na))
         discount[:] = self.gamma ** (dt * vp)
         return nxt, reward, discount, terminal
@@ -318,6 +372,84 @@ class Lookahead:
             contact = fold(np.minimum, contact if every else np.where(real, contact, dt + 1.0))
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         return reward, reached | collided
+
+    def _norm_over_horizon(
+        self,
+        js: np.ndarray,
+        terms: _ActionTerms,
+        ux: np.ndarray,
+        uy: np.ndarray,
+        dg: np.ndarray,
+        old: np.ndarray,
+    ) -> np.ndarray | None:
+        """R_norm of every action (B, A) over a horizon of several penalty intervals:
+        at each sample time t the joint state with the closest neighbour is predicted
+        (action held, neighbours at their observed velocity, the goal frame of time t)
+        and tested against the penalty sets; each sample in a set pays q_n for its share
+        of the horizon. None when no neighbour comes within reach of a set.
+
+        Judged at the end of the horizon only, a pass on the wrong side that is over
+        within the horizon would cost nothing, and one that is just beginning would
+        cost the whole horizon's penalty. All sample times go through each array
+        operation at once (a leading axis), and only the closest neighbour's block is
+        rotated into the new frame."""
+        cfg, t = self.config, self._norm_t  # (T, 1, 1)
+        if old.shape[1] > _FEW_SLOTS:
+            # Only slots that can come within reach of a set over the horizon matter:
+            # the closest neighbour, if beyond reach, is in no set, whoever it is.
+            speed = float(js[:, VPREF].max()) * terms.max_speed
+            reach = NORM_REACH + self.horizon * (speed + float(np.hypot(old[OVX], old[OVY]).max()))
+            slots = (old[DA][..., 0] < reach).any(axis=1)
+            if not bool(slots.any()):
+                return None
+            if not bool(slots.all()):
+                old = old[:, slots]
+        qx, qy = ux * t, uy * t  # (T, B, A)
+        px, py, ovx, ovy = old[PX][:, None], old[PY][:, None], old[OVX][:, None], old[OVY][:, None]
+        rx = (px + ovx * t) - qx  # (K, T, B, A), old frame
+        ry = (py + ovy * t) - qy
+        da2 = rx * rx + ry * ry
+        if not bool((da2 < NORM_REACH**2).any()):
+            return None
+        # The closest neighbour at each time, picked from the flattened blocks.
+        shape, k = da2.shape[1:], da2.shape[0]
+        flat = da2.reshape(k, -1)
+        pick = flat.argmin(axis=0)
+        cols = self._range(flat.shape[1])
+        dac = np.sqrt(flat[pick, cols].reshape(shape))
+        rxc = rx.reshape(k, -1)[pick, cols].reshape(shape)
+        ryc = ry.reshape(k, -1)[pick, cols].reshape(shape)
+        rows = self._grid(*ux.shape)[0][None]  # (1, B, 1)
+        cvx, cvy, cphi, cbon = old[_HELD_FIELDS, :, :, 0][:, pick.reshape(shape), rows]
+        # Positions and velocities in the goal frame of time t; the heading difference
+        # phi~ - psi is the same in every frame.
+        gx = dg - qx
+        theta = np.arctan2(-qy, gx)
+        c, s = np.cos(theta), np.sin(theta)
+        heading = np.where(terms.moving, terms.heading, js[:, PSI, None])  # (B, A)
+        wx, wy = cvx - ux, cvy - uy  # the neighbour's velocity relative to the agent's
+        sets = violations_of(
+            np.hypot(gx, qy),
+            0.0,
+            0.0,
+            c * rxc + s * ryc,
+            c * ryc - s * rxc,
+            c * wx + s * wy,
+            c * wy - s * wx,
+            dac,
+            wrap_angle(cphi - heading),
+            cbon,
+            SIDES[cfg.norm],
+            speeds=(ux * ux + uy * uy, cvx * cvx + cvy * cvy),
+        )
+        inside = sets["passing"] | sets["overtaking"] | sets["crossing"]
+        return inside.sum(axis=0) * (cfg.norm_penalty * self._norm_share / cfg.penalty_interval)
+
+    def _range(self, n: int) -> np.ndarray:
+        """np.arange(n), cached."""
+        if n not in self._ranges:
+            self._ranges[n] = np.arange(n)
+        return self._ranges[n]
 
     def _closest(self, nb: np.ndarray) -> np.ndarray:
         """The block of each action's closest neighbour (B, A, 8), from the next

@@ -98,10 +98,13 @@ def norm_violation_times(traj: Trajectory, norm: str) -> dict[str, np.ndarray]:
 
 def passing_side(traj: Trajectory) -> str:
     """Side on which agent 0 passed agent 1: ``"right"`` when agent 1 was on agent 0's
-    left (in agent 0's goal frame) at their closest approach, else ``"left"``."""
+    left (in agent 0's goal frame) at their closest approach while both were in the
+    scene, else ``"left"``. (An agent that has arrived stays where it stopped; the other
+    may later walk over that point.)"""
     p = traj.position
     rel = p[:, 1] - p[:, 0]
-    t = int(np.argmin(np.hypot(rel[:, 0], rel[:, 1])))
+    both = traj.active[:, 0] & traj.active[:, 1]
+    t = int(np.argmin(np.where(both, np.hypot(rel[:, 0], rel[:, 1]), np.inf)))
     g = traj.case.goal[0] - traj.case.start[0]
     lateral = g[0] * rel[t, 1] - g[1] * rel[t, 0]  # cross product: > 0 means left
     return "right" if lateral > 0 else "left"

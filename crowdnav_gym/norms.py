@@ -51,7 +51,43 @@ _CROSSING_DPHI = {1.0: (-3 * math.pi / 4, -math.pi / 4), -1.0: (math.pi / 4, 3 *
 
 
 def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
-    """Eq. 6-8 on the joint state reflected in the x-axis when ``side`` is -1.
+    """Eq. 6-8 on the blocks of a joint state (see :func:`violations_of`)."""
+    return violations_of(
+        ego[..., DG],
+        ego[..., VX],
+        ego[..., VY],
+        other[..., PX],
+        other[..., PY],
+        other[..., OVX],
+        other[..., OVY],
+        other[..., DA],
+        wrap_angle(other[..., PHI] - ego[..., PSI]),
+        other[..., BON],
+        side,
+    )
+
+
+def violations_of(
+    dg: Array,
+    vx: Array,
+    vy: Array,
+    px: Array,
+    py: Array,
+    ovx: Array,
+    ovy: Array,
+    da: Array,
+    dphi: Array,
+    bon: Array,
+    side: float,
+    speeds: tuple[Array, Array] | None = None,
+) -> dict[str, Array]:
+    """Eq. 6-8 from the fields they read: the agent's d_g and velocity, the closest
+    neighbour's position, velocity, distance and b~on, and the heading difference
+    ``dphi`` = phi~ - psi (wrapped); on the joint state reflected in the x-axis when
+    ``side`` is -1. A caller that predicts joint states can pass just these fields.
+    Eq. 6-8 read the velocities only as the two speeds and the relative velocity: with
+    ``speeds`` = (|v|^2, |v~|^2) given, the velocities may be the neighbour's relative
+    to the agent's (``vx = vy = 0``).
 
     The reflection negates the lateral coordinates (p~y, v_y, v~y) and the headings
     (psi, phi~); rather than copy and negate the blocks, the tests below use bounds
@@ -59,9 +95,7 @@ def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
     the lateral relative velocity of phi~_rot. The comparisons are those of eq. 6-8 with
     the paper's strict bounds, so the left sets are the right sets' mirror image exactly.
     """
-    far = (ego[..., DG] > GOAL_MARGIN) & (other[..., BON] > 0.5)
-    px, py = other[..., PX], other[..., PY]
-    dphi = wrap_angle(other[..., PHI] - ego[..., PSI])
+    far = (dg > GOAL_MARGIN) & (bon > 0.5)
     # Where nobody is in front (passing, overtaking) or within 2 m (crossing), the
     # remaining tests cannot hold: skipping them is most of the saving on a query.
     ahead = far & (px > 0) & (px < 4)
@@ -71,8 +105,7 @@ def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
         adphi = abs(dphi)
         passing = ahead & (px > 1) & (py > pass_lo) & (py < pass_hi) & (adphi > 3 * math.pi / 4)
         # |v| > |v~| compared as squares: the square root is monotone.
-        speed2 = ego[..., VX] ** 2 + ego[..., VY] ** 2
-        other_speed2 = other[..., OVX] ** 2 + other[..., OVY] ** 2
+        speed2, other_speed2 = speeds or (vx**2 + vy**2, ovx**2 + ovy**2)
         overtaking = (
             ahead
             & (px < 3)
@@ -82,7 +115,7 @@ def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
             & (speed2 > other_speed2)
         )
     lo_phi, hi_phi = _CROSSING_DPHI[side]
-    crossing = far & (other[..., DA] < 2) & (dphi > lo_phi) & (dphi < hi_phi)
+    crossing = far & (da < 2) & (dphi > lo_phi) & (dphi < hi_phi)
     if bool(crossing.any()):
         # phi~_rot = atan((v~x - v_x) / (v~y - v_y)) > 0 exactly when the ratio is > 0
         # (atan is odd and increasing; the paper's one-argument form). 0/0 gives NaN,
@@ -90,18 +123,20 @@ def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
         # lateral velocity difference is formed as the mirror forms it, signed zeros
         # included.
         with np.errstate(divide="ignore", invalid="ignore"):
-            dvy = other[..., OVY] - ego[..., VY] if side > 0 else ego[..., VY] - other[..., OVY]
-            crossing = crossing & ((other[..., OVX] - ego[..., VX]) / dvy > 0)
+            dvy = ovy - vy if side > 0 else vy - ovy
+            crossing = crossing & ((ovx - vx) / dvy > 0)
     return {"passing": passing, "overtaking": overtaking, "crossing": crossing}
+
+
+#: The ``side`` argument of :func:`violations_of` per norm.
+SIDES = {"right": 1.0, "left": -1.0}
 
 
 def violations(ego: Array, other: Array, norm: str) -> dict[str, Array]:
     """Penalty-set membership for ``norm`` = ``"right"`` or ``"left"``, per kind."""
-    if norm == "right":
-        return _violations(ego, other, 1.0)
-    if norm == "left":
-        return _violations(ego, other, -1.0)
-    raise ValueError(f"norm {norm!r}; allowed: 'left' | 'right'")
+    if norm not in SIDES:
+        raise ValueError(f"norm {norm!r}; allowed: 'left' | 'right'")
+    return _violations(ego, other, SIDES[norm])
 
 
 def in_norm_set(ego: Array, other: Array, norm: str) -> Array:

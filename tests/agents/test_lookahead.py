@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from agents.lookahead import Lookahead
+from agents.lookahead import NORM_INTERVAL, Lookahead
 from crowdnav_gym import CrowdNavEnv, scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.scenarios import Case
@@ -138,6 +138,51 @@ def test_over_a_long_horizon_a_near_miss_pays_only_for_the_time_spent_close():
     assert reward[0, straight] == pytest.approx(expected, rel=1e-6)
     # Charged for the whole 2 s the same near miss would cost more than a collision.
     assert reward[0, straight] > cfg.reward_collision > (-0.1 - gap / 2.0) * 2.0 / 0.5
+
+
+def wrong_side_pass(norm_interval=None, backend=np.asarray):
+    """An oncoming neighbour 1.5 m to the right, in the right-handed passing set for
+    about 1.5 s of a 2 s horizon and out of it, behind, at the end. Returns the norm
+    part of the lookahead's reward for driving straight at the goal, and what the env
+    charges for driving straight for those 2 s."""
+    case = Case([[0.0, 0.0], [4.9, -1.5]], [[30.0, 0.0], [-30.0, -1.5]], [0.3, 0.3], [1.0, 1.0])
+    norms, charged = {}, 0.0
+    for norm in ("right", "none"):
+        cfg = CrowdNavConfig(num_agents=2, crowd="noncooperative", num_slots=1, norm=norm)
+        env = CrowdNavEnv(config=cfg, case=case)
+        obs, _ = env.reset(seed=0)
+        for _ in range(2):  # from step 2 on the neighbour's velocity is observed
+            obs, *_ = env.step(STRAIGHT)
+        la = Lookahead(cfg, horizon=2.0, norm_interval=norm_interval)
+        reward = la.step(backend(obs[None].astype(np.float64)))[1]
+        norms[norm] = float(reward[0, STRAIGHT])
+        for _ in range(20):
+            obs, _, term, trunc, info = env.step(STRAIGHT)
+            charged += info["reward_norm"]  # nothing under norm "none"
+            assert not (term or trunc)
+    return norms["right"] - norms["none"], charged
+
+
+def test_over_a_long_horizon_a_pass_on_the_wrong_side_pays_for_its_time_in_the_set():
+    predicted, charged = wrong_side_pass(norm_interval=0.5)
+    q_n = CrowdNavConfig().norm_penalty
+    # In the set for 1.5 s: the env charges q_n per 0.5 s; the lookahead's samples at
+    # 0.5, 1.0 and 1.5 s fall in it, the one at 2 s (neighbour behind) does not. Judged
+    # at the end of the horizon only, this pass would cost nothing.
+    assert charged == pytest.approx(3 * q_n)
+    assert predicted == pytest.approx(3 * q_n)
+    # Sampled every env step, the lookahead charges exactly what the env charges; at
+    # the default spacing, within one sample's share.
+    assert wrong_side_pass(norm_interval=0.1)[0] == pytest.approx(charged)
+    default = wrong_side_pass()[0]
+    assert default == pytest.approx(charged, abs=abs(q_n) * NORM_INTERVAL / 0.5 + 1e-9)
+    assert wrong_side_pass(backend=torch.as_tensor)[0] == pytest.approx(default)
+
+
+@pytest.mark.parametrize("bad", [0.0, -0.5, 11.0])
+def test_a_bad_norm_interval_is_refused(bad):
+    with pytest.raises(ValueError, match="norm_interval"):
+        Lookahead(CrowdNavConfig(), horizon=2.0, norm_interval=bad)
 
 
 @pytest.mark.parametrize("norm", ["none", "left", "right"])

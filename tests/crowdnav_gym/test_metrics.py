@@ -88,3 +88,15 @@ def test_collision_cases_count_as_collisions_not_separations():
     assert m.collision and math.isnan(m.min_separation) and math.isnan(m.extra_time)
     s = metrics.summarize([m, metrics.case_metrics(straight_run(case.reflected(), cfg))])
     assert s["collision_rate"] == 100.0 and math.isnan(s["min_sep_p10"])
+
+
+def test_passing_side_is_judged_while_both_agents_are_in_the_scene():
+    # Agent 1 walks past agent 0 on its left; after agent 0 has arrived and stopped at
+    # (3, 0), agent 1 walks over that point, 5 cm to its right.
+    cfg = CrowdNavConfig(num_agents=2)
+    case = Case([[0.0, 0.0], [-1.0, 2.0]], [[3.0, 0.0], [7.0, -2.1]], [0.3, 0.3], [1.0, 1.0])
+    tr = straight_run(case, cfg)
+    assert tr.reached.all()
+    rel = tr.position[:, 1] - tr.position[:, 0]
+    assert np.hypot(rel[:, 0], rel[:, 1]).min() < 0.1  # over the stopped agent
+    assert metrics.passing_side(tr) == "right"  # agent 1 was on its left
