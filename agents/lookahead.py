@@ -405,38 +405,41 @@ class Lookahead:
             if not bool(slots.all()):
                 old = old[:, slots]
         qx, qy = ux * t, uy * t  # (T, B, A)
-        px, py, ovx, ovy = old[PX][:, None], old[PY][:, None], old[OVX][:, None], old[OVY][:, None]
-        rx = (px + ovx * t) - qx  # (K, T, B, A), old frame
-        ry = (py + ovy * t) - qy
-        da2 = rx * rx + ry * ry
-        if not bool((da2 < NORM_REACH**2).any()):
+        k, b = old.shape[1], ux.shape[0]
+        shape = qx.shape
+        # Relative positions (old frame) and squared distances in one block, so that one
+        # gather picks all three for the closest neighbour.
+        rel = np.empty((3, k, *shape))
+        np.subtract(old[PX][:, None] + old[OVX][:, None] * t, qx, out=rel[0])  # (K, T, B, A)
+        np.subtract(old[PY][:, None] + old[OVY][:, None] * t, qy, out=rel[1])
+        np.add(rel[0] * rel[0], rel[1] * rel[1], out=rel[2])
+        if not bool((rel[2] < NORM_REACH**2).any()):
             return None
-        # The closest neighbour at each time, picked from the flattened blocks.
-        shape, k = da2.shape[1:], da2.shape[0]
-        flat = da2.reshape(k, -1)
-        pick = flat.argmin(axis=0)
-        cols = self._range(flat.shape[1])
-        dac = np.sqrt(flat[pick, cols].reshape(shape))
-        rxc = rx.reshape(k, -1)[pick, cols].reshape(shape)
-        ryc = ry.reshape(k, -1)[pick, cols].reshape(shape)
-        rows = self._grid(*ux.shape)[0][None]  # (1, B, 1)
-        cvx, cvy, cphi, cbon = old[_HELD_FIELDS, :, :, 0][:, pick.reshape(shape), rows]
-        # Positions and velocities in the goal frame of time t; the heading difference
-        # phi~ - psi is the same in every frame.
+        # The closest neighbour at each time, by linear index into the flattened blocks.
+        n = qx.size
+        pick = rel[2].reshape(k, n).argmin(axis=0)
+        rxc, ryc, da2 = np.take(rel.reshape(3, k * n), pick * n + self._range(n), axis=1)
+        slot = (pick.reshape(shape) * b + self._range(b)[:, None]).ravel()  # slot * B + row
+        held = old[_HELD_FIELDS, :, :, 0].reshape(len(_HELD_FIELDS), k * b)
+        cvx, cvy, cphi, cbon = np.take(held, slot, axis=1).reshape(-1, *shape)
+        rxc, ryc = rxc.reshape(shape), ryc.reshape(shape)
+        # Positions and velocities in the goal frame of time t, whose x-axis points from
+        # the predicted position to the goal; the heading difference phi~ - psi is the
+        # same in every frame.
         gx = dg - qx
-        theta = np.arctan2(-qy, gx)
-        c, s = np.cos(theta), np.sin(theta)
+        dgt = np.hypot(gx, qy)
+        c, s = gx / dgt, -qy / dgt  # cos and sin of the frame's angle
         heading = np.where(terms.moving, terms.heading, js[:, PSI, None])  # (B, A)
         wx, wy = cvx - ux, cvy - uy  # the neighbour's velocity relative to the agent's
         sets = violations_of(
-            np.hypot(gx, qy),
+            dgt,
             0.0,
             0.0,
             c * rxc + s * ryc,
             c * ryc - s * rxc,
             c * wx + s * wy,
             c * wy - s * wx,
-            dac,
+            np.sqrt(da2).reshape(shape),
             wrap_angle(cphi - heading),
             cbon,
             SIDES[cfg.norm],
