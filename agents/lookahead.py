@@ -18,9 +18,9 @@ extra time at 2 s against 1.4 s at 1 s, and fewer collisions). With ``horizon = 
 predicted next state is exactly the env's next observation. Over a longer horizon the
 proximity penalty is charged for the time actually spent within the comfort distance
 (charged for the whole horizon, a near miss would cost more than a collision), R_norm
-for the time spent in a penalty set, sampled every ``NORM_INTERVAL`` (judged at the end
-of the horizon only, a pass on the wrong side that is over within 2 s would cost nothing,
-one just beginning the whole horizon's penalty), and arrival and collision are worth
+for the time spent in a penalty set, sampled every env step (judged at the end of the
+horizon only, a pass on the wrong side that is over within 2 s would cost nothing, one
+just beginning the whole horizon's penalty), and arrival and collision are worth
 gamma^(t v_pref) at the time t they happen.
 
 The lookahead runs on torch tensors (differentiable, any device; the generic path) or
@@ -76,12 +76,6 @@ from crowdnav_gym.rewards import collision_reward, norm_reward
 GAMMA_PER_METRE = 0.97**2
 #: No penalty set of eq. 6-8 reaches beyond this distance (m): max |p~| over the sets.
 NORM_REACH = math.hypot(4.0, 2.0)
-#: Default spacing of the samples of R_norm over a long horizon (s). Measured with the
-#: shipped SA-CADRL(rh) weights on 100 two-agent gate cases (interacting, 30 % symmetric,
-#: with reflections): judged at the end of the 2 s horizon only, 74 / 53 / 44 %
-#: right-handed passing / crossing / overtaking and 2.0 % collisions; sampled every
-#: 0.5 s, 89 / 62 / 59 % and 0.5 %; every 0.25 s, 92 / 68 / 69 % and 0.5 %.
-NORM_INTERVAL = 0.25
 #: Up to this many neighbour slots, the norm sampling skips the test of which of them
 #: can come within reach: for a query's few slots the test costs more than it saves.
 _FEW_SLOTS = 3
@@ -116,7 +110,13 @@ class Lookahead:
     gamma: float = GAMMA_PER_METRE
     horizon: float | None = None  # s; None means one env step (config.dt)
     #: R_norm is sampled every this many seconds of the horizon (see
-    #: :meth:`_norm_over_horizon`); None means ``NORM_INTERVAL``.
+    #: :meth:`_norm_over_horizon`); None means every env step (``config.dt``), so that
+    #: the lookahead charges what the env would charge were every velocity held.
+    #: Measured with the shipped SA-CADRL(rh) weights on 100 two-agent cases
+    #: (interacting, 30 % symmetric, with reflections): judged at the end of the 2 s
+    #: horizon only, 74 / 53 / 44 % right-handed passing / crossing / overtaking and
+    #: 2.0 % collisions; sampled every 0.5 s, 89 / 62 / 59 % and 0.5 %; every 0.25 s,
+    #: 92 / 68 / 69 % and 0.5 %; every 0.1 s, 94 / 76 / 73 % and 0 %.
     norm_interval: float | None = None
 
     def __post_init__(self) -> None:
@@ -130,7 +130,7 @@ class Lookahead:
         self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._ranges: dict[int, np.ndarray] = {}
         if self.norm_interval is None:
-            self.norm_interval = NORM_INTERVAL
+            self.norm_interval = self.config.dt
         if not 0.0 < self.norm_interval <= 10.0:
             raise ValueError(f"norm_interval {self.norm_interval!r}; allowed: (0, 10] s")
         # R_norm is sampled every norm interval of the horizon (at least at its end),

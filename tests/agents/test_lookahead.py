@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from agents.lookahead import NORM_INTERVAL, Lookahead
+from agents.lookahead import Lookahead
 from crowdnav_gym import CrowdNavEnv, scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.scenarios import Case
@@ -171,12 +171,9 @@ def test_over_a_long_horizon_a_pass_on_the_wrong_side_pays_for_its_time_in_the_s
     # at the end of the horizon only, this pass would cost nothing.
     assert charged == pytest.approx(3 * q_n)
     assert predicted == pytest.approx(3 * q_n)
-    # Sampled every env step, the lookahead charges exactly what the env charges; at
-    # the default spacing, within one sample's share.
-    assert wrong_side_pass(norm_interval=0.1)[0] == pytest.approx(charged)
-    default = wrong_side_pass()[0]
-    assert default == pytest.approx(charged, abs=abs(q_n) * NORM_INTERVAL / 0.5 + 1e-9)
-    assert wrong_side_pass(backend=torch.as_tensor)[0] == pytest.approx(default)
+    # Sampled every env step (the default), the lookahead charges what the env charges.
+    assert wrong_side_pass()[0] == pytest.approx(charged)
+    assert wrong_side_pass(backend=torch.as_tensor)[0] == pytest.approx(charged)
 
 
 @pytest.mark.parametrize("bad", [0.0, -0.5, 11.0])
