@@ -428,7 +428,10 @@ class Lookahead:
         # same in every frame.
         gx = dg - qx
         dgt = np.hypot(gx, qy)
-        c, s = gx / dgt, -qy / dgt  # cos and sin of the frame's angle
+        # cos and sin of the frame's angle; at the goal itself atan2's angle 0.
+        at_goal = dgt == 0.0
+        c = np.divide(gx, dgt, out=np.ones(shape), where=~at_goal)
+        s = np.divide(-qy, dgt, out=np.zeros(shape), where=~at_goal)
         heading = np.where(terms.moving, terms.heading, js[:, PSI, None])  # (B, A)
         wx, wy = cvx - ux, cvy - uy  # the neighbour's velocity relative to the agent's
         sets = violations_of(

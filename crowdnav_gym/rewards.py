@@ -52,4 +52,9 @@ def norm_reward(
     """R_norm = q_n * I(s^jn in S_norm) (eq. 6), against the closest neighbour's block;
     like the proximity penalty, counted per ``config.penalty_interval`` seconds."""
     share = 1.0 if duration is None else duration / config.penalty_interval
-    return in_norm_set(ego, closest, config.norm) * (config.norm_penalty * share)
+    inside = in_norm_set(ego, closest, config.norm)
+    if hasattr(inside, "to"):
+        # A torch bool mask times a Python float is float32: -0.05 would become
+        # -0.05000000075. Scale it in the state's own dtype.
+        inside = inside.to(ego.dtype)
+    return inside * (config.norm_penalty * share)

@@ -200,7 +200,8 @@ def test_fast_numpy_path_matches_the_generic_torch_path_on_crowded_scenes(norm, 
             nxt, rew, disc, term = la.step(js)
             nxt_t, rew_t, disc_t, term_t = la.step(torch.as_tensor(js))
             assert np.allclose(nxt, nxt_t.numpy(), atol=1e-9)
-            assert np.allclose(rew, rew_t.numpy(), atol=1e-9)
+            # Absolute, not relative: a norm penalty scaled in float32 is off by 1e-8.
+            assert np.allclose(rew, rew_t.numpy(), rtol=0.0, atol=1e-12)
             assert np.allclose(disc, disc_t.numpy()) and np.array_equal(term, term_t.numpy())
             seen["close"] |= bool(((rew < 0) & ~term).any())
             seen["collided"] |= bool(((rew < 0) & term).any())
