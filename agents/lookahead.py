@@ -141,13 +141,16 @@ class Lookahead:
         self._norm_t = np.array(self._norm_times)[:, None, None]  # (T, 1, 1)
         self._terms: _ActionTerms | None = None
 
-    def step(self, js: Array, actions: Array | None = None) -> tuple[Array, Array, Array, Array]:
+    def step(
+        self, js: Array, actions: Array | None = None, norm: bool = True
+    ) -> tuple[Array, Array, Array, Array]:
         """Next joint states (B, A, D), rewards (B, A), discounts (B, A) and terminal
         flags (B, A) for joint states ``js`` (B, D) under unit-velocity ``actions`` (A, 2)
         (goal frame, units of v_pref; default: the env's candidate set). numpy in,
-        numpy out; torch in, torch out."""
+        numpy out; torch in, torch out. ``norm=False`` leaves R_norm out of the numpy
+        rewards (see :meth:`norm_penalty`)."""
         if not isinstance(js, torch.Tensor):
-            return self._step_numpy(js, self.actions_np if actions is None else actions)
+            return self._step_numpy(js, self.actions_np if actions is None else actions, norm)
         return self._step_torch(js, self.actions.to(js.dtype) if actions is None else actions)
 
     def _step_torch(
@@ -262,7 +265,7 @@ class Lookahead:
         return new_ego, new_nb
 
     def _step_numpy(
-        self, js: np.ndarray, actions: np.ndarray
+        self, js: np.ndarray, actions: np.ndarray, norm: bool = True
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`step` for numpy input: the same quantities as the generic path (tests
         hold the two together) with the same floating-point operations, arranged for
@@ -310,15 +313,11 @@ class Lookahead:
         nxt[..., EGO_DIM:].reshape(b, na, k, OTHER_DIM)[:] = nb.transpose(2, 3, 1, 0)
 
         reward, terminal = self._step_reward(qx, qy, dg, vp, r, old, ux, uy, terms.max_speed)
-        if cfg.norm != "none":
-            if len(self._norm_times) == 1:
-                if bool((nb[DA] < NORM_REACH).any()):
-                    closest = self._closest(nb)
-                    reward = reward + norm_reward(ego.transpose(1, 2, 0), closest, cfg, dt)
-            else:
-                penalty = self._norm_over_horizon(js, terms, ux, uy, dg, old)
-                if penalty is not None:
-                    reward = reward + penalty
+        if norm and cfg.norm != "none":
+            heading = np.where(terms.moving, terms.heading, js[:, PSI, None])
+            penalty = self._norm_over_horizon(heading, ux, uy, dg, old)
+            if penalty is not None:
+                reward = reward + penalty
         discount = np.empty((b, na))
         discount[:] = self.gamma ** (dt * vp)
         return nxt, reward, discount, terminal
@@ -373,20 +372,47 @@ class Lookahead:
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         return reward, reached | collided
 
+    def norm_penalty(
+        self, js: np.ndarray, rows: np.ndarray | None = None, acts: np.ndarray | None = None
+    ) -> np.ndarray:
+        """R_norm over the horizon (numpy): of every candidate action of every joint
+        state (B, A), or of the env's candidate ``acts[i]`` in state ``js[rows[i]]`` (N,).
+        The same values, bit for bit, as those :meth:`step` adds to its rewards."""
+        if self.config.norm == "none":
+            return np.zeros(js.shape[0] if rows is None else (len(rows),))
+        terms = self._action_terms(self.actions_np)
+        if rows is None:
+            ax, ay, heading, moving = terms.ax, terms.ay, terms.heading, terms.moving
+        else:
+            # Each (state, action) pair is a state of its own with one action.
+            js = js[rows]
+            ax, ay = terms.ax[acts][:, None], terms.ay[acts][:, None]
+            heading, moving = terms.heading[acts][:, None], terms.moving[acts][:, None]
+        b, k = js.shape[0], (js.shape[1] - EGO_DIM) // OTHER_DIM
+        vp = js[:, VPREF, None]
+        ux, uy = ax * vp, ay * vp
+        old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
+        heading = np.where(moving, heading, js[:, PSI, None])
+        penalty = self._norm_over_horizon(heading, ux, uy, js[:, DG, None], old)
+        if penalty is None:
+            penalty = np.zeros(ux.shape)
+        return penalty if rows is None else penalty[:, 0]
+
     def _norm_over_horizon(
         self,
-        js: np.ndarray,
-        terms: _ActionTerms,
+        heading: np.ndarray,
         ux: np.ndarray,
         uy: np.ndarray,
         dg: np.ndarray,
         old: np.ndarray,
     ) -> np.ndarray | None:
-        """R_norm of every action (B, A) over a horizon of several penalty intervals:
-        at each sample time t the joint state with the closest neighbour is predicted
-        (action held, neighbours at their observed velocity, the goal frame of time t)
-        and tested against the penalty sets; each sample in a set pays q_n for its share
-        of the horizon. None when no neighbour comes within reach of a set.
+        """R_norm of every action (B, A) over the horizon, from each action's heading
+        (standing still keeps the agent's) and velocity (B, A), d_g (B, 1) and the
+        neighbours' blocks ``old`` (8, K, B, 1), fields first: at each sample time t the
+        joint state with the closest neighbour is predicted (action held, neighbours at
+        their observed velocity, the goal frame of time t) and tested against the
+        penalty sets; each sample in a set pays q_n for its share of the horizon. None
+        when no neighbour comes within reach of a set.
 
         Judged at the end of the horizon only, a pass on the wrong side that is over
         within the horizon would cost nothing, and one that is just beginning would
@@ -397,7 +423,7 @@ class Lookahead:
         if old.shape[1] > _FEW_SLOTS:
             # Only slots that can come within reach of a set over the horizon matter:
             # the closest neighbour, if beyond reach, is in no set, whoever it is.
-            speed = float(js[:, VPREF].max()) * terms.max_speed
+            speed = math.sqrt(float((ux * ux + uy * uy).max()))
             reach = NORM_REACH + self.horizon * (speed + float(np.hypot(old[OVX], old[OVY]).max()))
             slots = (old[DA][..., 0] < reach).any(axis=1)
             if not bool(slots.any()):
@@ -432,7 +458,6 @@ class Lookahead:
         at_goal = dgt == 0.0
         c = np.divide(gx, dgt, out=np.ones(shape), where=~at_goal)
         s = np.divide(-qy, dgt, out=np.zeros(shape), where=~at_goal)
-        heading = np.where(terms.moving, terms.heading, js[:, PSI, None])  # (B, A)
         wx, wy = cvx - ux, cvy - uy  # the neighbour's velocity relative to the agent's
         sets = violations_of(
             dgt,
@@ -456,13 +481,6 @@ class Lookahead:
         if n not in self._ranges:
             self._ranges[n] = np.arange(n)
         return self._ranges[n]
-
-    def _closest(self, nb: np.ndarray) -> np.ndarray:
-        """The block of each action's closest neighbour (B, A, 8), from the next
-        neighbour blocks ``nb`` (8, K, B, A); a view whose fields are contiguous."""
-        _, _, b, na = nb.shape
-        rows, cols = self._grid(b, na)
-        return nb[:, nb[DA].argmin(axis=0), rows, cols].transpose(1, 2, 0)
 
     def _arrival(
         self,
@@ -499,15 +517,17 @@ class Lookahead:
             self._grids[(b, na)] = (np.arange(b)[:, None], np.arange(na)[None, :])
         return self._grids[(b, na)]
 
-    def action_values(self, value_fn: Any, js: Array) -> Array:
+    def action_values(self, value_fn: Any, js: Array, norm: bool = True) -> Array:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).
 
         ``value_fn`` maps next joint states (..., D) to values (...): a torch network
         for torch input, a numpy callable (:class:`agents.fast_inference.NumpyValueNet`)
-        for numpy input, which is given the (N, D) states of the non-terminal actions."""
-        nxt, reward, discount, terminal = self.step(js)
+        for numpy input, which is given the (N, D) states of the non-terminal actions.
+        ``norm=False`` (numpy) leaves R_norm out: :meth:`norm_penalty` is the rest."""
         if isinstance(js, torch.Tensor):
+            nxt, reward, discount, terminal = self.step(js)
             return reward + ~terminal * discount * value_fn(nxt)
+        nxt, reward, discount, terminal = self.step(js, norm=False)
         live = ~terminal
         if live.all():
             v = value_fn(nxt.astype(np.float32))
@@ -517,4 +537,5 @@ class Lookahead:
             v = np.zeros(live.shape, dtype=np.float32)
             if live.any():
                 v[live] = value_fn(nxt[live].astype(np.float32))
-        return reward + live * discount * v
+        q = reward + live * discount * v
+        return q + self.norm_penalty(js) if norm and self.config.norm != "none" else q

@@ -22,6 +22,10 @@ from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import clip, wrap_angle
 from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, PSI, VPREF, VX, VY
 
+#: From this many joint states per call, the greedy choice computes R_norm only for
+#: the actions that can still win (:meth:`ValuePolicy._greedy_with_norm`); for fewer,
+#: computing it for every action costs less (numpy's per-operation cost dominates).
+PRUNE_ROWS = 2
 #: Lookahead horizon of the value policies (s): see :mod:`agents.lookahead`.
 DEFAULT_HORIZON = 2.0
 #: Turning cost of the value policies: seconds of travel per radian of turn beyond
@@ -94,10 +98,22 @@ class ValuePolicy(Policy):
         """(B, A) scores of the candidate actions of joint states (B, D): the lookahead's
         R(s, u) + gamma^(horizon v_pref) V(s_next), less the turning cost. numpy in,
         numpy out (fast path); torch in, torch out (differentiable)."""
-        q = self.lookahead_values(obs)
-        if self.turn_cost == 0.0:
-            return q
-        return q - self.turning_cost(obs)
+        if isinstance(obs, torch.Tensor) or not self._adds_norm_last():
+            q = self.lookahead_values(obs)
+            return q if self.turn_cost == 0.0 else q - self.turning_cost(obs)
+        return self._values_before_norm(obs) + self.lookahead.norm_penalty(obs)
+
+    def _adds_norm_last(self) -> bool:
+        """Whether R_norm is added to the action values as the last term (numpy):
+        then the greedy choice needs it for few actions only."""
+        return self.config.norm != "none" and type(self).lookahead_values is (
+            ValuePolicy.lookahead_values
+        )
+
+    def _values_before_norm(self, obs: np.ndarray) -> np.ndarray:
+        """:meth:`action_values` without R_norm (numpy), in the same arithmetic."""
+        q = self.lookahead.action_values(self.value_fn(obs), obs, norm=False)
+        return q if self.turn_cost == 0.0 else q - self.turning_cost(obs)
 
     def lookahead_values(self, obs: Any) -> Any:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action (B, A)."""
@@ -124,11 +140,12 @@ class ValuePolicy(Policy):
         return turn * moves * per_agent[:, None]
 
     def act_batch(self, obs: np.ndarray, action_mask: Any = None) -> np.ndarray:
-        q = self.action_values(obs)
+        pruned = obs.shape[0] >= PRUNE_ROWS and self._adds_norm_last()
+        q = self._values_before_norm(obs) if pruned else self.action_values(obs)
         if action_mask is not None:
             mask = self._check_mask(action_mask, q.shape)
             q = np.where(mask, q, -np.inf)
-        greedy = q.argmax(axis=1)
+        greedy = self._greedy_with_norm(obs, q) if pruned else q.argmax(axis=1)
         if self.epsilon > 0.0:
             explore = self.rng.random(len(greedy)) < self.epsilon
             if action_mask is None:
@@ -138,6 +155,24 @@ class ValuePolicy(Policy):
                 pick = np.where(mask, self.rng.random(q.shape), -1.0).argmax(axis=1)
             greedy = np.where(explore, pick, greedy)
         return greedy
+
+    def _greedy_with_norm(self, obs: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """argmax of ``q + R_norm`` per row, from the scores ``q`` (B, A) before R_norm,
+        with R_norm computed for few actions: it is never positive, so an action whose
+        score before it is below the best score found after it cannot win. The score
+        after R_norm is computed for each row's best action before it, then for every
+        action scoring at least that; the rest keep -inf. Same argmax, ties included,
+        as over every action."""
+        rows = np.arange(q.shape[0])
+        top = q.argmax(axis=1)
+        final = np.full(q.shape, -np.inf)
+        final[rows, top] = q[rows, top] + self.lookahead.norm_penalty(obs, rows, top)
+        rest = q >= final[rows, top][:, None]
+        rest[rows, top] = False
+        r, a = np.nonzero(rest)
+        if r.size:
+            final[r, a] = q[r, a] + self.lookahead.norm_penalty(obs, r, a)
+        return final.argmax(axis=1)
 
     def _check_mask(self, action_mask: Any, shape: tuple[int, int]) -> np.ndarray:
         """The mask as bool (B, A); raises ``ValueError`` for a wrong shape or a row

@@ -176,6 +176,24 @@ def test_over_a_long_horizon_a_pass_on_the_wrong_side_pays_for_its_time_in_the_s
     assert wrong_side_pass(backend=torch.as_tensor)[0] == pytest.approx(charged)
 
 
+def test_r_norm_of_chosen_state_action_pairs_equals_the_grid_and_the_step():
+    cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", norm="right", area_size=5.0)
+    la = Lookahead(cfg, horizon=2.0)
+    env = CrowdNavEnv(config=cfg)
+    env.reset(seed=1)
+    from crowdnav_gym.joint_state import world_joint_states
+
+    for _ in range(10):
+        env.step(STRAIGHT)
+    js = world_joint_states(env.unwrapped.world, np.arange(6), cfg)
+    grid = la.norm_penalty(js)
+    assert (grid < 0).any()
+    rows, acts = np.nonzero(np.ones(grid.shape, dtype=bool))
+    assert np.array_equal(la.norm_penalty(js, rows, acts), grid[rows, acts])
+    with_norm, without = la.step(js)[1], la.step(js, norm=False)[1]
+    assert np.array_equal(with_norm, without + grid)
+
+
 @pytest.mark.parametrize("bad", [0.0, -0.5, 11.0])
 def test_a_bad_norm_interval_is_refused(bad):
     with pytest.raises(ValueError, match="norm_interval"):

@@ -91,6 +91,32 @@ def test_one_call_for_all_agents_equals_one_call_per_agent():
     assert [policy.act(j) for j in js] == together.tolist()
 
 
+@pytest.mark.parametrize("norm", ["left", "right"])
+def test_batched_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(norm):
+    # Dense scenes, where R_norm changes many rows' best action; with and without a
+    # mask of feasible actions.
+    cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", norm=norm, area_size=5.0)
+    policy = agents.load_policy(f"sa-cadrl-{norm}", cfg)
+    rng = np.random.default_rng(0)
+    changed = 0
+    for seed in range(4):
+        env = CrowdNavEnv(config=cfg)
+        env.reset(seed=seed)
+        for _ in range(15):
+            js = world_joint_states(env.unwrapped.world, np.arange(6), cfg)
+            full = policy.action_values(js)
+            assert np.array_equal(policy.act_batch(js), full.argmax(axis=1))
+            mask = rng.random(full.shape) < 0.7
+            mask[:, 40] = True
+            masked = np.where(mask, full, -np.inf).argmax(axis=1)
+            assert np.array_equal(policy.act_batch(js, action_mask=mask), masked)
+            changed += int((full.argmax(axis=1) != policy._values_before_norm(js).argmax(1)).sum())
+            _, _, done, trunc, _ = env.step(40)
+            if done or trunc:
+                break
+    assert changed > 0
+
+
 class DistanceNet(torch.nn.Module):
     """Value = -1 / (distance to the neighbour + 0.1) - 0.05 * distance to goal."""
 
