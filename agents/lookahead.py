@@ -131,7 +131,9 @@ class Lookahead:
         self._ranges: dict[int, np.ndarray] = {}
         if self.norm_interval is None:
             self.norm_interval = self.config.dt
-        if not 0.0 < self.norm_interval <= 10.0:
+        step = self.norm_interval
+        ok = isinstance(step, (int, float)) and not isinstance(step, bool)
+        if not (ok and 0.0 < step <= 10.0):
             raise ValueError(f"norm_interval {self.norm_interval!r}; allowed: (0, 10] s")
         # R_norm is sampled every norm interval of the horizon (at least at its end),
         # each sample in a penalty set charged for its share of the horizon.

@@ -194,7 +194,7 @@ def test_r_norm_of_chosen_state_action_pairs_equals_the_grid_and_the_step():
     assert np.array_equal(with_norm, without + grid)
 
 
-@pytest.mark.parametrize("bad", [0.0, -0.5, 11.0])
+@pytest.mark.parametrize("bad", [0.0, -0.5, 11.0, float("nan"), "0.1", True])
 def test_a_bad_norm_interval_is_refused(bad):
     with pytest.raises(ValueError, match="norm_interval"):
         Lookahead(CrowdNavConfig(), horizon=2.0, norm_interval=bad)
