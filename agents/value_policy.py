@@ -22,6 +22,11 @@ from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import clip, wrap_angle
 from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, PSI, VPREF, VX, VY
 
+#: The greedy choice first computes R_norm for this many of each row's best actions
+#: (:meth:`ValuePolicy._greedy_with_norm`): numpy's per-operation cost makes a few cost
+#: little more than one, and the best of several is seldom beaten by the rest, which
+#: would take a second round.
+FIRST_ROUND = 8
 #: Lookahead horizon of the value policies (s): see :mod:`agents.lookahead`.
 DEFAULT_HORIZON = 2.0
 #: Turning cost of the value policies: seconds of travel per radian of turn beyond
@@ -158,14 +163,19 @@ class ValuePolicy(Policy):
         """argmax of ``q + R_norm`` per row, from the scores ``q`` (B, A) before R_norm,
         with R_norm computed for few actions: it is never positive, so an action whose
         score before it is below the best score found after it cannot win. The score
-        after R_norm is computed for each row's best action before it, then for every
-        action scoring at least that; the rest keep -inf. Same argmax, ties included,
-        as over every action."""
-        rows = np.arange(q.shape[0])
-        top = q.argmax(axis=1)
+        after R_norm is computed for each row's ``FIRST_ROUND`` best actions before it,
+        then for every other action scoring at least the best of those; the rest keep
+        -inf. Same argmax, ties included, as over every action."""
+        b, na = q.shape
+        m = min(FIRST_ROUND, na)
+        # Each row's m best actions before R_norm (in any order), then the rest that
+        # could still beat the best of them after it.
+        top = np.argpartition(q, na - m, axis=1)[:, na - m :]
+        rows = np.repeat(np.arange(b), m)
+        top = top.ravel()
         final = np.full(q.shape, -np.inf)
         final[rows, top] = q[rows, top] + self.lookahead.norm_penalty(obs, rows, top)
-        rest = q >= final[rows, top][:, None]
+        rest = q >= final.max(axis=1)[:, None]
         rest[rows, top] = False
         r, a = np.nonzero(rest)
         if r.size:
