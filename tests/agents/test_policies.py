@@ -4,6 +4,7 @@ import pytest
 import torch
 
 import agents
+from agents import value_policy
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from agents.value_policy import CADRLPolicy, SACADRLPolicy
 from agents.weights_io import save_network
@@ -91,10 +92,15 @@ def test_one_call_for_all_agents_equals_one_call_per_agent():
     assert [policy.act(j) for j in js] == together.tolist()
 
 
+@pytest.mark.parametrize("first_round", [1, 8])
 @pytest.mark.parametrize("norm", ["left", "right"])
-def test_batched_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(norm):
+def test_greedy_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(
+    norm, first_round, monkeypatch
+):
     # Dense scenes, where R_norm changes many rows' best action; with and without a
-    # mask of feasible actions.
+    # mask of feasible actions. With a first round of one action, most of those rows
+    # take the second round.
+    monkeypatch.setattr(value_policy, "FIRST_ROUND", first_round)
     cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", norm=norm, area_size=5.0)
     policy = agents.load_policy(f"sa-cadrl-{norm}", cfg)
     rng = np.random.default_rng(0)
