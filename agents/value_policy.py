@@ -141,23 +141,28 @@ class ValuePolicy(Policy):
         return turn * moves * per_agent[:, None]
 
     def act_batch(self, obs: np.ndarray, action_mask: Any = None) -> np.ndarray:
-        # R_norm is computed for the actions that can still win only (measured: a
-        # single query 15 % and a 10-agent scene 35 % quicker than for every action).
+        greedy = self.greedy(obs, action_mask)
+        if self.epsilon > 0.0:
+            na = self.lookahead.num_actions
+            mask = None if action_mask is None else self._check_mask(action_mask, (len(obs), na))
+            explore = self.rng.random(len(greedy)) < self.epsilon
+            if mask is None:
+                pick = self.rng.integers(0, na, len(greedy))
+            else:
+                # A uniformly random feasible action: argmax of masked random keys.
+                pick = np.where(mask, self.rng.random(mask.shape), -1.0).argmax(axis=1)
+            greedy = np.where(explore, pick, greedy)
+        return greedy
+
+    def greedy(self, obs: np.ndarray, action_mask: Any = None) -> np.ndarray:
+        """The best feasible action (B,) of each joint state (B, D), without exploration:
+        argmax of :meth:`action_values`. R_norm is computed only for the actions that
+        can still win (:meth:`_greedy_with_norm`)."""
         pruned = self._adds_norm_last()
         q = self._values_before_norm(obs) if pruned else self.action_values(obs)
         if action_mask is not None:
-            mask = self._check_mask(action_mask, q.shape)
-            q = np.where(mask, q, -np.inf)
-        greedy = self._greedy_with_norm(obs, q) if pruned else q.argmax(axis=1)
-        if self.epsilon > 0.0:
-            explore = self.rng.random(len(greedy)) < self.epsilon
-            if action_mask is None:
-                pick = self.rng.integers(0, q.shape[1], len(greedy))
-            else:
-                # A uniformly random feasible action: argmax of masked random keys.
-                pick = np.where(mask, self.rng.random(q.shape), -1.0).argmax(axis=1)
-            greedy = np.where(explore, pick, greedy)
-        return greedy
+            q = np.where(self._check_mask(action_mask, q.shape), q, -np.inf)
+        return self._greedy_with_norm(obs, q) if pruned else q.argmax(axis=1)
 
     def _greedy_with_norm(self, obs: np.ndarray, q: np.ndarray) -> np.ndarray:
         """argmax of ``q + R_norm`` per row, from the scores ``q`` (B, A) before R_norm,

@@ -95,8 +95,8 @@ class ValueNetPolicy(BasePolicy):
 
     def _predict(self, observation: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
         """Greedy actions (B,) of joint states (B, D); exploration is the algorithm's."""
-        q = self.agent_policy.action_values(observation.detach().cpu().numpy().astype(np.float64))
-        return torch.as_tensor(q.argmax(axis=1), device=observation.device)
+        obs = observation.detach().cpu().numpy().astype(np.float64)
+        return torch.as_tensor(self.agent_policy.greedy(obs), device=observation.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
