@@ -3,11 +3,13 @@
     python benchmarks/policy_speed.py [--repeats 2000] [--clock wall|thread]
 
 Single thread, median over many calls, after warm-up. For each value policy it prints
-one query (one agent, 3 neighbours, all candidate actions), one batched call for all
-agents of a 10-agent scene, and the same 10 agents one call each, with the ratio of the
-two (the gain of batching), and as the same-run baseline the one query through the
-generic torch path (geometry and network in torch, as in training), with its ratio
-to the numpy path. Targets: one query <= 0.25 ms, 10-agent scene <= 1 ms; the
+one query (one agent, 3 neighbours, all candidate actions), the mean single query over
+the states agent 0 meets in a few 4-agent rollouts (where the cost varies: the norm
+policies compute R_norm only for the candidates that can still win), one batched call
+for all agents of a 10-agent scene, and the same 10 agents one call each, with the
+ratio of the two (the gain of batching), and as the same-run baseline the one query
+through the generic torch path (geometry and network in torch, as in training), with
+its ratio to the numpy path. Targets: one query <= 0.25 ms, 10-agent scene <= 1 ms; the
 paper reports 8.7 ms per query (Python, i7-5820K).
 """
 
@@ -20,7 +22,8 @@ import numpy as np
 import torch
 
 import agents
-from crowdnav_gym import CrowdNavEnv
+from agents.rollout import simulate
+from crowdnav_gym import CrowdNavEnv, scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.joint_state import world_joint_states
 
@@ -38,6 +41,32 @@ def median_ms(fn, repeats: int, clock=time.perf_counter) -> float:
         fn()
         times.append(clock() - t0)
     return 1e3 * float(np.median(times))
+
+
+def rollout_states(config: CrowdNavConfig, cases: int = 10) -> np.ndarray:
+    """Every third joint state agent 0 meets in ``cases`` 4-agent test cases (interacting,
+    30 % symmetric) run by SA-CADRL(none)."""
+    runner = agents.load_policy(
+        "sa-cadrl-none", config, untrained=not agents.weights_path("sa-cadrl-none").exists()
+    )
+    states = []
+    for i, case in enumerate(scenarios.test_set(cases, 4, 11, config, True, 0.3)):
+        ro = simulate(case, runner, config, np.random.default_rng(i), record_states=True)
+        states.append(ro.states[:, 0][ro.trajectory.active[:, 0]][::3])
+    return np.concatenate(states)
+
+
+def mean_ms(policy, states: np.ndarray, clock) -> float:
+    """Mean time of one query over ``states``, one call each (best of three passes)."""
+    for s in states[:50]:
+        policy.act(s)
+    best = float("inf")
+    for _ in range(3):
+        t0 = clock()
+        for s in states:
+            policy.act(s)
+        best = min(best, (clock() - t0) / len(states))
+    return 1e3 * best
 
 
 def main() -> None:
@@ -58,8 +87,9 @@ def main() -> None:
     for _ in range(5):
         env10.step(40)
     scene = world_joint_states(env10.unwrapped.world, np.arange(10))
+    visited = rollout_states(cfg4)
     print(
-        f"{'policy':>15} {'weights':>8} {'1 query ms':>11} {'10 agents ms':>13} "
+        f"{'policy':>15} {'weights':>8} {'1 query ms':>11} {'mean ms':>8} {'10 agents ms':>13} "
         f"{'10 x 1 ms':>10} {'batch gain':>10} {'torch 1 ms':>10} {'speed-up':>8}"
     )
     for name in agents.POLICY_NAMES:
@@ -67,12 +97,16 @@ def main() -> None:
         policy = agents.load_policy(name, cfg4, untrained=not shipped)
         reps = args.repeats if name != "orca" else args.repeats // 10
         one = median_ms(lambda p=policy: p.act(obs), reps, clock=clock)
+        mean = mean_ms(policy, visited, clock)
         many = median_ms(lambda p=policy: p.act(scene), reps // 2, clock=clock)
         loop = median_ms(
             lambda p=policy: [p.act(s) for s in scene], max(reps // 10, 20), clock=clock
         )
         label = "shipped" if shipped and name != "orca" else "-" if name == "orca" else "fresh"
-        row = f"{name:>15} {label:>8} {one:>11.3f} {many:>13.3f} {loop:>10.3f} {loop / many:>10.1f}"
+        row = (
+            f"{name:>15} {label:>8} {one:>11.3f} {mean:>8.3f} {many:>13.3f} {loop:>10.3f} "
+            f"{loop / many:>10.1f}"
+        )
         if hasattr(policy, "action_values"):
             x = torch.as_tensor(obs[None], dtype=torch.float32)
 
