@@ -127,7 +127,6 @@ class Lookahead:
         self.actions_np = unit_actions(self.config)
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
-        self._grids: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
         self._ranges: dict[int, np.ndarray] = {}
         if self.norm_interval is None:
             self.norm_interval = self.config.dt
@@ -512,12 +511,6 @@ class Lookahead:
                 self._terms = _ActionTerms.of(actions)
             return self._terms
         return _ActionTerms.of(actions)
-
-    def _grid(self, b: int, na: int) -> tuple[np.ndarray, np.ndarray]:
-        """Index arrays (B, 1) and (1, A) that pick one slot per state and action."""
-        if (b, na) not in self._grids:
-            self._grids[(b, na)] = (np.arange(b)[:, None], np.arange(na)[None, :])
-        return self._grids[(b, na)]
 
     def action_values(self, value_fn: Any, js: Array, norm: bool = True) -> Array:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).
