@@ -69,7 +69,7 @@ from crowdnav_gym.joint_state import (
     R,
 )
 from crowdnav_gym.norms import SIDES, violations_of
-from crowdnav_gym.rewards import collision_reward, norm_reward
+from crowdnav_gym.rewards import collision_reward, norm_charge, norm_reward
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
 #: SA-CADRL labels its values (gamma^(t * v_pref / 0.5) with gamma = 0.97).
@@ -475,7 +475,7 @@ class Lookahead:
             speeds=(ux * ux + uy * uy, cvx * cvx + cvy * cvy),
         )
         inside = sets["passing"] | sets["overtaking"] | sets["crossing"]
-        return inside.sum(axis=0) * (cfg.norm_penalty * self._norm_share / cfg.penalty_interval)
+        return inside.sum(axis=0) * norm_charge(cfg, self._norm_share)
 
     def _range(self, n: int) -> np.ndarray:
         """np.arange(n), cached."""

@@ -51,10 +51,16 @@ def norm_reward(
 ) -> Array:
     """R_norm = q_n * I(s^jn in S_norm) (eq. 6), against the closest neighbour's block;
     like the proximity penalty, counted per ``config.penalty_interval`` seconds."""
-    share = 1.0 if duration is None else duration / config.penalty_interval
     inside = in_norm_set(ego, closest, config.norm)
     if hasattr(inside, "to"):
         # A torch bool mask times a Python float is float32: -0.05 would become
         # -0.05000000075. Scale it in the state's own dtype.
         inside = inside.to(ego.dtype)
-    return inside * (config.norm_penalty * share)
+    return inside * norm_charge(config, duration)
+
+
+def norm_charge(config: CrowdNavConfig, duration: float | None = None) -> float:
+    """What ``duration`` seconds in a norm penalty set pay: q_n per penalty interval
+    (default: one whole interval)."""
+    share = 1.0 if duration is None else duration / config.penalty_interval
+    return config.norm_penalty * share
