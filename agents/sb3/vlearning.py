@@ -25,7 +25,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from agents.lookahead import GAMMA_PER_METRE
-from agents.rollout import Rollout, simulate
+from agents.rollout import Rollout, simulate, simulate_many
 from agents.sb3.experience import ExperienceSet, find_values
 from agents.sb3.policies import ValueNetPolicy
 from crowdnav_gym import metrics, scenarios
@@ -237,7 +237,7 @@ class VLearning(BaseAlgorithm):
         pol = self.value_policy
         pol.epsilon, pol.rng = epsilon, self.rng
         try:
-            return [simulate(c, pol, self.config, self.rng, record_states=True) for c in cases]
+            return simulate_many(cases, pol, self.config, self.rng, record_states=True)
         finally:
             pol.epsilon = 0.0
 
