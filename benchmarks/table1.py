@@ -10,9 +10,14 @@ row, average minimum separation 0.13 m, shows its set is of that kind).
 ``--symmetric-fraction 0`` gives interacting random cases only; ``--plain`` plain ones.
 
     python benchmarks/table1.py [--cases 200] [--processes 2] [--out outputs/table1]
+        [--policies NAME ...] [--weights NAME=PATH ...]
+        [--penalty-interval S] [--norm-penalty Q]
 
 Every agent of a case runs the same policy (as in the paper). Prints our table beside
 the paper's figures and writes ``table1.json`` and ``table1.md`` to ``--out``.
+``--weights sa-cadrl-right=runs/mine.pt`` puts your own trained weights in a policy's
+row; ``--penalty-interval`` and ``--norm-penalty`` set the reward the value policies'
+lookahead scores with, for weights trained with other values than the defaults.
 """
 
 from __future__ import annotations
@@ -73,6 +78,22 @@ SPLIT_HEADER = (
 )
 
 
+def _weights(ap: argparse.ArgumentParser, pairs: list[str]) -> dict[str, str]:
+    """``--weights NAME=PATH`` pairs as a dict; argparse errors for a bad name or path."""
+    out = {}
+    for pair in pairs:
+        name, sep, path = pair.partition("=")
+        if not sep or not path:
+            ap.error(f"--weights {pair!r}: expected NAME=PATH")
+        if name not in agents.POLICY_NAMES or name == "orca":
+            allowed = ", ".join(n for n in agents.POLICY_NAMES if n != "orca")
+            ap.error(f"--weights {pair!r}: unknown value policy {name!r}; allowed: {allowed}")
+        if not Path(path).is_file():
+            ap.error(f"--weights {pair!r}: no such file {path!r}")
+        out[name] = path
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", type=int, default=200, help="random cases (plus reflections)")
@@ -92,13 +113,41 @@ def main() -> None:
         default=scenarios.LAB_SYMMETRIC_FRACTION,
         help="share of random symmetric cases (default: the lab's generator's 0.3)",
     )
+    ap.add_argument(
+        "--policies",
+        nargs="+",
+        choices=agents.POLICY_NAMES,
+        default=list(agents.POLICY_NAMES),
+        metavar="NAME",
+        help=f"rows to run (default all: {', '.join(agents.POLICY_NAMES)})",
+    )
+    ap.add_argument(
+        "--weights",
+        action="append",
+        default=[],
+        metavar="NAME=PATH",
+        help="weight file for a value policy instead of the shipped one (repeatable)",
+    )
+    defaults = CrowdNavConfig()
+    ap.add_argument("--penalty-interval", type=float, default=defaults.penalty_interval)
+    ap.add_argument("--norm-penalty", type=float, default=defaults.norm_penalty)
     args = ap.parse_args()
+    weights = _weights(ap, args.weights)
+    try:
+        CrowdNavConfig(penalty_interval=args.penalty_interval, norm_penalty=args.norm_penalty)
+    except ValueError as err:
+        ap.error(str(err))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results, rows, paper_rows, split_rows = {}, [], [], []
     start = time.perf_counter()
     for n in args.agents:
-        config = CrowdNavConfig(num_agents=n, num_slots=3)
+        config = CrowdNavConfig(
+            num_agents=n,
+            num_slots=3,
+            penalty_interval=args.penalty_interval,
+            norm_penalty=args.norm_penalty,
+        )
         cases = scenarios.test_set(
             args.cases,
             n,
@@ -107,15 +156,20 @@ def main() -> None:
             interacting=not args.plain,
             symmetric_fraction=args.symmetric_fraction,
         )
-        for name in agents.POLICY_NAMES:
-            if name != "orca" and not agents.weights_path(name).exists():
+        for name in args.policies:
+            path = weights.get(name)
+            if name != "orca" and path is None and not agents.weights_path(name).exists():
                 print(f"skipping {name}: no shipped weights")
                 continue
             t0 = time.perf_counter()
-            res = evaluate(name, cases, config, processes=args.processes, seed=args.seed)
+            res = evaluate(
+                name, cases, config, processes=args.processes, seed=args.seed, weights=path
+            )
             res["seconds"] = round(time.perf_counter() - t0, 1)
+            res["weights"] = path
             results[f"{n}-agents/{name}"] = res
             label = LABELS[name] + (" minimax" if name == "cadrl" and n > 2 else "")
+            label += f" ({path})" if path else ""
             rows.append(markdown_row(label, n, res["summary"]))
             split_rows.append(_norm_split_row(label, n, res, cases))
             paper_rows.append(f"| {n} | {LABELS[name]} | {PAPER[(n, name)]} |")
@@ -126,7 +180,14 @@ def main() -> None:
             f"Ours: {args.cases} cases + reflections per agent count "
             f"({100 * args.symmetric_fraction:.0f} % symmetric, the rest "
             f"{'plain' if args.plain else 'interacting'} random), seed {args.seed}, "
-            f"{seconds / 60:.1f} min.",
+            f"{seconds / 60:.1f} min"
+            + (
+                f", lookahead reward: penalty interval {args.penalty_interval} s, "
+                f"q_n {args.norm_penalty}."
+                if (args.penalty_interval, args.norm_penalty)
+                != (defaults.penalty_interval, defaults.norm_penalty)
+                else "."
+            ),
             "",
             TABLE_HEADER,
             *rows,
@@ -149,7 +210,8 @@ def main() -> None:
             "args": vars(args),
             "seconds": seconds,
             "results": {
-                k: {"summary": v["summary"], "seconds": v["seconds"]} for k, v in results.items()
+                k: {"summary": v["summary"], "seconds": v["seconds"], "weights": v["weights"]}
+                for k, v in results.items()
             },
         },
         out / "table1.json",
