@@ -61,8 +61,12 @@ class Policy(ABC):
 
     def velocities(self, world: World, agents: np.ndarray) -> np.ndarray:
         """World-frame velocities (m/s) of ``agents`` chosen by this policy."""
-        js = self.joint_states(world, agents)
-        a = self.act_batch(js)
+        a = self.act_batch(self.joint_states(world, agents))
+        return self.world_velocities(world, agents, a)
+
+    def world_velocities(self, world: World, agents: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """World-frame velocities (m/s) of ``agents`` for the outputs ``a`` of
+        ``act_batch``: action indices, or goal-frame velocities in units of v_pref."""
         unit = self.unit_actions[a] if a.ndim == 1 else a
         theta = goal_frames(world.pos[agents], world.goal[agents], world.heading[agents])
         return to_world(unit, theta, world.v_pref[agents])

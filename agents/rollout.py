@@ -7,10 +7,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from agents.base import Policy
-from crowdnav_gym.actions import to_world
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.crowd import Crowd
-from crowdnav_gym.joint_state import goal_frames, world_joint_states
+from crowdnav_gym.joint_state import world_joint_states
 from crowdnav_gym.scenarios import Case
 from crowdnav_gym.world import Trajectory, World
 
@@ -26,6 +25,50 @@ class Rollout:
     collided: np.ndarray  # (T, n) collided during that step
 
 
+class _Episode:
+    """One case's world and what its rollout records, step by step."""
+
+    def __init__(
+        self, case: Case, crowd: Crowd, config: CrowdNavConfig, rng: np.random.Generator
+    ) -> None:
+        self.config = config
+        self.world = World(config, case)
+        crowd.reset(self.world, rng)
+        self.everyone = np.arange(self.world.n)
+        self.states: list[np.ndarray] = []
+        self.gaps: list[np.ndarray] = []
+        self.reached: list[np.ndarray] = []
+        self.collided: list[np.ndarray] = []
+
+    @property
+    def running(self) -> bool:
+        return bool(self.world.active.any()) and not self.world.timed_out
+
+    def record_states(self) -> None:
+        self.states.append(world_joint_states(self.world, self.everyone))
+
+    def advance(self, agents: np.ndarray, vel: np.ndarray, record_states: bool) -> None:
+        """One world step with ``agents`` at velocities ``vel`` and the others still."""
+        full = np.zeros((self.world.n, 2))
+        full[agents] = vel
+        ev = self.world.step(full)
+        self.gaps.append(ev.min_gap)
+        self.reached.append(ev.reached)
+        self.collided.append(ev.collided)
+        if record_states:
+            self.record_states()
+
+    def rollout(self, with_states: bool) -> Rollout:
+        n = self.world.n
+        return Rollout(
+            trajectory=self.world.trajectory(),
+            states=np.array(self.states) if with_states else np.zeros((0, n, self.config.obs_dim)),
+            min_gap=np.array(self.gaps).reshape(-1, n),
+            reached=np.array(self.reached, dtype=bool).reshape(-1, n),
+            collided=np.array(self.collided, dtype=bool).reshape(-1, n),
+        )
+
+
 def simulate(
     case: Case,
     crowd: Crowd,
@@ -36,42 +79,13 @@ def simulate(
     """Drive every agent of ``case`` with ``crowd`` until all have arrived or collided,
     or the time limit passes. ``record_states`` keeps every agent's joint state (with
     ``config.num_slots`` slots) at every step."""
-    rng = rng if rng is not None else np.random.default_rng(0)
-    world = World(config, case)
-    crowd.reset(world, rng)
-    everyone = np.arange(world.n)
-    states, gaps, reached, collided = [], [], [], []
+    ep = _Episode(case, crowd, config, rng if rng is not None else np.random.default_rng(0))
     if record_states:
-        states.append(world_joint_states(world, everyone))
-    while world.active.any() and not world.timed_out:
-        idx = np.flatnonzero(world.active)
-        vel = np.zeros((world.n, 2))
-        vel[idx] = crowd.velocities(world, idx)
-        ev = world.step(vel)
-        gaps.append(ev.min_gap)
-        reached.append(ev.reached)
-        collided.append(ev.collided)
-        if record_states:
-            states.append(world_joint_states(world, everyone))
-    return _rollout(world, config, states if record_states else None, gaps, reached, collided)
-
-
-def _rollout(
-    world: World,
-    config: CrowdNavConfig,
-    states: list | None,
-    gaps: list,
-    reached: list,
-    collided: list,
-) -> Rollout:
-    n = world.n
-    return Rollout(
-        trajectory=world.trajectory(),
-        states=np.array(states) if states is not None else np.zeros((0, n, config.obs_dim)),
-        min_gap=np.array(gaps).reshape(-1, n),
-        reached=np.array(reached, dtype=bool).reshape(-1, n),
-        collided=np.array(collided, dtype=bool).reshape(-1, n),
-    )
+        ep.record_states()
+    while ep.running:
+        idx = np.flatnonzero(ep.world.active)
+        ep.advance(idx, crowd.velocities(ep.world, idx), record_states)
+    return ep.rollout(record_states)
 
 
 def simulate_many(
@@ -94,45 +108,31 @@ def simulate_many(
     rng = rng if rng is not None else np.random.default_rng(0)
     if not (isinstance(crowd, Policy) and type(crowd).velocities is Policy.velocities):
         return [simulate(c, crowd, config, rng, record_states) for c in cases]
-    worlds = [World(config, c) for c in cases]
-    for world in worlds:
-        crowd.reset(world, rng)
-    # The recorded joint states serve as the policy's input where both are built alike.
+    episodes = [_Episode(c, crowd, config, rng) for c in cases]
+    # The recorded joint states serve as the policy's input where both are built alike
+    # (the two config fields joint states read).
     reuse = (crowd.config.num_slots, crowd.config.virtual_distance) == (
         config.num_slots,
         config.virtual_distance,
     )
     record = record_states or reuse
-    logs = [([], [], [], []) for _ in worlds]
     if record:
-        for world, log in zip(worlds, logs, strict=True):
-            log[0].append(world_joint_states(world, np.arange(world.n)))
-    running = [i for i, w in enumerate(worlds) if w.active.any() and not w.timed_out]
+        for ep in episodes:
+            ep.record_states()
+    running = [ep for ep in episodes if ep.running]
     while running:
-        idx = [np.flatnonzero(worlds[i].active) for i in running]
+        idx = [np.flatnonzero(ep.world.active) for ep in running]
         if reuse:
-            js = np.concatenate([logs[i][0][-1][a] for i, a in zip(running, idx, strict=True)])
+            js = np.concatenate([ep.states[-1][a] for ep, a in zip(running, idx, strict=True)])
         else:
             js = np.concatenate(
-                [crowd.joint_states(worlds[i], a) for i, a in zip(running, idx, strict=True)]
+                [crowd.joint_states(ep.world, a) for ep, a in zip(running, idx, strict=True)]
             )
-        a = crowd.act_batch(js)
-        unit = crowd.unit_actions[a] if a.ndim == 1 else a
+        actions = crowd.act_batch(js)
         start = 0
-        for i, ids in zip(running, idx, strict=True):
-            world, log = worlds[i], logs[i]
-            theta = goal_frames(world.pos[ids], world.goal[ids], world.heading[ids])
-            vel = np.zeros((world.n, 2))
-            vel[ids] = to_world(unit[start : start + len(ids)], theta, world.v_pref[ids])
+        for ep, ids in zip(running, idx, strict=True):
+            mine = actions[start : start + len(ids)]
             start += len(ids)
-            ev = world.step(vel)
-            log[1].append(ev.min_gap)
-            log[2].append(ev.reached)
-            log[3].append(ev.collided)
-            if record:
-                log[0].append(world_joint_states(world, np.arange(world.n)))
-        running = [i for i in running if worlds[i].active.any() and not worlds[i].timed_out]
-    return [
-        _rollout(w, config, log[0] if record_states else None, *log[1:])
-        for w, log in zip(worlds, logs, strict=True)
-    ]
+            ep.advance(ids, crowd.world_velocities(ep.world, ids, mine), record)
+        running = [ep for ep in running if ep.running]
+    return [ep.rollout(record_states) for ep in episodes]
