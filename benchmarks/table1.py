@@ -133,6 +133,9 @@ def main() -> None:
     ap.add_argument("--norm-penalty", type=float, default=defaults.norm_penalty)
     args = ap.parse_args()
     weights = _weights(ap, args.weights)
+    unused = sorted(set(weights) - set(args.policies))
+    if unused:
+        ap.error(f"--weights for {', '.join(unused)}, which --policies leaves out")
     try:
         CrowdNavConfig(penalty_interval=args.penalty_interval, norm_penalty=args.norm_penalty)
     except ValueError as err:
