@@ -32,10 +32,12 @@ def load_policy(
 ) -> Policy:
     """The policy called ``name`` (one of :data:`POLICY_NAMES`).
 
-    ``config`` describes the env the policy acts in (action set, time step, slots); an
-    SA-CADRL policy scores its lookahead with the norm it was trained with. ``weights``
-    overrides the shipped weight file; ``untrained=True`` builds a fresh network
-    instead (for training or tests).
+    ``config`` describes the env the policy acts in (action set, time step, slots). A
+    policy scores its lookahead with the reward its network learnt: the norm of its name
+    and the reward magnitudes (:data:`crowdnav_gym.config.REWARD_FIELDS`) that its weight
+    file records; for a file that records none, and for an untrained network, those of
+    ``config``. ``weights`` overrides the shipped weight file; ``untrained=True`` builds
+    a fresh network instead (for training or tests).
     """
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(POLICY_NAMES)}")
@@ -61,6 +63,7 @@ def load_policy(
             )
         net, meta = load_network(path)
         check_slots(net, config.num_slots, path)
+        config = _with_trained_reward(config, meta, path)
         want = CADRLValueNet if name == "cadrl" else SymmetricValueNet
         if not isinstance(net, want):
             raise ValueError(
@@ -68,3 +71,25 @@ def load_policy(
             )
     cls = CADRLPolicy if name == "cadrl" else SACADRLPolicy
     return cls(net, config, name=name)
+
+
+def _with_trained_reward(config: CrowdNavConfig, meta: dict, path: Path) -> CrowdNavConfig:
+    """``config`` with the reward a weight file's metadata records: ``"reward"``, the
+    reward the network learnt, then ``"lookahead_reward"``, fields its lookahead
+    deliberately scores otherwise (the shipped weights learnt R_col's literal proximity
+    penalty, but their lookahead scores the monotone one, which keeps wider gaps)."""
+    from crowdnav_gym.config import REWARD_FIELDS
+
+    merged: dict = {}
+    for key in ("reward", "lookahead_reward"):
+        part = meta.get(key, {})
+        if not isinstance(part, dict) or not set(part) <= set(REWARD_FIELDS):
+            raise ValueError(
+                f"{path}: metadata {key!r} must map reward fields to values; allowed "
+                f"fields: {', '.join(REWARD_FIELDS)}; got {part!r}"
+            )
+        merged.update(part)
+    try:
+        return config.replace(**merged)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: recorded training reward is invalid: {err}") from err

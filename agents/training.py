@@ -136,6 +136,8 @@ def train(
         "episodes_per_minute": round(60 * (model.num_timesteps - resumed_at) / seconds, 2)
         if seconds > 0
         else None,
+        # The reward the network learnt, which its policy's lookahead then scores with.
+        "reward": model.config.reward(),
         "init_validation_loss": model.init_validation_loss,
         "training_curve": model.eval_history,
         "final_validation_metrics": final,

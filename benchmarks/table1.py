@@ -11,13 +11,13 @@ row, average minimum separation 0.13 m, shows its set is of that kind).
 
     python benchmarks/table1.py [--cases 200] [--processes 2] [--out outputs/table1]
         [--policies NAME ...] [--weights NAME=PATH ...]
-        [--penalty-interval S] [--norm-penalty Q]
 
 Every agent of a case runs the same policy (as in the paper). Prints our table beside
 the paper's figures and writes ``table1.json`` and ``table1.md`` to ``--out``.
 ``--weights sa-cadrl-right=runs/mine.pt`` puts your own trained weights in a policy's
-row; ``--penalty-interval`` and ``--norm-penalty`` set the reward the value policies'
-lookahead scores with, for weights trained with other values than the defaults.
+row. Each value policy scores its lookahead with the reward its weight file records
+(the one it was trained with; see :func:`agents.load_policy`), so weights trained with
+another reward than the defaults are scored with theirs; the JSON records each row's.
 """
 
 from __future__ import annotations
@@ -128,29 +128,17 @@ def main() -> None:
         metavar="NAME=PATH",
         help="weight file for a value policy instead of the shipped one (repeatable)",
     )
-    defaults = CrowdNavConfig()
-    ap.add_argument("--penalty-interval", type=float, default=defaults.penalty_interval)
-    ap.add_argument("--norm-penalty", type=float, default=defaults.norm_penalty)
     args = ap.parse_args()
     weights = _weights(ap, args.weights)
     unused = sorted(set(weights) - set(args.policies))
     if unused:
         ap.error(f"--weights for {', '.join(unused)}, which --policies leaves out")
-    try:
-        CrowdNavConfig(penalty_interval=args.penalty_interval, norm_penalty=args.norm_penalty)
-    except ValueError as err:
-        ap.error(str(err))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results, rows, paper_rows, split_rows = {}, [], [], []
     start = time.perf_counter()
     for n in args.agents:
-        config = CrowdNavConfig(
-            num_agents=n,
-            num_slots=3,
-            penalty_interval=args.penalty_interval,
-            norm_penalty=args.norm_penalty,
-        )
+        config = CrowdNavConfig(num_agents=n, num_slots=3)
         cases = scenarios.test_set(
             args.cases,
             n,
@@ -170,6 +158,8 @@ def main() -> None:
             )
             res["seconds"] = round(time.perf_counter() - t0, 1)
             res["weights"] = path
+            if name != "orca":
+                res["lookahead_reward"] = agents.load_policy(name, config, path).config.reward()
             results[f"{n}-agents/{name}"] = res
             label = LABELS[name] + (" minimax" if name == "cadrl" and n > 2 else "")
             label += f" ({path})" if path else ""
@@ -183,14 +173,7 @@ def main() -> None:
             f"Ours: {args.cases} cases + reflections per agent count "
             f"({100 * args.symmetric_fraction:.0f} % symmetric, the rest "
             f"{'plain' if args.plain else 'interacting'} random), seed {args.seed}, "
-            f"{seconds / 60:.1f} min"
-            + (
-                f", lookahead reward: penalty interval {args.penalty_interval} s, "
-                f"q_n {args.norm_penalty}."
-                if (args.penalty_interval, args.norm_penalty)
-                != (defaults.penalty_interval, defaults.norm_penalty)
-                else "."
-            ),
+            f"{seconds / 60:.1f} min.",
             "",
             TABLE_HEADER,
             *rows,

@@ -19,6 +19,18 @@ VEHICLES = ("holonomic", "diff_drive")
 MAP_SCENARIOS = ("corridor", "doorway", "pillars")
 SCENARIOS = ("random", "passing", "crossing", "overtaking", "circle", "swap", *MAP_SCENARIOS)
 CROWDS = ("orca", "noncooperative", "static")
+#: The fields that define the reward a value network learns (R_col and R_norm's
+#: magnitudes; the norm itself is the policy's name). A weight file records them, so that
+#: its policy's lookahead scores actions with the reward it was trained on.
+REWARD_FIELDS = (
+    "goal_tolerance",
+    "comfort_distance",
+    "reward_goal",
+    "reward_collision",
+    "proximity_penalty",
+    "norm_penalty",
+    "penalty_interval",
+)
 
 
 def _fail(name: str, value: Any, allowed: str) -> None:
@@ -297,6 +309,10 @@ class CrowdNavConfig:
             out[key] = list(out[key])
         out["obstacles"] = [[list(v) for v in poly] for poly in out["obstacles"]]
         return out
+
+    def reward(self) -> dict[str, Any]:
+        """The :data:`REWARD_FIELDS` and their values."""
+        return {name: getattr(self, name) for name in REWARD_FIELDS}
 
     def replace(self, **changes: Any) -> CrowdNavConfig:
         """A copy with ``changes`` applied (and validated)."""

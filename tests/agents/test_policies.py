@@ -49,6 +49,59 @@ def test_loaded_policy_acts_like_the_saved_one(tmp_path):
     assert np.allclose(a.action_values(batch), b.action_values(batch))
 
 
+def _close_pass_batch() -> np.ndarray:
+    """Joint states of a 2-agent swap seen from agent 0 as the agents close in, where the
+    proximity and norm penalties decide the action values."""
+    env = CrowdNavEnv(num_agents=2, scenario="swap", crowd="noncooperative")
+    env.reset(seed=0)
+    states = [env.step(40)[0] for _ in range(34)]  # they collide at the 36th step
+    return np.stack(states[18::2])
+
+
+def test_a_policy_scores_its_lookahead_with_the_reward_its_weight_file_records(tmp_path):
+    torch.manual_seed(0)
+    net = SymmetricValueNet(num_slots=3)
+    trained = {"proximity_penalty": "literal", "penalty_interval": 0.2, "norm_penalty": -0.1}
+    path = tmp_path / "w.pt"
+    save_network(net, path, {"reward": {**CrowdNavConfig().reward(), **trained}})
+    env_config = CrowdNavConfig()  # the env's own reward differs in all three fields
+    loaded = agents.load_policy("sa-cadrl-right", env_config, weights=path)
+    assert {k: getattr(loaded.config, k) for k in trained} == trained
+    assert loaded.lookahead.config.penalty_interval == 0.2
+    batch = _close_pass_batch()
+    as_trained = SACADRLPolicy(net, CrowdNavConfig(norm="right", **trained))
+    with_env_reward = SACADRLPolicy(net, env_config.replace(norm="right"))
+    assert np.array_equal(loaded.action_values(batch), as_trained.action_values(batch))
+    assert not np.allclose(loaded.action_values(batch), with_env_reward.action_values(batch))
+    # A lookahead reward overrides the learnt one field by field.
+    both = tmp_path / "both.pt"
+    meta = {"reward": trained, "lookahead_reward": {"proximity_penalty": "monotone"}}
+    save_network(net, both, meta)
+    policy = agents.load_policy("sa-cadrl-right", env_config, weights=both)
+    assert (policy.config.proximity_penalty, policy.config.penalty_interval) == ("monotone", 0.2)
+    # A file that records no reward keeps the env config's.
+    bare = tmp_path / "bare.pt"
+    save_network(net, bare, {})
+    bare_policy = agents.load_policy("sa-cadrl-right", env_config, weights=bare)
+    assert bare_policy.config.reward() == env_config.reward()
+
+
+@pytest.mark.parametrize(
+    ("meta", "match"),
+    [
+        ({"reward": {"penalty_interval": -1.0}}, "training reward is invalid.*penalty_interval"),
+        ({"reward": {"time_step": 0.1}}, "allowed fields: goal_tolerance"),
+        ({"reward": "literal"}, "metadata 'reward'"),
+        ({"lookahead_reward": [0.2]}, "metadata 'lookahead_reward'"),
+    ],
+)
+def test_a_bad_recorded_reward_is_refused_by_name(tmp_path, meta, match):
+    path = tmp_path / "w.pt"
+    save_network(CADRLValueNet(), path, meta)
+    with pytest.raises(ValueError, match=match):
+        agents.load_policy("cadrl", weights=path)
+
+
 @pytest.mark.parametrize("name", agents.POLICY_NAMES)
 def test_every_policy_acts_on_one_or_many_observations_and_drives_a_crowd(name):
     policy = (

@@ -4,8 +4,10 @@ import gymnasium as gym
 import pytest
 import torch
 
+import agents
 from agents.sb3 import VLearning
 from agents.training import train
+from crowdnav_gym.config import CrowdNavConfig
 
 SMALL_ENV = {"area_size": 6.0, "min_travel": 3.0, "v_pref_range": (0.8, 1.2), "time_limit": 12.0}
 TINY = {
@@ -35,6 +37,11 @@ def test_a_run_resumes_from_its_checkpoint_with_the_commands_settings(tmp_path):
     assert lrs == {5e-5}
     record = json.loads(out.with_suffix(".json").read_text())
     assert record["episodes"] == 3 and "final_validation_metrics" in record
+    # The record and the weight file carry the reward the network learnt, and the loaded
+    # policy's lookahead scores with it.
+    assert record["reward"] == CrowdNavConfig(**SMALL_ENV).reward()
+    policy = agents.load_policy("sa-cadrl-right", CrowdNavConfig(num_slots=1), weights=out)
+    assert policy.config.reward() == record["reward"]
     # A third call asks for no more episodes: nothing trains, the weights stay.
     before = {k: v.clone() for k, v in model.policy.value_net.state_dict().items()}
     train(out, norm="right", agents=2, episodes=3, algo_kwargs=more, env_kwargs=SMALL_ENV)
