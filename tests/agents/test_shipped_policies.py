@@ -43,6 +43,9 @@ def test_every_shipped_policy_loads_with_its_record(name):
     record = json.loads(path.with_suffix(".json").read_text())
     for key in ("command", "seed", "commit", "training_curve", "final_validation_metrics"):
         assert key in record
+    # The policy's lookahead scores with the reward the record names.
+    lookahead = {**record["reward"], **record.get("lookahead_reward", {})}
+    assert agents.load_policy(name, CONFIG).config.reward() == lookahead
     assert record["episodes"] >= 100 and len(record["training_curve"]) >= 4
     policy = agents.load_policy(name, CONFIG)
     tr = simulate(scenarios.passing(offset=0.3), policy, CONFIG).trajectory
