@@ -14,6 +14,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.sb3.vlearning import VLearning
+from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from agents.weights_io import save_network
 
 
@@ -136,8 +137,10 @@ def train(
         "episodes_per_minute": round(60 * (model.num_timesteps - resumed_at) / seconds, 2)
         if seconds > 0
         else None,
-        # The reward the network learnt, which its policy's lookahead then scores with.
+        # The reward the network learnt, which its policy's lookahead then scores with,
+        # but for the deliberate lookahead margin (see LOOKAHEAD_COMFORT_DISTANCE).
         "reward": model.config.reward(),
+        "lookahead_reward": {"comfort_distance": LOOKAHEAD_COMFORT_DISTANCE},
         "init_validation_loss": model.init_validation_loss,
         "training_curve": model.eval_history,
         "final_validation_metrics": final,

@@ -43,6 +43,17 @@ DEFAULT_TURN_COST = 1.0
 #: (15 degrees), so an agent may steer steadily, and only jumps across the grid pay (the
 #: lab's smoothness cost has the same free band of pi/12).
 FREE_TURN = math.pi / 12.0
+#: Comfort distance (m) within which a loaded value policy's lookahead charges the
+#: proximity penalty: the env's reward, and so the training, uses 0.2 m (the paper's), but
+#: the lookahead predicts the others at constant velocity, and a pass it plans at 0.2 m
+#: ends closer when they turn. Weight files record it as their ``lookahead_reward``
+#: (:func:`agents.load_policy`). 0.3 m is the widest at which the monotone penalty at
+#: contact, -0.1 - c / 2, is no worse than the collision reward (-0.25), so that a near
+#: miss never costs more than a collision. Measured with the shipped weights on the
+#: 2-agent gate set (``test_set(100, 2, 2019, interacting, 30 % symmetric)`` with
+#: reflections): 10th-percentile separation SA-CADRL(rh) 0.103 -> 0.159 m, (none)
+#: 0.082 -> 0.155 m, CADRL 0.138 -> 0.180 m, at 0.03-0.05 s more extra time.
+LOOKAHEAD_COMFORT_DISTANCE = 0.3
 
 
 class ValuePolicy(Policy):

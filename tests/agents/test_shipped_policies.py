@@ -50,3 +50,26 @@ def test_every_shipped_policy_loads_with_its_record(name):
     policy = agents.load_policy(name, CONFIG)
     tr = simulate(scenarios.passing(offset=0.3), policy, CONFIG).trajectory
     assert tr.reached.all() and not tr.collided.any()
+
+
+def _least_gap(traj, case) -> float:
+    rel = traj.position[:, 1] - traj.position[:, 0]
+    both = traj.active[:, 0] & traj.active[:, 1]
+    gaps = np.hypot(rel[:, 0], rel[:, 1]) - case.radius[0] - case.radius[1]
+    return float(gaps[both].min())
+
+
+@pytest.mark.parametrize("case", [scenarios.crossing(), scenarios.overtaking()])
+def test_the_lookahead_margin_widens_the_canonical_passes(case):
+    from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE, SACADRLPolicy
+
+    shipped = agents.load_policy("sa-cadrl-none", CONFIG)
+    assert shipped.config.comfort_distance == LOOKAHEAD_COMFORT_DISTANCE
+    paper = SACADRLPolicy(shipped.net, shipped.config.replace(comfort_distance=0.2))
+    gaps = []
+    for policy in (paper, shipped):
+        traj = simulate(case, policy, CONFIG, np.random.default_rng(0)).trajectory
+        assert traj.reached.all() and not traj.collided.any()
+        gaps.append(_least_gap(traj, case))
+    # Planned at 0.2 m the pass ends just above it; the margin keeps about 0.3 m.
+    assert gaps[1] >= 0.28 and gaps[1] > gaps[0] + 0.05

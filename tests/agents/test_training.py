@@ -7,6 +7,7 @@ import torch
 import agents
 from agents.sb3 import VLearning
 from agents.training import train
+from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from crowdnav_gym.config import CrowdNavConfig
 
 SMALL_ENV = {"area_size": 6.0, "min_travel": 3.0, "v_pref_range": (0.8, 1.2), "time_limit": 12.0}
@@ -40,8 +41,10 @@ def test_a_run_resumes_from_its_checkpoint_with_the_commands_settings(tmp_path):
     # The record and the weight file carry the reward the network learnt, and the loaded
     # policy's lookahead scores with it.
     assert record["reward"] == CrowdNavConfig(**SMALL_ENV).reward()
+    assert record["lookahead_reward"] == {"comfort_distance": LOOKAHEAD_COMFORT_DISTANCE}
     policy = agents.load_policy("sa-cadrl-right", CrowdNavConfig(num_slots=1), weights=out)
-    assert policy.config.reward() == record["reward"]
+    lookahead = {**record["reward"], "comfort_distance": LOOKAHEAD_COMFORT_DISTANCE}
+    assert policy.config.reward() == lookahead
     # A third call asks for no more episodes: nothing trains, the weights stay.
     before = {k: v.clone() for k, v in model.policy.value_net.state_dict().items()}
     train(out, norm="right", agents=2, episodes=3, algo_kwargs=more, env_kwargs=SMALL_ENV)
