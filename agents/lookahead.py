@@ -9,6 +9,9 @@ discount gamma^(dt * v_pref); the value of an action is then
 Neighbours are propagated at their observed velocity (the paper's constant-velocity
 model of the others for the lookahead); virtual agents stay virtual.
 
+Where the agent's straight run to its goal meets nobody (under that same model), the next
+state's value is that run's, not the network's estimate (:meth:`Lookahead.free_run_values`).
+
 The lookahead horizon may be longer than the env's time step. The lab's public CADRL
 looks 1 s ahead; the policies here look 2 s ahead (``DEFAULT_HORIZON``): the value
 differences between candidate actions are then twenty times those of a 0.1 s step, well
@@ -43,6 +46,7 @@ from agents.fast_inference import fold
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
+    clip,
     min_distance_over_step,
     relative_motion,
     segment_fraction,
@@ -81,6 +85,10 @@ NORM_REACH = math.hypot(4.0, 2.0)
 _FEW_SLOTS = 3
 #: The neighbour fields that stay as observed over the horizon and that eq. 6-8 read.
 _HELD_FIELDS = [OVX, OVY, PHI, BON]
+#: Surface gap (m) that an agent's straight run to its goal must keep from every real
+#: neighbour, held at its observed velocity, for the run's own value to stand in for the
+#: network's (:meth:`Lookahead.free_run_values`).
+FREE_RUN_CLEARANCE = 1.0
 
 Array = Any
 
@@ -118,6 +126,11 @@ class Lookahead:
     #: 2.0 % collisions; sampled every 0.5 s, 89 / 62 / 59 % and 0.5 %; every 0.25 s,
     #: 92 / 68 / 69 % and 0.5 %; every 0.1 s, 94 / 76 / 73 % and 0 %.
     norm_interval: float | None = None
+    #: Where the straight run to the goal at preferred speed keeps this surface gap (m)
+    #: from every real neighbour held at its observed velocity, the next state is worth
+    #: what that run is worth, gamma^(d_g - goal tolerance), not the network's estimate
+    #: (:meth:`free_run_values`); None leaves every value to the network.
+    free_run_clearance: float | None = FREE_RUN_CLEARANCE
 
     def __post_init__(self) -> None:
         if self.horizon is None:
@@ -134,6 +147,11 @@ class Lookahead:
         ok = isinstance(step, (int, float)) and not isinstance(step, bool)
         if not (ok and 0.0 < step <= 10.0):
             raise ValueError(f"norm_interval {self.norm_interval!r}; allowed: (0, 10] s")
+        clear = self.free_run_clearance
+        if clear is not None and not (
+            isinstance(clear, (int, float)) and not isinstance(clear, bool) and 0.0 <= clear
+        ):
+            raise ValueError(f"free_run_clearance {clear!r}; allowed: None or a gap >= 0 m")
         # R_norm is sampled every norm interval of the horizon (at least at its end),
         # each sample in a penalty set charged for its share of the horizon.
         samples = max(1, round(self.horizon / self.norm_interval))
@@ -512,6 +530,45 @@ class Lookahead:
             return self._terms
         return _ActionTerms.of(actions)
 
+    def free_run_values(self, nxt: Array) -> tuple[Array, Array] | None:
+        """Where the value of a joint state is known without the network: (mask, values)
+        over joint states ``nxt`` (..., D), numpy or torch, or None when the option is off.
+
+        Holonomic agents may take any velocity at once, so an agent whose straight run to
+        the goal at preferred speed meets nobody reaches it in d_g / v_pref, and no way is
+        worth more than that run: gamma^(max(d_g - goal tolerance, 0)), arriving within
+        the tolerance as the world judges arrival, with no penalty on the way. The run is
+        taken as meeting nobody when its least surface gap to every real neighbour, held
+        at the observed velocity (the lookahead's model of the others), is at least
+        ``free_run_clearance``, and, under a norm, the centres stay ``NORM_REACH`` apart,
+        beyond every penalty set of eq. 6-8: a run 1 m clear may still cross within the
+        2 m of the crossing set or pass on the wrong side (with the gap alone, SA-CADRL(rh)
+        crossed right-handed in 73 % of Table 1's 2-agent trajectories instead of 79 %).
+        Where it holds, the network's estimate is only noise on that value: a lone agent
+        with the shipped SA-CADRL(rh) weights lost 0.27 s on average on 80 straight runs
+        (0.66 s for v_pref < 0.6 m/s, holding a heading 15 degrees off its goal, worth
+        0.003 more to the network), and 0.06 s with the run's value."""
+        if self.free_run_clearance is None:
+            return None
+        k = (nxt.shape[-1] - EGO_DIM) // OTHER_DIM
+        nb = nxt[..., EGO_DIM:].reshape(*nxt.shape[:-1], k, OTHER_DIM)
+        dg, vp, r = nxt[..., DG, None], nxt[..., VPREF, None], nxt[..., R, None]
+        run = clip(dg - self.config.goal_tolerance, 0.0, None)
+        # Relative to the agent running along +x at v_pref for run / v_pref seconds.
+        wx = nb[..., OVX] - vp
+        motion = relative_motion(nb[..., PX], nb[..., PY], wx, nb[..., OVY])
+        t = clip(motion.neg_b / motion.a_safe, 0.0, None)
+        t = t - clip(t - run / vp, 0.0, None)  # min(t, run time), broadcast over slots
+        x, y = nb[..., PX] + wx * t, nb[..., PY] + nb[..., OVY] * t
+        centres = (x * x + y * y) ** 0.5
+        keeps = centres - nb[..., OR] - r >= self.free_run_clearance
+        if self.config.norm != "none":
+            # Nor may R_norm fire on the way: no penalty set reaches beyond NORM_REACH.
+            keeps = keeps & (centres >= NORM_REACH)
+        keeps = keeps | (nb[..., BON] <= 0.5)
+        mask = keeps.all(-1) if isinstance(keeps, torch.Tensor) else keeps.all(axis=-1)
+        return mask, self.gamma ** run[..., 0]
+
     def action_values(self, value_fn: Any, js: Array, norm: bool = True) -> Array:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).
 
@@ -521,16 +578,25 @@ class Lookahead:
         ``norm=False`` (numpy) leaves R_norm out: :meth:`norm_penalty` is the rest."""
         if isinstance(js, torch.Tensor):
             nxt, reward, discount, terminal = self.step(js)
-            return reward + ~terminal * discount * value_fn(nxt)
+            v = value_fn(nxt)
+            free = self.free_run_values(nxt)
+            if free is not None:
+                v = torch.where(free[0], free[1].to(v.dtype), v)
+            return reward + ~terminal * discount * v
         nxt, reward, discount, terminal = self.step(js, norm=False)
         live = ~terminal
-        if live.all():
-            v = value_fn(nxt.astype(np.float32))
+        free = self.free_run_values(nxt)
+        # Only the states whose value is unknown go through the network: a terminal
+        # action has no future value (in a crowded scene, a fifth of the rows collide or
+        # arrive), and a free run has its own.
+        ask = live if free is None else live & ~free[0]
+        if ask.all():
+            v = value_fn(nxt.astype(np.float32)).astype(np.float64)
         else:
-            # A terminal action has no future value: only the others go through the
-            # network (in a crowded scene, a fifth of the rows collide or arrive).
-            v = np.zeros(live.shape, dtype=np.float32)
-            if live.any():
-                v[live] = value_fn(nxt[live].astype(np.float32))
+            v = np.zeros(live.shape)
+            if ask.any():
+                v[ask] = value_fn(nxt[ask].astype(np.float32))
+        if free is not None:
+            v = np.where(free[0], free[1], v)
         q = reward + live * discount * v
         return q + self.norm_penalty(js) if norm and self.config.norm != "none" else q

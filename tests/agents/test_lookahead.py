@@ -258,10 +258,97 @@ def test_terminal_actions_are_worth_their_reward_and_the_others_add_the_discount
     env = CrowdNavEnv(config=cfg.replace(area_size=4.0, min_travel=1.0))
     env.reset(seed=0)
     js = world_joint_states(env.unwrapped.world, np.arange(6), cfg)
-    la, net = Lookahead(cfg, horizon=2.0), NumpyValueNet(SymmetricValueNet(3))
+    la = Lookahead(cfg, horizon=2.0, free_run_clearance=None)
+    net = NumpyValueNet(SymmetricValueNet(3))
     nxt, reward, discount, terminal = la.step(js)
     assert terminal.any() and not terminal.all()
     q = la.action_values(net, js)
     assert np.array_equal(q[terminal], reward[terminal])
     want = reward + discount * net(nxt.astype(np.float32))
     assert np.allclose(q[~terminal], want[~terminal], atol=1e-6)
+
+
+def _ego_with(neighbour=None, num_slots=3, dg=6.0, v_pref=0.5):
+    """A joint state: the agent at rest, its goal dg ahead, and one real neighbour
+    ``(px, py, vx, vy)`` of radius 0.3 (or none: virtual agents far behind)."""
+    from crowdnav_gym.joint_state import BON, DA, EGO_DIM, OR, OTHER_DIM, OVX, OVY, PX, PY
+
+    js = np.zeros(EGO_DIM + OTHER_DIM * num_slots)
+    js[:EGO_DIM] = [dg, v_pref, 0.0, 0.0, 0.0, 0.3]
+    block = np.zeros(OTHER_DIM)
+    block[[PX, OR, DA]] = [-10.0, 0.3, 10.0]
+    if neighbour is not None:
+        block[[PX, PY, OVX, OVY]] = neighbour
+        block[DA], block[BON] = np.hypot(*neighbour[:2]), 1.0
+    js[EGO_DIM:] = np.tile(block, num_slots)
+    return js
+
+
+@pytest.mark.parametrize(
+    ("neighbour", "free"),
+    [
+        (None, True),  # alone
+        ((3.0, 0.0, 0.0, 0.0), False),  # standing on the straight run
+        ((3.0, 2.0, 0.0, 0.0), True),  # 2 m beside it: a 1.4 m surface gap
+        ((3.0, 1.4, 0.0, 0.0), False),  # 0.8 m gap
+        ((3.0, -4.0, 0.0, 1.0), False),  # walks into the run while the agent is there
+        ((3.0, -4.0, 0.0, 3.0), True),  # has crossed it before the agent comes by
+        ((-2.0, 0.0, 0.3, 0.0), True),  # follows behind, slower than the agent's 0.5 m/s
+        ((-2.0, 0.0, 0.8, 0.0), False),  # ... faster, catching it up before its goal
+    ],
+)
+def test_a_straight_run_that_meets_nobody_is_worth_what_it_is_worth(neighbour, free):
+    cfg = CrowdNavConfig()
+    la = Lookahead(cfg, horizon=2.0)
+    js = _ego_with(neighbour)[None, None]  # (1, 1, D): as next states
+    for backend in (np.asarray, torch.as_tensor):
+        mask, values = la.free_run_values(backend(js))
+        assert bool(mask[0, 0]) == free
+        assert float(values[0, 0]) == pytest.approx(la.gamma ** (6.0 - cfg.goal_tolerance))
+
+
+def test_free_runs_skip_the_network_and_torch_matches_numpy():
+    from crowdnav_gym.joint_state import world_joint_states
+
+    cfg = CrowdNavConfig(num_agents=4, crowd="noncooperative", num_slots=3, norm="right")
+    env = CrowdNavEnv(config=cfg)
+    env.reset(seed=3)
+    js = world_joint_states(env.unwrapped.world, np.arange(4), cfg)
+    js = np.concatenate([js, _ego_with(None)[None]])  # and a lone agent
+    la = Lookahead(cfg, horizon=2.0)
+    asked = []
+
+    def value_fn(x):
+        asked.append(len(x))
+        return np.full(x.shape[:-1], 0.5, dtype=np.float32)
+
+    q = la.action_values(value_fn, js)
+    nxt, reward, discount, terminal = la.step(js)
+    mask, values = la.free_run_values(nxt)
+    assert mask[-1].all() and mask.any() and not mask.all()  # some agents meet others
+    assert asked == [int((~mask & ~terminal).sum())]
+    want = reward + ~terminal * discount * np.where(mask, values, 0.5)
+    assert np.allclose(q, want, rtol=0.0, atol=1e-12)
+    q_t = la.action_values(
+        lambda x: torch.full(x.shape[:-1], 0.5, dtype=x.dtype), torch.as_tensor(js)
+    )
+    assert np.allclose(q, q_t.numpy(), rtol=0.0, atol=1e-9)
+    off = Lookahead(cfg, horizon=2.0, free_run_clearance=None)
+    assert np.allclose(off.action_values(value_fn, js), reward + ~terminal * discount * 0.5)
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), "1", True])
+def test_a_bad_free_run_clearance_is_refused(bad):
+    with pytest.raises(ValueError, match="free_run_clearance"):
+        Lookahead(CrowdNavConfig(), horizon=2.0, free_run_clearance=bad)
+
+
+def test_under_a_norm_a_free_run_keeps_beyond_every_penalty_set():
+    # 3 m beside the run: clear of contact and comfort, but within the passing set's
+    # reach, so under a norm R_norm might still fire on the way.
+    js = _ego_with((3.0, 3.0, 0.0, 0.0))[None, None]
+    wide = _ego_with((3.0, 4.8, 0.0, 0.0))[None, None]
+    for norm, free, free_wide in (("none", True, True), ("right", False, True)):
+        la = Lookahead(CrowdNavConfig(norm=norm), horizon=2.0)
+        assert bool(la.free_run_values(js)[0][0, 0]) == free
+        assert bool(la.free_run_values(wide)[0][0, 0]) == free_wide

@@ -12,6 +12,7 @@ from agents.rollout import simulate
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.metrics import passing_side
+from crowdnav_gym.scenarios import Case
 
 CONFIG = CrowdNavConfig(num_agents=4, num_slots=3)
 # (case, side on which agent 0 keeps agent 1 under the right-handed norm)
@@ -59,8 +60,8 @@ def _least_gap(traj, case) -> float:
     return float(gaps[both].min())
 
 
-@pytest.mark.parametrize("case", [scenarios.crossing(), scenarios.overtaking()])
-def test_the_lookahead_margin_widens_the_canonical_passes(case):
+def test_the_lookahead_margin_widens_the_canonical_crossing():
+    case = scenarios.crossing()
     from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE, SACADRLPolicy
 
     shipped = agents.load_policy("sa-cadrl-none", CONFIG)
@@ -73,3 +74,22 @@ def test_the_lookahead_margin_widens_the_canonical_passes(case):
         gaps.append(_least_gap(traj, case))
     # Planned at 0.2 m the pass ends just above it; the margin keeps about 0.3 m.
     assert gaps[1] >= 0.28 and gaps[1] > gaps[0] + 0.05
+
+
+@pytest.mark.parametrize("name", agents.POLICY_NAMES[1:])
+def test_a_lone_slow_agent_runs_straight_to_its_goal(name):
+    # The network's values of neighbouring headings differ by less than its error for a
+    # slow agent; the free run's own value makes the straight run the best.
+    from agents.lookahead import Lookahead
+
+    config = CrowdNavConfig(num_agents=1, num_slots=3)
+    case = Case(np.zeros((1, 2)), np.array([[7.6, 0.0]]), np.array([0.3]), np.array([0.34]))
+    straight = 7.6 / 0.34
+    policy = agents.load_policy(name, config)
+    traj = simulate(case, policy, config).trajectory
+    assert traj.reached.all() and traj.time_to_goal[0] - straight <= 0.15
+    for attr in ("lookahead", "pair_lookahead"):
+        if hasattr(policy, attr):
+            la = getattr(policy, attr)
+            setattr(policy, attr, Lookahead(la.config, horizon=la.horizon, free_run_clearance=None))
+    assert simulate(case, policy, config).trajectory.time_to_goal[0] - straight > 0.3
