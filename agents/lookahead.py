@@ -554,6 +554,13 @@ class Lookahead:
         nb = nxt[..., EGO_DIM:].reshape(*nxt.shape[:-1], k, OTHER_DIM)
         dg, vp, r = nxt[..., DG, None], nxt[..., VPREF, None], nxt[..., R, None]
         run = clip(dg - self.config.goal_tolerance, 0.0, None)
+        # A run is not free if it starts too near a real neighbour: in a query among
+        # neighbours that is every row, and two comparisons settle it.
+        reach = self.free_run_clearance + nb[..., OR] + r
+        if self.config.norm != "none":
+            reach = clip(reach, NORM_REACH, None)
+        if not bool(((nb[..., DA] >= reach) | (nb[..., BON] <= 0.5)).all(-1).any()):
+            return nb[..., 0, BON] < 0.0, self.gamma ** run[..., 0]
         # Relative to the agent running along +x at v_pref for run / v_pref seconds.
         wx = nb[..., OVX] - vp
         motion = relative_motion(nb[..., PX], nb[..., PY], wx, nb[..., OVY])
