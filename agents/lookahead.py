@@ -554,27 +554,25 @@ class Lookahead:
         nb = nxt[..., EGO_DIM:].reshape(*nxt.shape[:-1], k, OTHER_DIM)
         dg, vp, r = nxt[..., DG, None], nxt[..., VPREF, None], nxt[..., R, None]
         run = clip(dg - self.config.goal_tolerance, 0.0, None)
-        # A run is not free if it starts too near a real neighbour: in a query among
-        # neighbours that is every row, and two comparisons settle it.
+        # The centre distance each real neighbour must keep; under a norm, nor may R_norm
+        # fire on the way, and no penalty set reaches beyond NORM_REACH.
         reach = self.free_run_clearance + nb[..., OR] + r
         if self.config.norm != "none":
             reach = clip(reach, NORM_REACH, None)
-        if not bool(((nb[..., DA] >= reach) | (nb[..., BON] <= 0.5)).all(-1).any()):
-            return nb[..., 0, BON] < 0.0, self.gamma ** run[..., 0]
+        virtual = nb[..., BON] <= 0.5
+        values = self.gamma ** run[..., 0]
+        # A run that starts too near a neighbour is not free: in a query among neighbours
+        # that is every row, and this settles it before the run's geometry.
+        starts_clear = ((nb[..., DA] >= reach) | virtual).all(-1)
+        if not bool(starts_clear.any()):
+            return starts_clear, values
         # Relative to the agent running along +x at v_pref for run / v_pref seconds.
         wx = nb[..., OVX] - vp
         motion = relative_motion(nb[..., PX], nb[..., PY], wx, nb[..., OVY])
         t = clip(motion.neg_b / motion.a_safe, 0.0, None)
         t = t - clip(t - run / vp, 0.0, None)  # min(t, run time), broadcast over slots
         x, y = nb[..., PX] + wx * t, nb[..., PY] + nb[..., OVY] * t
-        centres = (x * x + y * y) ** 0.5
-        keeps = centres - nb[..., OR] - r >= self.free_run_clearance
-        if self.config.norm != "none":
-            # Nor may R_norm fire on the way: no penalty set reaches beyond NORM_REACH.
-            keeps = keeps & (centres >= NORM_REACH)
-        keeps = keeps | (nb[..., BON] <= 0.5)
-        mask = keeps.all(-1) if isinstance(keeps, torch.Tensor) else keeps.all(axis=-1)
-        return mask, self.gamma ** run[..., 0]
+        return (((x * x + y * y) ** 0.5 >= reach) | virtual).all(-1), values
 
     def action_values(self, value_fn: Any, js: Array, norm: bool = True) -> Array:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).
