@@ -87,8 +87,14 @@ _FEW_SLOTS = 3
 _HELD_FIELDS = [OVX, OVY, PHI, BON]
 #: Surface gap (m) that an agent's straight run to its goal must keep from every real
 #: neighbour, held at its observed velocity, for the run's own value to stand in for the
-#: network's (:meth:`Lookahead.free_run_values`).
-FREE_RUN_CLEARANCE = 1.0
+#: network's (:meth:`Lookahead.free_run_values`): above the 0.3 m within which the
+#: policies' lookahead charges the proximity penalty, with room for the others to turn.
+#: Measured with the shipped weights on the 4-agent gate set (``test_set(100, 4, 2031,
+#: interacting, 30 % symmetric)`` with reflections), extra time / collisions: SA-CADRL
+#: (none) 0.56 s / 1.5 % at 0.5 m, 0.71 s / 1.0 % at 1 m; CADRL 0.61 s / 1.0 % and
+#: 0.69 s / 1.5 %; on 100 two-agent cases (seed 2019) none 0.42 s, 0.46 s and 0.47 s at
+#: 0.5, 1 and 2 m, with 0.223, 0.152 and 0.156 m 10th-percentile separation.
+FREE_RUN_CLEARANCE = 0.5
 
 Array = Any
 
@@ -541,9 +547,10 @@ class Lookahead:
         taken as meeting nobody when its least surface gap to every real neighbour, held
         at the observed velocity (the lookahead's model of the others), is at least
         ``free_run_clearance``, and, under a norm, the centres stay ``NORM_REACH`` apart,
-        beyond every penalty set of eq. 6-8: a run 1 m clear may still cross within the
-        2 m of the crossing set or pass on the wrong side (with the gap alone, SA-CADRL(rh)
-        crossed right-handed in 73 % of Table 1's 2-agent trajectories instead of 79 %).
+        beyond every penalty set of eq. 6-8: a run clear of contact may still cross within
+        the 2 m of the crossing set or pass on the wrong side (with a 1 m gap alone,
+        SA-CADRL(rh) crossed right-handed in 73 % of Table 1's 2-agent trajectories
+        instead of 79 %).
         Where it holds, the network's estimate is only noise on that value: a lone agent
         with the shipped SA-CADRL(rh) weights lost 0.27 s on average on 80 straight runs
         (0.66 s for v_pref < 0.6 m/s, holding a heading 15 degrees off its goal, worth

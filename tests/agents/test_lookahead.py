@@ -289,8 +289,8 @@ def _ego_with(neighbour=None, num_slots=3, dg=6.0, v_pref=0.5):
     [
         (None, True),  # alone
         ((3.0, 0.0, 0.0, 0.0), False),  # standing on the straight run
-        ((3.0, 2.0, 0.0, 0.0), True),  # 2 m beside it: a 1.4 m surface gap
-        ((3.0, 1.4, 0.0, 0.0), False),  # 0.8 m gap
+        ((3.0, 1.2, 0.0, 0.0), True),  # 1.2 m beside it: a 0.6 m surface gap
+        ((3.0, 1.0, 0.0, 0.0), False),  # 0.4 m gap
         ((3.0, -4.0, 0.0, 1.0), False),  # walks into the run while the agent is there
         ((3.0, -4.0, 0.0, 3.0), True),  # has crossed it before the agent comes by
         ((-2.0, 0.0, 0.3, 0.0), True),  # follows behind, slower than the agent's 0.5 m/s
