@@ -196,7 +196,12 @@ def main() -> None:
             "args": vars(args),
             "seconds": seconds,
             "results": {
-                k: {"summary": v["summary"], "seconds": v["seconds"], "weights": v["weights"]}
+                k: {
+                    "summary": v["summary"],
+                    "seconds": v["seconds"],
+                    "weights": v["weights"],
+                    "lookahead_reward": v.get("lookahead_reward"),
+                }
                 for k, v in results.items()
             },
         },
