@@ -47,6 +47,7 @@ from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
     clip,
+    disc_entry_fraction,
     min_distance_over_step,
     relative_motion,
     segment_fraction,
@@ -224,7 +225,8 @@ class Lookahead:
             # Over a horizon of several steps, arrival and collision are worth
             # gamma^(t v_pref) at the time t they happen: the faster way to the goal
             # wins, and where every action is predicted to collide, the latest contact.
-            reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
+            entry = disc_entry_fraction(full, full, qx, qy, dg + full, full, cfg.goal_tolerance)
+            reward = reward * (1.0 + reached * (self.gamma ** (entry * dt * vp) - 1.0))
         if dt > cfg.dt and bool(collided.any()):
             contact = time_to_contact(
                 px, py, ovx - ux[..., None], ovy - uy[..., None], nb[..., OR] + r[..., None], dt
@@ -516,17 +518,25 @@ class Lookahead:
         max_speed: float,
         collided: np.ndarray,
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """Arrival flags (B, A) and the fraction of the step at which the point nearest
-        the goal is passed, as the world judges arrival; (None, None) when no state is
-        near enough its goal for any action to arrive (the common case, at a few array
-        operations instead of a dozen)."""
+        """Arrival flags (B, A), as the world judges arrival (the point of the step
+        nearest the goal within the tolerance), and the fraction of the step at which the
+        tolerance disc is entered; (None, None) when no state is near enough its goal for
+        any action to arrive (the common case, at a few array operations instead of a
+        dozen).
+
+        Arrival is timed at the disc's edge, as the values beyond the horizon are (the
+        env pays +1 in the step that enters it; :meth:`free_run_values`). Timed at the
+        point nearest the goal instead, a step aimed past the goal would pass that point
+        sooner than a straight one and win: a lone agent veered off in its last metre
+        and lost 0.05 s at 1 m/s, 0.13 s at 0.34 m/s."""
         # No point of a step of length <= max_speed * vp * dt comes nearer the goal than
         # dg - max_speed * vp * dt; the margin covers the rounding of these bounds.
         if bool((dg - vp * (max_speed * self.horizon) > self.config.goal_tolerance + 1e-9).all()):
             return None, None
         frac = segment_fraction(0.0, 0.0, qx, qy, dg, 0.0)
-        reached = (np.hypot(qx * frac - dg, qy * frac) <= self.config.goal_tolerance) & ~collided
-        return reached, frac
+        tol = self.config.goal_tolerance
+        reached = (np.hypot(qx * frac - dg, qy * frac) <= tol) & ~collided
+        return reached, disc_entry_fraction(0.0, 0.0, qx, qy, dg, 0.0, tol)
 
     def _action_terms(self, actions: np.ndarray) -> _ActionTerms:
         """Per-action constants of a candidate set; cached for the env's own set."""
@@ -554,7 +564,8 @@ class Lookahead:
         Where it holds, the network's estimate is only noise on that value: a lone agent
         with the shipped SA-CADRL(rh) weights lost 0.27 s on average on 80 straight runs
         (0.66 s for v_pref < 0.6 m/s, holding a heading 15 degrees off its goal, worth
-        0.003 more to the network), and 0.06 s with the run's value."""
+        0.003 more to the network), and 0.06 s with the run's value (nothing once arrival was
+        timed at the goal tolerance, :meth:`_arrival`)."""
         if self.free_run_clearance is None:
             return None
         k = (nxt.shape[-1] - EGO_DIM) // OTHER_DIM

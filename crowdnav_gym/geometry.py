@@ -98,6 +98,20 @@ def segment_fraction(px: Array, py: Array, dx: Array, dy: Array, gx: Array, gy: 
     return clip(((gx - px) * dx + (gy - py) * dy) / clip(dd, 1e-18, None), 0.0, 1.0)
 
 
+def disc_entry_fraction(
+    px: Array, py: Array, dx: Array, dy: Array, gx: Array, gy: Array, radius: float
+) -> Array:
+    """Fraction in [0, 1] along the segment ``p -> p + d`` at which it first comes within
+    ``radius`` of ``g``: 0 when ``p`` already is; where the segment never does, the
+    fraction of its point nearest ``g`` (:func:`segment_fraction`)."""
+    rx, ry = gx - px, gy - py
+    dd = clip(dx * dx + dy * dy, 1e-18, None)
+    along = rx * dx + ry * dy
+    # The smaller root of |s d - r|^2 = radius^2.
+    disc = clip(along * along - dd * (rx * rx + ry * ry - radius * radius), 0.0, None)
+    return clip((along - disc**0.5) / dd, 0.0, 1.0)
+
+
 def point_segment_distance(
     px: Array, py: Array, dx: Array, dy: Array, gx: Array, gy: Array
 ) -> Array:

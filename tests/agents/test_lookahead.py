@@ -119,6 +119,23 @@ def test_over_a_long_horizon_later_contact_and_sooner_arrival_are_worth_more():
     assert reward[0, 40] > reward[0, 31] > 0.9  # arriving sooner is worth more
 
 
+def test_over_a_long_horizon_arrival_is_timed_at_the_goal_tolerance_so_straight_wins():
+    # 0.35 m from the goal, full-speed headings 15 degrees either side pass within the
+    # tolerance too, and their nearest points come sooner; the straight step enters the
+    # tolerance soonest, at d_g - tolerance.
+    cfg = CrowdNavConfig(num_agents=1, num_slots=1)
+    env = CrowdNavEnv(config=cfg, case=Case([[0.0, 0.0]], [[0.35, 0.0]], [0.3], [1.0]))
+    obs, _ = env.reset(seed=0)
+    js = obs[None].astype(np.float64)
+    for la in (Lookahead(cfg, horizon=2.0), Lookahead(cfg, horizon=2.0, free_run_clearance=None)):
+        _, reward, _, terminal = la.step(js)
+        assert terminal[0, [39, 40, 41]].all()  # full speed at -15, 0 and +15 degrees
+        assert reward[0].argmax() == 40
+        assert np.isclose(reward[0, 40], la.gamma ** (0.35 - cfg.goal_tolerance))
+        tr = la.step(torch.as_tensor(js))[1]
+        assert np.allclose(tr.numpy(), reward)
+
+
 def test_over_a_long_horizon_a_near_miss_pays_only_for_the_time_spent_close():
     cfg = CrowdNavConfig(num_agents=2, crowd="static", num_slots=1)
     la = Lookahead(cfg, horizon=2.0)

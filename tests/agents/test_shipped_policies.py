@@ -77,19 +77,24 @@ def test_the_lookahead_margin_widens_the_canonical_crossing():
 
 
 @pytest.mark.parametrize("name", agents.POLICY_NAMES[1:])
-def test_a_lone_slow_agent_runs_straight_to_its_goal(name):
+@pytest.mark.parametrize("v_pref", [0.34, 1.0])
+def test_a_lone_agent_runs_straight_to_its_goal(name, v_pref):
     # The network's values of neighbouring headings differ by less than its error for a
-    # slow agent; the free run's own value makes the straight run the best.
+    # slow agent; the free run's own value makes the straight run the best, and the
+    # arrival timed at the goal tolerance keeps it straight to the end.
     from agents.lookahead import Lookahead
 
     config = CrowdNavConfig(num_agents=1, num_slots=3)
-    case = Case(np.zeros((1, 2)), np.array([[7.6, 0.0]]), np.array([0.3]), np.array([0.34]))
-    straight = 7.6 / 0.34
+    goal = 7.63 * np.array([[np.cos(1.0), np.sin(1.0)]])
+    case = Case(np.zeros((1, 2)), goal, np.array([0.3]), np.array([v_pref]))
+    straight = 7.63 / v_pref
     policy = agents.load_policy(name, config)
     traj = simulate(case, policy, config).trajectory
-    assert traj.reached.all() and traj.time_to_goal[0] - straight <= 0.15
+    assert traj.reached.all() and abs(traj.time_to_goal[0] - straight) <= 1e-6
+    if v_pref > 0.5:
+        return
     for attr in ("lookahead", "pair_lookahead"):
         if hasattr(policy, attr):
             la = getattr(policy, attr)
             setattr(policy, attr, Lookahead(la.config, horizon=la.horizon, free_run_clearance=None))
-    assert simulate(case, policy, config).trajectory.time_to_goal[0] - straight > 0.3
+    assert simulate(case, policy, config).trajectory.time_to_goal[0] - straight > 0.15

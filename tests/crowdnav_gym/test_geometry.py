@@ -3,6 +3,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from crowdnav_gym.geometry import (
+    disc_entry_fraction,
     min_distance_over_step,
     point_segment_distance,
     time_to_contact,
@@ -59,3 +60,17 @@ def test_time_within_matches_dense_sampling(px, py, vx, vy, reach, horizon):
     )
     assert abs(got - inside.mean() * horizon) <= 2 * horizon / 30000 + 1e-6
     assert 0.0 <= got <= horizon
+
+
+@settings(max_examples=200, deadline=None)
+@given(coord, coord, coord, coord, st.floats(0.05, 1.0))
+def test_disc_entry_fraction_matches_dense_sampling(dx, dy, gx, gy, radius):
+    f = np.linspace(0.0, 1.0, 20001)
+    dist = np.hypot(f * dx - gx, f * dy - gy)
+    assume(abs(dist.min() - radius) > 1e-4 and abs(dist[0] - radius) > 1e-6)  # not tangent
+    got = float(disc_entry_fraction(0.0, 0.0, np.array(dx), np.array(dy), np.array(gx), gy, radius))
+    inside = dist <= radius
+    if inside.any():
+        assert abs(got - f[inside.argmax()]) <= 1e-4
+    else:  # never within: the nearest point, as segment_fraction gives it
+        assert abs(got - f[dist.argmin()]) <= 1e-4 + 1e-3 / max(np.hypot(dx, dy), 1e-3)
