@@ -43,6 +43,23 @@ DEFAULT_TURN_COST = 1.0
 #: (15 degrees), so an agent may steer steadily, and only jumps across the grid pay (the
 #: lab's smoothness cost has the same free band of pi/12).
 FREE_TURN = math.pi / 12.0
+#: Speed-change cost of the value policies: seconds of travel per v_pref of change in
+#: speed beyond ``FREE_SPEED_CHANGE``. The turning cost leaves stopping and setting off
+#: free, and without this two agents that each predict the other at its last velocity
+#: can fall into a stop-and-go cycle, one agent stopping and starting on alternate
+#: 0.1 s steps for seconds (a 2-agent circle case: 3.05 s extra time against ORCA's
+#: 0.33 s). Measured with the shipped weights on the gate sets (``test_set(100, 2, 2019)``
+#: and ``test_set(100, 4, 2031)``, interacting, 30 % symmetric, with reflections), extra
+#: time / 10th-percentile separation / collisions, without -> with 1 s per v_pref:
+#: SA-CADRL(none) 0.36 s / 0.223 m / 0 % -> 0.31 s / 0.224 m / 0 % at 2 agents, 0.49 s /
+#: 0.068 m / 1.5 % -> 0.46 s / 0.084 m / 1.0 % at 4; SA-CADRL(rh) 0.83 s / 0.159 m /
+#: 0.5 % -> 0.80 s / 0.170 m / 0.5 % and 1.02 s / 0.059 m / 5.0 % -> 1.06 s / 0.051 m /
+#: 2.0 %; CADRL at 4 agents 0.55 s / 0.089 m / 1.0 % (and 1.0 % time-outs) -> 0.55 s /
+#: 0.079 m / 0.5 % (none). At 0.5 s SA-CADRL(none) took 0.34 s at 2 agents, at 2 s 0.45 s.
+DEFAULT_SPEED_COST = 1.0
+#: Speed changes up to this (in units of v_pref) are free: one step of the candidate
+#: speeds' grid (0.2 v_pref), so an agent may ease its speed step by step.
+FREE_SPEED_CHANGE = 0.2
 #: Comfort distance (m) within which a loaded value policy's lookahead charges the
 #: proximity penalty: the env's reward, and so the training, uses 0.2 m (the paper's), but
 #: the lookahead predicts the others at constant velocity, and a pass it plans at 0.2 m
@@ -73,20 +90,27 @@ class ValuePolicy(Policy):
         name: str = "value",
         horizon: float = DEFAULT_HORIZON,
         turn_cost: float = DEFAULT_TURN_COST,
+        speed_cost: float = DEFAULT_SPEED_COST,
     ) -> None:
         super().__init__(config)
         if not (isinstance(turn_cost, (int, float)) and 0.0 <= turn_cost <= 100.0):
             raise ValueError(f"{name}: turn_cost {turn_cost!r}; allowed: [0, 100] s/rad")
+        if not (isinstance(speed_cost, (int, float)) and 0.0 <= speed_cost <= 100.0):
+            raise ValueError(
+                f"{name}: speed_cost {speed_cost!r}; allowed: [0, 100] s per v_pref of change"
+            )
         self.net = net
         self.name = name
         self.horizon = horizon
         self.turn_cost = float(turn_cost)
+        self.speed_cost = float(speed_cost)
         self.lookahead = Lookahead(self.config, horizon=horizon)
         # The turning cost's per-action terms: each candidate's heading in the goal frame
         # and whether it moves at all (stopping turns nothing).
         ua = self.lookahead.actions_np
         self._action_heading = np.arctan2(ua[:, 1], ua[:, 0])
-        self._action_moves = (np.hypot(ua[:, 0], ua[:, 1]) > 0.0).astype(np.float64)
+        self._action_speed = np.hypot(ua[:, 0], ua[:, 1])  # in units of v_pref
+        self._action_moves = (self._action_speed > 0.0).astype(np.float64)
         self._rate_per_metre = -math.log(self.lookahead.gamma)
         self.epsilon = 0.0
         self.rng = np.random.default_rng(0)
@@ -108,11 +132,10 @@ class ValuePolicy(Policy):
 
     def action_values(self, obs: Any) -> Any:
         """(B, A) scores of the candidate actions of joint states (B, D): the lookahead's
-        R(s, u) + gamma^(horizon v_pref) V(s_next), less the turning cost. numpy in,
+        R(s, u) + gamma^(horizon v_pref) V(s_next), less the smoothness cost. numpy in,
         numpy out (fast path); torch in, torch out (differentiable)."""
         if isinstance(obs, torch.Tensor) or not self._adds_norm_last():
-            q = self.lookahead_values(obs)
-            return q if self.turn_cost == 0.0 else q - self.turning_cost(obs)
+            return self._less_smoothness_cost(self.lookahead_values(obs), obs)
         return self._values_before_norm(obs) + self.lookahead.norm_penalty(obs)
 
     def _adds_norm_last(self) -> bool:
@@ -125,7 +148,14 @@ class ValuePolicy(Policy):
     def _values_before_norm(self, obs: np.ndarray) -> np.ndarray:
         """:meth:`action_values` without R_norm (numpy), in the same arithmetic."""
         q = self.lookahead.action_values(self.value_fn(obs), obs, norm=False)
-        return q if self.turn_cost == 0.0 else q - self.turning_cost(obs)
+        return self._less_smoothness_cost(q, obs)
+
+    def _less_smoothness_cost(self, q: Any, obs: Any) -> Any:
+        if self.turn_cost != 0.0:
+            q = q - self.turning_cost(obs)
+        if self.speed_cost != 0.0:
+            q = q - self.speed_change_cost(obs)
+        return q
 
     def lookahead_values(self, obs: Any) -> Any:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action (B, A)."""
@@ -147,9 +177,28 @@ class ValuePolicy(Policy):
         else:
             moving = np.hypot(obs[:, VX], obs[:, VY]) > 1e-3
         turn = clip(abs(wrap_angle(heading - obs[:, PSI, None])), FREE_TURN, None) - FREE_TURN
-        scale = self.turn_cost * self._rate_per_metre
-        per_agent = scale * obs[:, VPREF] * self.lookahead.gamma ** obs[:, DG] * moving
-        return turn * moves * per_agent[:, None]
+        return turn * moves * (self.turn_cost * self._value_per_second(obs) * moving)[:, None]
+
+    def speed_change_cost(self, obs: Any) -> Any:
+        """(B, A) cost of changing from the current speed to each candidate's.
+
+        ``speed_cost`` seconds of travel per v_pref of change beyond
+        ``FREE_SPEED_CHANGE``, valued as the turning cost is; stopping from full speed
+        and setting off again each pay it."""
+        speed = self._action_speed
+        if isinstance(obs, torch.Tensor):
+            speed = torch.as_tensor(speed, dtype=obs.dtype)
+            now = torch.hypot(obs[:, VX], obs[:, VY]) / obs[:, VPREF]
+        else:
+            now = np.hypot(obs[:, VX], obs[:, VY]) / obs[:, VPREF]
+        # The grid's own rounding must not push a one-step change past the free band.
+        change = clip(abs(speed - now[:, None]) - FREE_SPEED_CHANGE, 1e-9, None) - 1e-9
+        return change * (self.speed_cost * self._value_per_second(obs))[:, None]
+
+    def _value_per_second(self, obs: Any) -> Any:
+        """(B,) the rate at which the discounted goal value gamma^(d_g) falls per second
+        of travel at preferred speed: -ln(gamma) v_pref gamma^(d_g)."""
+        return self._rate_per_metre * obs[:, VPREF] * self.lookahead.gamma ** obs[:, DG]
 
     def act_batch(self, obs: np.ndarray, action_mask: Any = None) -> np.ndarray:
         greedy = self.greedy(obs, action_mask)
@@ -224,6 +273,7 @@ class SACADRLPolicy(ValuePolicy):
         name: str = "sa-cadrl",
         horizon: float = DEFAULT_HORIZON,
         turn_cost: float = DEFAULT_TURN_COST,
+        speed_cost: float = DEFAULT_SPEED_COST,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else SymmetricValueNet(num_slots=config.num_slots)
@@ -232,7 +282,7 @@ class SACADRLPolicy(ValuePolicy):
                 f"{name}: network built for {net.num_slots} neighbour slots, env config has "
                 f"num_slots={config.num_slots}; make the env with num_slots={net.num_slots}"
             )
-        super().__init__(net, config, name, horizon, turn_cost)
+        super().__init__(net, config, name, horizon, turn_cost, speed_cost)
 
 
 class CADRLPolicy(ValuePolicy):
@@ -249,10 +299,11 @@ class CADRLPolicy(ValuePolicy):
         name: str = "cadrl",
         horizon: float = DEFAULT_HORIZON,
         turn_cost: float = DEFAULT_TURN_COST,
+        speed_cost: float = DEFAULT_SPEED_COST,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else CADRLValueNet()
-        super().__init__(net, config, name, horizon, turn_cost)
+        super().__init__(net, config, name, horizon, turn_cost, speed_cost)
         self.pair_lookahead = Lookahead(self.config.replace(num_slots=1), horizon=horizon)
 
     def lookahead_values(self, obs: Any) -> Any:

@@ -13,6 +13,7 @@ from stable_baselines3.common.policies import BasePolicy
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from agents.value_policy import (
     DEFAULT_HORIZON,
+    DEFAULT_SPEED_COST,
     DEFAULT_TURN_COST,
     CADRLPolicy,
     SACADRLPolicy,
@@ -46,6 +47,7 @@ class ValueNetPolicy(BasePolicy):
         optimizer_kwargs: dict[str, Any] | None = None,
         horizon: float = DEFAULT_HORIZON,
         turn_cost: float = DEFAULT_TURN_COST,
+        speed_cost: float = DEFAULT_SPEED_COST,
     ) -> None:
         super().__init__(
             observation_space,
@@ -72,16 +74,25 @@ class ValueNetPolicy(BasePolicy):
         self.network = network
         self.horizon = horizon
         self.turn_cost = turn_cost
+        self.speed_cost = speed_cost
         self.net_kwargs = dict(net_kwargs or {})
         if network == "symmetric":
             self.value_net = SymmetricValueNet(num_slots=self.config.num_slots, **self.net_kwargs)
             self.agent_policy: ValuePolicy = SACADRLPolicy(
-                self.value_net, self.config, horizon=horizon, turn_cost=turn_cost
+                self.value_net,
+                self.config,
+                horizon=horizon,
+                turn_cost=turn_cost,
+                speed_cost=speed_cost,
             )
         else:
             self.value_net = CADRLValueNet(**self.net_kwargs)
             self.agent_policy = CADRLPolicy(
-                self.value_net, self.config, horizon=horizon, turn_cost=turn_cost
+                self.value_net,
+                self.config,
+                horizon=horizon,
+                turn_cost=turn_cost,
+                speed_cost=speed_cost,
             )
         self.value_net_target = copy.deepcopy(self.value_net)
         self.value_net_target.requires_grad_(False)
@@ -107,6 +118,7 @@ class ValueNetPolicy(BasePolicy):
             config=self.config.to_dict(),
             horizon=self.horizon,
             turn_cost=self.turn_cost,
+            speed_cost=self.speed_cost,
             optimizer_class=self.optimizer_class,
             optimizer_kwargs=self.optimizer_kwargs,
         )

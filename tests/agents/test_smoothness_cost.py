@@ -1,4 +1,5 @@
-"""The value policies' turning cost: its values, and the chattering it removes."""
+"""The value policies' smoothness costs (turning, speed change): their values, and the
+chattering they remove."""
 
 import math
 
@@ -26,6 +27,7 @@ def test_turning_cost_is_seconds_of_travel_per_radian_of_turn():
     cfg = CrowdNavConfig(num_agents=2, num_slots=1)
     policy = agents.load_policy("sa-cadrl-right", cfg, untrained=True)
     policy.turn_cost = 1.5
+    policy.speed_cost = 0.0
     js = _obs(cfg, psi=0.4, speed=1.0)
     cost = policy.turning_cost(js)[0]
     ua = policy.unit_actions
@@ -45,10 +47,64 @@ def test_turning_cost_is_seconds_of_travel_per_radian_of_turn():
     assert np.allclose(qt.detach().numpy(), q, atol=1e-5)
 
 
+def test_speed_change_cost_is_seconds_of_travel_per_v_pref_of_change():
+    cfg = CrowdNavConfig(num_agents=2, num_slots=1)
+    policy = agents.load_policy("sa-cadrl-none", cfg, untrained=True)
+    policy.speed_cost = 2.0
+    rate = -math.log(GAMMA_PER_METRE) * 1.2 * GAMMA_PER_METRE**5.0
+    speed = np.hypot(*policy.unit_actions.T)
+    for now, js in ((1.0, _obs(cfg, psi=0.3, speed=1.2)), (0.0, _obs(cfg, psi=0.3, speed=0.0))):
+        cost = policy.speed_change_cost(js)[0]
+        assert np.allclose(cost, 2.0 * rate * np.maximum(np.abs(speed - now) - 0.2, 0.0))
+        # One step of the speed grid is free; stopping and setting off pay 0.8 v_pref.
+        assert np.all(cost[np.abs(speed - now) < 0.2 + 1e-6] == 0.0)
+        assert np.isclose(cost.max(), 2.0 * rate * 0.8)
+    # The scores are the lookahead's values less both costs, in numpy and in torch.
+    q = policy.action_values(js)
+    assert np.allclose(q, policy.lookahead_values(js) - policy.turning_cost(js) - cost)
+    qt = policy.action_values(torch.as_tensor(js, dtype=torch.float32))
+    assert np.allclose(qt.detach().numpy(), q, atol=1e-5)
+
+
+@pytest.mark.parametrize("bad", [-0.1, float("nan"), "1", 1e3])
+def test_bad_speed_change_cost_is_rejected(bad):
+    from agents.value_policy import CADRLPolicy
+
+    with pytest.raises(ValueError, match="speed_cost"):
+        CADRLPolicy(config=CrowdNavConfig(), speed_cost=bad)
+
+
+def _speed_jumps(traj, v_pref):
+    """Steps whose speed changes by more than half the preferred speed."""
+    v = traj.velocity
+    speed = np.hypot(v[..., 0], v[..., 1]) / v_pref
+    ok = traj.active[1:] & traj.active[:-1]
+    return int(((np.abs(np.diff(speed, axis=0)) > 0.5) & ok).sum())
+
+
+def test_speed_change_cost_stops_stop_and_go_in_self_play():
+    from crowdnav_gym import metrics
+
+    # A 2-agent circle case of the gate set where, without the cost, one agent stopped
+    # and set off on alternate steps for seconds.
+    cfg = CrowdNavConfig(num_agents=2, num_slots=3)
+    case = scenarios.test_set(100, 2, 2019, cfg, interacting=True, symmetric_fraction=0.3)[178]
+    runs = {}
+    for cost in (0.0, 1.0):
+        policy = agents.load_policy("sa-cadrl-none", cfg)
+        policy.speed_cost = cost
+        traj = simulate(case, policy, cfg, np.random.default_rng(0)).trajectory
+        assert traj.reached.all()
+        runs[cost] = (_speed_jumps(traj, case.v_pref), metrics.extra_time(traj))
+    assert runs[0.0][0] > 40 and runs[1.0][0] <= 5
+    assert runs[1.0][1] < runs[0.0][1] - 1.0
+
+
 def test_turning_cost_zero_leaves_the_lookahead_values():
     cfg = CrowdNavConfig(num_agents=2, num_slots=1)
     policy = agents.load_policy("cadrl", cfg, untrained=True)
     policy.turn_cost = 0.0
+    policy.speed_cost = 0.0
     js = _obs(cfg, psi=-0.7, speed=0.8)
     assert np.array_equal(policy.action_values(js), policy.lookahead_values(js))
 
