@@ -584,12 +584,13 @@ class Lookahead:
         starts_clear = ((nb[..., DA] >= reach) | virtual).all(-1)
         if not bool(starts_clear.any()):
             return starts_clear, values
-        # Relative to the agent running along +x at v_pref for run / v_pref seconds.
+        # Relative to the agent running along +x at v_pref for run / v_pref seconds: the
+        # closest approach at t = -(p . w) / |w|^2, within the run.
+        px, py, wy = nb[..., PX], nb[..., PY], nb[..., OVY]
         wx = nb[..., OVX] - vp
-        motion = relative_motion(nb[..., PX], nb[..., PY], wx, nb[..., OVY])
-        t = clip(motion.neg_b / motion.a_safe, 0.0, None)
-        t = t - clip(t - run / vp, 0.0, None)  # min(t, run time), broadcast over slots
-        x, y = nb[..., PX] + wx * t, nb[..., PY] + nb[..., OVY] * t
+        t = clip(-(px * wx + py * wy) / clip(wx * wx + wy * wy, 1e-18, None), 0.0, None)
+        t = (np.minimum if isinstance(t, np.ndarray) else torch.minimum)(t, run / vp)
+        x, y = px + wx * t, py + wy * t
         return (((x * x + y * y) ** 0.5 >= reach) | virtual).all(-1), values
 
     def action_values(self, value_fn: Any, js: Array, norm: bool = True) -> Array:

@@ -151,15 +151,23 @@ class ValuePolicy(Policy):
         return self._less_smoothness_cost(q, obs)
 
     def _less_smoothness_cost(self, q: Any, obs: Any) -> Any:
-        if self.turn_cost != 0.0:
-            q = q - self.turning_cost(obs)
-        if self.speed_cost != 0.0:
-            q = q - self.speed_change_cost(obs)
-        return q
+        if self.turn_cost == 0.0 and self.speed_cost == 0.0:
+            return q
+        return q - self.smoothness_cost(obs)
 
     def lookahead_values(self, obs: Any) -> Any:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action (B, A)."""
         return self.lookahead.action_values(self.value_fn(obs), obs)
+
+    def smoothness_cost(self, obs: Any) -> Any:
+        """(B, A) :meth:`turning_cost` plus :meth:`speed_change_cost`, sharing their terms."""
+        now = self._speed_now(obs)
+        seconds = 0.0
+        if self.turn_cost != 0.0:
+            seconds = self.turn_cost * self._turn_beyond_free(obs, now)
+        if self.speed_cost != 0.0:
+            seconds = seconds + self.speed_cost * self._speed_change_beyond_free(obs, now)
+        return seconds * self._value_per_second(obs)[:, None]
 
     def turning_cost(self, obs: Any) -> Any:
         """(B, A) cost of turning from the current heading to each candidate's.
@@ -169,15 +177,8 @@ class ValuePolicy(Policy):
         speed, -ln(gamma) v_pref gamma^(d_g); nothing for an agent at rest or for
         stopping.
         """
-        heading, moves = self._action_heading, self._action_moves
-        if isinstance(obs, torch.Tensor):
-            heading = torch.as_tensor(heading, dtype=obs.dtype)
-            moves = torch.as_tensor(moves, dtype=obs.dtype)
-            moving = torch.hypot(obs[:, VX], obs[:, VY]) > 1e-3
-        else:
-            moving = np.hypot(obs[:, VX], obs[:, VY]) > 1e-3
-        turn = clip(abs(wrap_angle(heading - obs[:, PSI, None])), FREE_TURN, None) - FREE_TURN
-        return turn * moves * (self.turn_cost * self._value_per_second(obs) * moving)[:, None]
+        turn = self._turn_beyond_free(obs, self._speed_now(obs))
+        return self.turn_cost * turn * self._value_per_second(obs)[:, None]
 
     def speed_change_cost(self, obs: Any) -> Any:
         """(B, A) cost of changing from the current speed to each candidate's.
@@ -185,15 +186,33 @@ class ValuePolicy(Policy):
         ``speed_cost`` seconds of travel per v_pref of change beyond
         ``FREE_SPEED_CHANGE``, valued as the turning cost is; stopping from full speed
         and setting off again each pay it."""
+        change = self._speed_change_beyond_free(obs, self._speed_now(obs))
+        return self.speed_cost * change * self._value_per_second(obs)[:, None]
+
+    @staticmethod
+    def _speed_now(obs: Any) -> Any:
+        """(B,) each agent's current speed (m/s)."""
+        hypot = torch.hypot if isinstance(obs, torch.Tensor) else np.hypot
+        return hypot(obs[:, VX], obs[:, VY])
+
+    def _turn_beyond_free(self, obs: Any, now: Any) -> Any:
+        """(B, A) radians of turn beyond ``FREE_TURN`` to each moving candidate, for a
+        moving agent."""
+        heading, moves = self._action_heading, self._action_moves
+        if isinstance(obs, torch.Tensor):
+            heading = torch.as_tensor(heading, dtype=obs.dtype)
+            moves = torch.as_tensor(moves, dtype=obs.dtype)
+        turn = clip(abs(wrap_angle(heading - obs[:, PSI, None])), FREE_TURN, None) - FREE_TURN
+        return turn * moves * (now > 1e-3)[:, None]
+
+    def _speed_change_beyond_free(self, obs: Any, now: Any) -> Any:
+        """(B, A) change of speed (in units of v_pref) beyond ``FREE_SPEED_CHANGE``."""
         speed = self._action_speed
         if isinstance(obs, torch.Tensor):
             speed = torch.as_tensor(speed, dtype=obs.dtype)
-            now = torch.hypot(obs[:, VX], obs[:, VY]) / obs[:, VPREF]
-        else:
-            now = np.hypot(obs[:, VX], obs[:, VY]) / obs[:, VPREF]
         # The grid's own rounding must not push a one-step change past the free band.
-        change = clip(abs(speed - now[:, None]) - FREE_SPEED_CHANGE, 1e-9, None) - 1e-9
-        return change * (self.speed_cost * self._value_per_second(obs))[:, None]
+        change = abs(speed - (now / obs[:, VPREF])[:, None]) - FREE_SPEED_CHANGE
+        return clip(change, 1e-9, None) - 1e-9
 
     def _value_per_second(self, obs: Any) -> Any:
         """(B,) the rate at which the discounted goal value gamma^(d_g) falls per second
