@@ -56,6 +56,10 @@ FREE_TURN = math.pi / 12.0
 #: 0.5 % -> 0.80 s / 0.170 m / 0.5 % and 1.02 s / 0.059 m / 5.0 % -> 1.06 s / 0.051 m /
 #: 2.0 %; CADRL at 4 agents 0.55 s / 0.089 m / 1.0 % (and 1.0 % time-outs) -> 0.55 s /
 #: 0.079 m / 0.5 % (none). At 0.5 s SA-CADRL(none) took 0.34 s at 2 agents, at 2 s 0.45 s.
+#: On 400 four-agent cases (``test_set(400, 4, 4041)``, with reflections), collisions
+#: without -> with: rh 2.4 -> 1.1 %, lh 2.1 -> 1.6 %, CADRL 1.6 -> 0.8 %, none 1.1 ->
+#: 1.3 %; extra time -0.03 to +0.01 s; and on 400 two-agent cases (seed 4039) extra time
+#: 0.324 -> 0.300 s (none), 0.367 -> 0.355 s (CADRL), collisions 1.0-2.0 % -> 0.6-1.6 %.
 DEFAULT_SPEED_COST = 1.0
 #: Speed changes up to this (in units of v_pref) are free: one step of the candidate
 #: speeds' grid (0.2 v_pref), so an agent may ease its speed step by step.
