@@ -59,7 +59,8 @@ FREE_TURN = math.pi / 12.0
 #: On 400 four-agent cases (``test_set(400, 4, 4041)``, with reflections), collisions
 #: without -> with: rh 2.4 -> 1.1 %, lh 2.1 -> 1.6 %, CADRL 1.6 -> 0.8 %, none 1.1 ->
 #: 1.3 %; extra time -0.03 to +0.01 s; and on 400 two-agent cases (seed 4039) extra time
-#: 0.324 -> 0.300 s (none), 0.367 -> 0.355 s (CADRL), collisions 1.0-2.0 % -> 0.6-1.6 %.
+#: 0.324 -> 0.300 s (none), 0.367 -> 0.355 s (CADRL), collisions rh 2.0 -> 1.6 %,
+#: CADRL 1.0 -> 0.6 %, lh 1.1 -> 1.2 %, none 1.0 -> 1.1 %.
 DEFAULT_SPEED_COST = 1.0
 #: Speed changes up to this (in units of v_pref) are free: one step of the candidate
 #: speeds' grid (0.2 v_pref), so an agent may ease its speed step by step.
