@@ -122,6 +122,13 @@ class CrowdNavConfig:
             four-agent network, ego + 3 neighbours).
         virtual_distance: where an agent that sees no neighbour at all places its
             virtual agents, straight behind it (m, default 10).
+        velocity_window: the neighbours' velocities in the joint state are the mean of
+            their velocities over their last this many steps (default 2; 1 gives the
+            last step's): the lab's public SA-CADRL propagates the others at a filtered
+            velocity. Agents that each predict the others at their last velocity can
+            fall into period-2 cycles, swinging their headings or stopping and starting
+            on alternate steps; the mean over two steps reads such a cycle as its
+            average. An agent's own velocity is always its last.
 
     Reward (R = R_col + R_norm)
         goal_tolerance: an agent has arrived when its path over a step comes within this
@@ -207,6 +214,7 @@ class CrowdNavConfig:
     time_limit: float | None = None
     num_slots: int = 3
     virtual_distance: float = 10.0
+    velocity_window: int = 2
     goal_tolerance: float = 0.1
     comfort_distance: float = 0.2
     reward_goal: float = 1.0
@@ -253,6 +261,7 @@ class CrowdNavConfig:
             _check_number("time_limit", self.time_limit, 0.0, 1e5, lo_open=True)
         _check_int("num_slots", self.num_slots, 1, 64)
         _check_number("virtual_distance", self.virtual_distance, 1.0, 1e4)
+        _check_int("velocity_window", self.velocity_window, 1, 100)
         _check_number("goal_tolerance", self.goal_tolerance, 0.0, 10.0, lo_open=True)
         _check_number("comfort_distance", self.comfort_distance, 0.0, 10.0)
         _check_number("reward_goal", self.reward_goal, -100.0, 100.0)

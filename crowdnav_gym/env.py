@@ -254,6 +254,7 @@ class CrowdNavEnv(gym.Env):
             _AGENT0,
             self.config.num_slots,
             self.config.virtual_distance,
+            w.seen_vel,
         )[0]
 
     def feasible_directions(self) -> tuple[np.ndarray, np.ndarray]:

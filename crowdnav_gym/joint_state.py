@@ -53,18 +53,23 @@ def joint_states(
     agents: np.ndarray,
     num_slots: int,
     virtual_distance: float = 10.0,
+    seen_vel: np.ndarray | None = None,
 ) -> np.ndarray:
     """Joint states of the ``agents`` listed, all at once: (len(agents), 6 + 8 * num_slots).
 
     ``pos``, ``vel``, ``goal`` (n, 2), ``radius``, ``v_pref``, ``heading`` (n,) describe
     the whole scene; ``visible`` (n,) marks who can be a neighbour. An agent never sees
-    itself.
+    itself. ``seen_vel`` (n, 2), if given, is the velocity the others see of each agent
+    (:attr:`crowdnav_gym.world.World.seen_vel`); an agent's own is ``vel``.
     """
     agents = np.asarray(agents, dtype=np.intp)
+    if seen_vel is None:
+        seen_vel = vel
     if len(agents) == 1:
         return _joint_state_of_one(
             pos,
             vel,
+            seen_vel,
             radius,
             goal,
             v_pref,
@@ -94,7 +99,7 @@ def joint_states(
     cc, ss = c[:, None], s[:, None]
     dx = pos[:, 0] - p0[:, :1]
     dy = pos[:, 1] - p0[:, 1:]
-    ovx, ovy = vel[:, 0], vel[:, 1]
+    ovx, ovy = seen_vel[:, 0], seen_vel[:, 1]
     vx_rot = cc * ovx + ss * ovy
     vy_rot = cc * ovy - ss * ovx
     dist = np.hypot(dx, dy)
@@ -133,7 +138,7 @@ def joint_states(
 
 
 def _joint_state_of_one(
-    pos, vel, radius, goal, v_pref, heading, visible, i, k, virtual_distance
+    pos, vel, seen_vel, radius, goal, v_pref, heading, visible, i, k, virtual_distance
 ) -> np.ndarray:
     """:func:`joint_states` of one agent: the env's observation, every step. The same
     quantities as the batched path, with scalar maths for the agent itself and 1-D
@@ -164,7 +169,7 @@ def _joint_state_of_one(
         return out
     src = np.where(real, order, order[0])
     rx, ry = pos[src, 0] - px, pos[src, 1] - py
-    ovx, ovy = vel[src, 0], vel[src, 1]
+    ovx, ovy = seen_vel[src, 0], seen_vel[src, 1]
     blocks[:, PX] = c * rx + s * ry
     blocks[:, PY] = c * ry - s * rx
     blocks[:, OVX] = c * ovx + s * ovy
@@ -195,6 +200,7 @@ def world_joint_states(world, agents: np.ndarray, config=None) -> np.ndarray:
         agents,
         config.num_slots,
         config.virtual_distance,
+        world.seen_vel,
     )
 
 

@@ -101,6 +101,9 @@ class World:
                 self.polygons, self.radius, self.goal, config.planning_horizon
             )
         self._log: list[tuple[np.ndarray, ...]] = []
+        #: what the others see of each agent's velocity (m/s): the mean over its last
+        #: ``config.velocity_window`` steps (:attr:`CrowdNavConfig.velocity_window`)
+        self.seen_vel = self.vel.copy()
         self._record()
 
     @staticmethod
@@ -113,6 +116,12 @@ class World:
         self._log.append(
             (self.pos.copy(), self.vel.copy(), self.heading.copy(), self.active.copy())
         )
+        window = self.config.velocity_window
+        if window > 1 and len(self._log) > 1:
+            recent = self._log[-window:]
+            self.seen_vel = sum(entry[1] for entry in recent) / len(recent)
+        else:
+            self.seen_vel = self.vel
 
     @property
     def timed_out(self) -> bool:

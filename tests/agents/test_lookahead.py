@@ -96,7 +96,8 @@ def test_one_batched_call_for_many_agents_and_actions():
 
 
 def test_over_a_long_horizon_later_contact_and_sooner_arrival_are_worth_more():
-    cfg = CrowdNavConfig(num_agents=2, crowd="noncooperative", num_slots=1)
+    # The neighbour's last velocity, not its mean over two steps from rest.
+    cfg = CrowdNavConfig(num_agents=2, crowd="noncooperative", num_slots=1, velocity_window=1)
     # A neighbour 3 m ahead walks straight at the agent: every forward action collides
     # within 2 s, the slower the later.
     env = CrowdNavEnv(config=cfg, case=scenarios.passing(distance=3.0))

@@ -85,19 +85,22 @@ def _speed_jumps(traj, v_pref):
 def test_speed_change_cost_stops_stop_and_go_in_self_play():
     from crowdnav_gym import metrics
 
-    # A 2-agent circle case of the gate set where, without the cost, one agent stopped
-    # and set off on alternate steps for seconds.
+    # A 2-agent circle case of the gate set where, with neither the cost nor the
+    # velocity window, one agent stopped and set off on alternate steps for seconds.
     cfg = CrowdNavConfig(num_agents=2, num_slots=3)
     case = scenarios.test_set(100, 2, 2019, cfg, interacting=True, symmetric_fraction=0.3)[178]
     runs = {}
-    for cost in (0.0, 1.0):
-        policy = agents.load_policy("sa-cadrl-none", cfg)
+    for window, cost in ((1, 0.0), (1, 1.0), (2, 0.0)):
+        config = cfg.replace(velocity_window=window)
+        policy = agents.load_policy("sa-cadrl-none", config)
         policy.speed_cost = cost
-        traj = simulate(case, policy, cfg, np.random.default_rng(0)).trajectory
+        traj = simulate(case, policy, config, np.random.default_rng(0)).trajectory
         assert traj.reached.all()
-        runs[cost] = (_speed_jumps(traj, case.v_pref), metrics.extra_time(traj))
-    assert runs[0.0][0] > 40 and runs[1.0][0] <= 5
-    assert runs[1.0][1] < runs[0.0][1] - 1.0
+        runs[window, cost] = (_speed_jumps(traj, case.v_pref), metrics.extra_time(traj))
+    # Either breaks the cycle: the cost makes stopping and setting off pay, the window
+    # shows the other agent's cycle as its mean.
+    assert runs[1, 0.0][0] > 40 and runs[1, 1.0][0] <= 5 and runs[2, 0.0][0] <= 10
+    assert max(runs[1, 1.0][1], runs[2, 0.0][1]) < runs[1, 0.0][1] - 1.0
 
 
 def test_turning_cost_zero_leaves_the_lookahead_values():

@@ -200,3 +200,23 @@ def test_ppo_trains_a_few_thousand_steps():
     obs, _ = env.reset(seed=1)
     action, _ = model.predict(obs, deterministic=True)
     assert env.action_space.contains(int(action))
+
+
+@pytest.mark.parametrize("window", [1, 2])
+def test_observed_neighbour_velocity_is_the_mean_over_the_window(window):
+    from crowdnav_gym.joint_state import EGO_DIM, OVX, OVY, VX, VY
+
+    # The non-cooperative crowd sets off from rest at constant velocity: after one step
+    # its mean velocity over two steps is half its velocity.
+    env = CrowdNavEnv(
+        config=crowdnav_gym.CrowdNavConfig(
+            num_agents=2, crowd="noncooperative", num_slots=1, velocity_window=window
+        ),
+        case=scenarios.crossing(),
+    )
+    env.reset(seed=0)
+    obs, *_ = env.step(STRAIGHT)
+    world = env.unwrapped.world
+    seen = np.hypot(*obs[EGO_DIM + np.array([OVX, OVY])])
+    assert seen == pytest.approx(np.hypot(*world.vel[1]) / window, rel=1e-6)
+    assert np.hypot(*obs[[VX, VY]]) == pytest.approx(np.hypot(*world.vel[0]), rel=1e-6)

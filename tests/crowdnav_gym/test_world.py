@@ -96,3 +96,42 @@ def test_bad_velocities_raise(vel, match):
     w = World(CrowdNavConfig(num_agents=2), passing())
     with pytest.raises(ValueError, match=match):
         w.step(vel)
+
+
+@pytest.mark.parametrize("window", [1, 2, 3])
+def test_the_others_see_an_agents_mean_velocity_over_the_window(window):
+    from crowdnav_gym.joint_state import EGO_DIM, OVX, OVY, VX, VY, world_joint_states
+
+    # Agent 0 heads along +x (goal frame = world frame); agent 1 swings its heading on
+    # alternate steps, as agents that predict each other at their last velocity can.
+    cfg = CrowdNavConfig(num_agents=2, velocity_window=window)
+    w = World(cfg, two([[0.0, 0.0], [3.0, 2.0]], [[10.0, 0.0], [3.0, 12.0]], v_pref=(1.0, 1.0)))
+    swing = [
+        np.array([0.3, 0.9]),
+        np.array([-0.3, 0.9]),
+        np.array([0.3, 0.9]),
+        np.array([0.0, 1.0]),
+    ]
+    for v1 in swing:
+        w.step(np.array([[0.8, 0.0], v1]))
+    seen = np.mean(swing[-window:], axis=0)
+    assert np.allclose(w.seen_vel[1], seen) and np.allclose(w.seen_vel[0], [0.8, 0.0])
+    js = world_joint_states(w, np.array([0, 1]))
+    assert np.allclose(js[0, EGO_DIM + np.array([OVX, OVY])], seen)
+    # An agent's own velocity is its last, whatever the window.
+    assert np.allclose(js[0, [VX, VY]], [0.8, 0.0])
+    assert np.allclose(np.hypot(*js[1, [VX, VY]]), 1.0)
+
+
+def test_before_the_window_fills_the_mean_counts_the_start_at_rest():
+    cfg = CrowdNavConfig(num_agents=2, velocity_window=3)
+    w = World(cfg, two([[0.0, 0.0], [3.0, 2.0]], [[10.0, 0.0], [3.0, 12.0]], v_pref=(1.0, 1.0)))
+    assert np.array_equal(w.seen_vel, np.zeros((2, 2)))
+    w.step(np.array([[0.9, 0.0], [0.0, 0.6]]))
+    assert np.allclose(w.seen_vel, [[0.45, 0.0], [0.0, 0.3]])
+
+
+@pytest.mark.parametrize("bad", [0, -1, 2.0, "2", True, 101])
+def test_a_bad_velocity_window_is_refused(bad):
+    with pytest.raises(ValueError, match="velocity_window"):
+        CrowdNavConfig(velocity_window=bad)
