@@ -70,7 +70,9 @@ def min_separation(traj: Trajectory) -> float:
 
 def norm_violation_times(traj: Trajectory, norm: str) -> dict[str, np.ndarray]:
     """Time (s) each agent spends in each penalty set of ``norm`` ("left" | "right"),
-    judged on the joint state with the closest neighbour at every recorded time."""
+    judged on the joint state with the closest neighbour at every recorded time, built
+    from the recorded (true) velocities: the evaluator's view, not the agents' windowed
+    one (:attr:`crowdnav_gym.config.CrowdNavConfig.velocity_window`)."""
     steps, n = traj.active.shape
     case = traj.case
     totals = {kind: np.zeros(n) for kind in NORM_KINDS}
