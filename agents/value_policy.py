@@ -98,12 +98,12 @@ class ValuePolicy(Policy):
         speed_cost: float = DEFAULT_SPEED_COST,
     ) -> None:
         super().__init__(config)
-        if not (isinstance(turn_cost, (int, float)) and 0.0 <= turn_cost <= 100.0):
-            raise ValueError(f"{name}: turn_cost {turn_cost!r}; allowed: [0, 100] s/rad")
-        if not (isinstance(speed_cost, (int, float)) and 0.0 <= speed_cost <= 100.0):
-            raise ValueError(
-                f"{name}: speed_cost {speed_cost!r}; allowed: [0, 100] s per v_pref of change"
-            )
+        for field, value, unit in (
+            ("turn_cost", turn_cost, "s/rad"),
+            ("speed_cost", speed_cost, "s per v_pref of change"),
+        ):
+            if not (isinstance(value, (int, float)) and 0.0 <= value <= 100.0):
+                raise ValueError(f"{name}: {field} {value!r}; allowed: [0, 100] {unit}")
         self.net = net
         self.name = name
         self.horizon = horizon
