@@ -138,6 +138,10 @@ class Lookahead:
     #: what that run is worth, gamma^(d_g - goal tolerance), not the network's estimate
     #: (:meth:`free_run_values`); None leaves every value to the network.
     free_run_clearance: float | None = FREE_RUN_CLEARANCE
+    #: Cap the network's estimate of every next state at the free-run value
+    #: gamma^(max(d_g - goal tolerance, 0)), which no state's true value exceeds
+    #: (:meth:`value_bound`).
+    bound_values: bool = True
 
     def __post_init__(self) -> None:
         if self.horizon is None:
@@ -578,7 +582,7 @@ class Lookahead:
         if self.config.norm != "none":
             reach = clip(reach, NORM_REACH, None)
         virtual = nb[..., BON] <= 0.5
-        values = self.gamma ** run[..., 0]
+        values = self.value_bound(nxt)
         # A run that starts too near a neighbour is not free: in a query among neighbours
         # that is every row, and this settles it before the run's geometry.
         starts_clear = ((nb[..., DA] >= reach) | virtual).all(-1)
@@ -593,6 +597,21 @@ class Lookahead:
         x, y = px + wx * t, py + wy * t
         return (((x * x + y * y) ** 0.5 >= reach) | virtual).all(-1), values
 
+    def value_bound(self, nxt: Array) -> Array:
+        """gamma^(max(d_g - goal tolerance, 0)) of joint states ``nxt`` (..., D), numpy or
+        torch: what the straight run to the goal at preferred speed is worth, and an
+        upper bound on the value of any state (eq. 2, V = E[sum gamma^(t v_pref) R_t]):
+        the goal's reward of 1 comes no sooner than that run arrives, and every other
+        reward is a penalty (R_col, R_norm <= 0).
+
+        The networks' regression exceeds it for 1-8 % of the next states they score on
+        2- and 4-agent test cases. Where every candidate is over its bound, the bound
+        ranks them by how near they leave the goal, and the network's error no longer
+        does: SA-CADRL(none) stood 3.6 s in a 2-agent crossing with nobody in its way,
+        valuing standing 0.003 above walking on, both 0.03 above the bound."""
+        run = clip(nxt[..., DG] - self.config.goal_tolerance, 0.0, None)
+        return self.gamma**run
+
     def action_values(self, value_fn: Any, js: Array, norm: bool = True) -> Array:
         """R(s, u) + gamma^(horizon v_pref) V(s_next) for every candidate action: (B, A).
 
@@ -606,6 +625,9 @@ class Lookahead:
             free = self.free_run_values(nxt)
             if free is not None:
                 v = torch.where(free[0], free[1].to(v.dtype), v)
+            if self.bound_values:
+                bound = free[1] if free is not None else self.value_bound(nxt)
+                v = torch.minimum(v, bound.to(v.dtype))
             return reward + ~terminal * discount * v
         nxt, reward, discount, terminal = self.step(js, norm=False)
         live = ~terminal
@@ -622,5 +644,7 @@ class Lookahead:
                 v[ask] = value_fn(nxt[ask].astype(np.float32))
         if free is not None:
             v = np.where(free[0], free[1], v)
+        if self.bound_values:
+            v = np.minimum(v, free[1] if free is not None else self.value_bound(nxt))
         q = reward + live * discount * v
         return q + self.norm_penalty(js) if norm and self.config.norm != "none" else q

@@ -370,3 +370,44 @@ def test_under_a_norm_a_free_run_keeps_beyond_every_penalty_set():
         la = Lookahead(CrowdNavConfig(norm=norm), horizon=2.0)
         assert bool(la.free_run_values(js)[0][0, 0]) == free
         assert bool(la.free_run_values(wide)[0][0, 0]) == free_wide
+
+
+def test_the_value_bound_is_what_the_straight_run_is_worth():
+    cfg = CrowdNavConfig()
+    la = Lookahead(cfg, horizon=2.0)
+    js = np.stack([_ego_with(None, dg=dg) for dg in (0.05, 0.1, 3.0, 12.0)])
+    want = la.gamma ** np.array([0.0, 0.0, 2.9, 11.9])
+    assert np.allclose(la.value_bound(js), want, rtol=1e-12, atol=0.0)
+    assert np.allclose(la.value_bound(torch.as_tensor(js)).numpy(), want, rtol=1e-12, atol=0.0)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "torch"])
+def test_next_state_values_are_capped_at_the_bound(backend):
+    from crowdnav_gym.joint_state import world_joint_states
+
+    cfg = CrowdNavConfig(num_agents=4, crowd="noncooperative", num_slots=3)
+    env = CrowdNavEnv(config=cfg)
+    env.reset(seed=3)
+    js = world_joint_states(env.unwrapped.world, np.arange(4), cfg)
+    capped = Lookahead(cfg, horizon=2.0, free_run_clearance=None)
+    raw = Lookahead(cfg, horizon=2.0, free_run_clearance=None, bound_values=False)
+    nxt, reward, discount, terminal = capped.step(js)
+    bound = capped.value_bound(nxt)
+
+    def constant(value):
+        if backend == "numpy":
+            return lambda x: np.full(x.shape[:-1], value, dtype=np.float32)
+        return lambda x: torch.full(x.shape[:-1], value, dtype=x.dtype)
+
+    x = js if backend == "numpy" else torch.as_tensor(js)
+
+    def q(la, value):
+        out = la.action_values(constant(value), x)
+        return out if backend == "numpy" else out.numpy()
+
+    # Above every bound (at most 1): each next state is worth its bound ...
+    assert np.allclose(q(capped, 2.0), reward + ~terminal * discount * bound, atol=1e-9)
+    assert np.allclose(q(raw, 2.0), reward + ~terminal * discount * 2.0, atol=1e-9)
+    # ... and below it the estimate stands.
+    low = float(bound.min()) / 2
+    assert np.allclose(q(capped, low), q(raw, low), atol=1e-9)

@@ -80,8 +80,8 @@ def test_the_lookahead_margin_widens_the_canonical_crossing():
 @pytest.mark.parametrize("v_pref", [0.34, 1.0])
 def test_a_lone_agent_runs_straight_to_its_goal(name, v_pref):
     # The network's values of neighbouring headings differ by less than its error for a
-    # slow agent; the free run's own value makes the straight run the best, and the
-    # arrival timed at the goal tolerance keeps it straight to the end.
+    # slow agent; the free run's own value (and the cap at it) makes the straight run
+    # the best, and the arrival timed at the goal tolerance keeps it straight to the end.
     from agents.lookahead import Lookahead
 
     config = CrowdNavConfig(num_agents=1, num_slots=3)
@@ -96,5 +96,35 @@ def test_a_lone_agent_runs_straight_to_its_goal(name, v_pref):
     for attr in ("lookahead", "pair_lookahead"):
         if hasattr(policy, attr):
             la = getattr(policy, attr)
-            setattr(policy, attr, Lookahead(la.config, horizon=la.horizon, free_run_clearance=None))
+            bare = Lookahead(
+                la.config, horizon=la.horizon, free_run_clearance=None, bound_values=False
+            )
+            setattr(policy, attr, bare)
     assert simulate(case, policy, config).trajectory.time_to_goal[0] - straight > 0.15
+
+
+def test_an_agent_with_nobody_in_its_way_does_not_wait():
+    # A 2-agent crossing where the network valued standing still above walking on, and
+    # both above what any state can be worth; capped at that bound, walking on wins.
+    from agents.lookahead import Lookahead
+
+    config = CrowdNavConfig(num_agents=2, num_slots=3)
+    case = Case(
+        np.array([[1.18, 2.56], [4.78, -2.6]]),
+        np.array([[3.21, -2.38], [-2.4, 4.55]]),
+        np.array([0.48, 0.48]),
+        np.array([0.98, 0.81]),
+    )
+    straight = np.hypot(*(case.goal - case.start).T) / case.v_pref
+    stood, extra = [], []
+    for bound in (True, False):
+        policy = agents.load_policy("sa-cadrl-none", config)
+        if not bound:
+            la = policy.lookahead
+            policy.lookahead = Lookahead(la.config, horizon=la.horizon, bound_values=False)
+        traj = simulate(case, policy, config).trajectory
+        speed = np.hypot(*np.diff(traj.position[:, 1], axis=0).T) / config.dt
+        stood.append(config.dt * int((speed[:60] < 0.1 * case.v_pref[1]).sum()))
+        extra.append(traj.time_to_goal[1] - straight[1])
+    assert stood[0] == 0.0 and extra[0] < 0.3
+    assert stood[1] > 3.0 and extra[1] > 3.0
