@@ -636,15 +636,19 @@ class Lookahead:
         # action has no future value (in a crowded scene, a fifth of the rows collide or
         # arrive), and a free run has its own.
         ask = live if free is None else live & ~free[0]
+        bound = free[1] if free is not None else None
+        if self.bound_values and bound is None:
+            bound = self.value_bound(nxt)
         if ask.all():
             v = value_fn(nxt.astype(np.float32)).astype(np.float64)
+            if self.bound_values:
+                v = np.minimum(v, bound)
         else:
-            v = np.zeros(live.shape)
+            # The rows not asked are free runs, worth their bound, or terminal, whose
+            # value does not count.
+            v = np.zeros(live.shape) if bound is None else bound.copy()
             if ask.any():
-                v[ask] = value_fn(nxt[ask].astype(np.float32))
-        if free is not None:
-            v = np.where(free[0], free[1], v)
-        if self.bound_values:
-            v = np.minimum(v, free[1] if free is not None else self.value_bound(nxt))
+                est = value_fn(nxt[ask].astype(np.float32))
+                v[ask] = np.minimum(est, bound[ask]) if self.bound_values else est
         q = reward + live * discount * v
         return q + self.norm_penalty(js) if norm and self.config.norm != "none" else q
