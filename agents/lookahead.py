@@ -201,14 +201,22 @@ class Lookahead:
         px, py, ovx, ovy = nb[..., PX], nb[..., PY], nb[..., OVX], nb[..., OVY]  # (B, 1, K)
         zk = 0.0 * new_nb[..., PX]  # (B, A, K) zeros
 
-        # Least surface gap over the step to every real neighbour (old frame).
-        dist = min_distance_over_step(px, py, ovx - ux[..., None], ovy - uy[..., None], dt)
-        gap = torch.where(nb[..., BON] > 0.5, dist - nb[..., OR] - r[..., None], zk + np.inf)
-        min_gap = gap.min(-1).values
         frac = segment_fraction(full, full, qx, qy, dg + full, full)
         to_goal = ((qx * frac - dg) ** 2 + (qy * frac) ** 2) ** 0.5
+        arrives = to_goal <= cfg.goal_tolerance
+        # Over a horizon of several steps an arriving agent leaves where it enters the
+        # goal tolerance: its gaps count until then (as in the numpy path).
+        until: Any = dt
+        if dt > cfg.dt:
+            entry = disc_entry_fraction(full, full, qx, qy, dg + full, full, cfg.goal_tolerance)
+            if bool(arrives.any()):
+                until = torch.where(arrives, entry * dt, full + dt)[..., None]  # (B, A, 1)
+        # Least surface gap over the step to every real neighbour (old frame).
+        dist = min_distance_over_step(px, py, ovx - ux[..., None], ovy - uy[..., None], until)
+        gap = torch.where(nb[..., BON] > 0.5, dist - nb[..., OR] - r[..., None], zk + np.inf)
+        min_gap = gap.min(-1).values
         collided = min_gap < 0.0
-        reached = (to_goal <= cfg.goal_tolerance) & ~collided
+        reached = arrives & ~collided
         close_for = dt
         if dt > cfg.dt and bool((min_gap < cfg.comfort_distance).any()):
             # A near miss lasts only part of a long horizon: charged for the whole of
@@ -221,19 +229,21 @@ class Lookahead:
                 ovx - ux[..., None],
                 ovy - uy[..., None],
                 nb[..., OR] + r[..., None] + cfg.comfort_distance,
-                dt,
+                until,
             )
             close_for = torch.where(nb[..., BON] > 0.5, near, zk).max(-1).values
-        reward = collision_reward(min_gap, reached, cfg, close_for)
         if dt > cfg.dt:
             # Over a horizon of several steps, arrival and collision are worth
             # gamma^(t v_pref) at the time t they happen: the faster way to the goal
             # wins, and where every action is predicted to collide, the latest contact.
-            entry = disc_entry_fraction(full, full, qx, qy, dg + full, full, cfg.goal_tolerance)
-            reward = reward * (1.0 + reached * (self.gamma ** (entry * dt * vp) - 1.0))
+            # The goal's reward comes on top of what the way there costs.
+            reward = collision_reward(min_gap, arrives & False, cfg, close_for)
+            reward = reward + reached * (cfg.reward_goal * self.gamma ** (entry * dt * vp))
+        else:
+            reward = collision_reward(min_gap, reached, cfg, close_for)
         if dt > cfg.dt and bool(collided.any()):
             contact = time_to_contact(
-                px, py, ovx - ux[..., None], ovy - uy[..., None], nb[..., OR] + r[..., None], dt
+                px, py, ovx - ux[..., None], ovy - uy[..., None], nb[..., OR] + r[..., None], until
             )
             contact = torch.where(nb[..., BON] > 0.5, contact, zk + dt + 1.0).min(-1).values
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
@@ -378,27 +388,43 @@ class Lookahead:
         real = old[BON] > 0.5
         # With every slot real (in a crowd), masking out virtual slots is the identity.
         every = bool(real.all())
-        dist = min_distance_over_step(px, py, wx, wy, dt, motion)
+        arrives, frac = self._arrival(qx, qy, dg, vp, max_speed)
+        # Over a horizon of several steps, an agent that arrives leaves the scene where it
+        # enters the goal tolerance: the gaps, near misses and contacts of its step count
+        # until then, as the env's steps would count them.
+        until: Any = dt
+        if dt > cfg.dt and arrives is not None and bool(arrives.any()):
+            until = np.where(arrives, frac * dt, dt)
+        dist = min_distance_over_step(px, py, wx, wy, until, motion)
         # A virtual slot's reach of -inf makes its gap +inf, out of every minimum.
         min_gap = fold(np.minimum, dist - (reach if every else np.where(real, reach, -np.inf)))
         collided = min_gap < 0.0
-        reached, frac = self._arrival(qx, qy, dg, vp, max_speed, collided)
+        reached = np.zeros(min_gap.shape, dtype=bool) if arrives is None else arrives & ~collided
         any_close = bool((min_gap < cfg.comfort_distance).any())
-        any_reached = reached is not None and bool(reached.any())
-        reached = np.zeros(min_gap.shape, dtype=bool) if reached is None else reached
+        any_reached = arrives is not None and bool(reached.any())
         close_for: Any = dt
         if dt > cfg.dt and any_close:
-            near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, dt, motion)
+            near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, until, motion)
             close_for = fold(np.maximum, near if every else np.where(real, near, 0.0))
-        if any_close or any_reached:
+        if dt > cfg.dt:
+            # The goal's reward, worth gamma^(t v_pref) at the time t of arrival, comes on
+            # top of what the way there costs: a pass within the comfort distance on the
+            # way to the goal pays its penalty as the env's steps before arrival would.
+            no_goal = np.zeros(min_gap.shape, dtype=bool)
+            reward = (
+                collision_reward(min_gap, no_goal, cfg, close_for)
+                if any_close
+                else np.zeros(min_gap.shape)
+            )
+            if any_reached:
+                reward = reward + reached * (cfg.reward_goal * self.gamma ** (frac * dt * vp))
+        elif any_close or any_reached:
             reward = collision_reward(min_gap, reached, cfg, close_for)
         else:
             reward = np.zeros(min_gap.shape)
-        if dt > cfg.dt and any_reached:
-            reward = reward * (1.0 + reached * (self.gamma ** (frac * dt * vp) - 1.0))
         # A collision is a near miss too: without one, no action collides.
         if dt > cfg.dt and any_close and bool(collided.any()):
-            contact = time_to_contact(px, py, wx, wy, reach, dt, motion)
+            contact = time_to_contact(px, py, wx, wy, reach, until, motion)
             contact = fold(np.minimum, contact if every else np.where(real, contact, dt + 1.0))
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         return reward, reached | collided
@@ -520,13 +546,12 @@ class Lookahead:
         dg: np.ndarray,
         vp: np.ndarray,
         max_speed: float,
-        collided: np.ndarray,
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
-        """Arrival flags (B, A), as the world judges arrival (the point of the step
-        nearest the goal within the tolerance), and the fraction of the step at which the
-        tolerance disc is entered; (None, None) when no state is near enough its goal for
-        any action to arrive (the common case, at a few array operations instead of a
-        dozen).
+        """Whether each step (B, A) comes within the goal tolerance, as the world judges
+        arrival (the point of the step nearest the goal), and the fraction of the step at
+        which the tolerance disc is entered; (None, None) when no state is near enough its
+        goal for any action to arrive (the common case, at a few array operations instead
+        of a dozen). A step that collides first does not arrive (the caller's test).
 
         Arrival is timed at the disc's edge, as the values beyond the horizon are (the
         env pays +1 in the step that enters it; :meth:`free_run_values`). Timed at the
@@ -539,8 +564,8 @@ class Lookahead:
             return None, None
         frac = segment_fraction(0.0, 0.0, qx, qy, dg, 0.0)
         tol = self.config.goal_tolerance
-        reached = (np.hypot(qx * frac - dg, qy * frac) <= tol) & ~collided
-        return reached, disc_entry_fraction(0.0, 0.0, qx, qy, dg, 0.0, tol)
+        arrives = np.hypot(qx * frac - dg, qy * frac) <= tol
+        return arrives, disc_entry_fraction(0.0, 0.0, qx, qy, dg, 0.0, tol)
 
     def _action_terms(self, actions: np.ndarray) -> _ActionTerms:
         """Per-action constants of a candidate set; cached for the env's own set."""

@@ -17,8 +17,9 @@ Array = Any  # numpy.ndarray or torch.Tensor
 TWO_PI = 2.0 * math.pi
 
 
-def clip(x: Array, lo: float | None, hi: float | None) -> Array:
-    """``x`` clipped to [lo, hi] (either bound may be None) for numpy arrays and
+def clip(x: Array, lo: float | None, hi: Any) -> Array:
+    """``x`` clipped to [lo, hi] (either bound may be None, ``hi`` also an array of
+    ``x``'s kind that broadcasts against it) for numpy arrays and
     scalars, torch tensors and Python floats. numpy's own ``clip`` method costs several
     times two plain ufunc calls on the small arrays of a query."""
     if isinstance(x, (np.ndarray, np.generic)):
@@ -28,7 +29,11 @@ def clip(x: Array, lo: float | None, hi: float | None) -> Array:
     if isinstance(x, (int, float)):
         x = x if lo is None else max(x, lo)
         return x if hi is None else min(x, hi)
-    return x.clamp(lo, hi)
+    if hi is None or isinstance(hi, (int, float)):
+        return x.clamp(lo, hi)
+    # A tensor upper bound (one per element): torch's clamp takes no mix of a number
+    # and a tensor.
+    return (x if lo is None else x.clamp(lo, None)).minimum(hi)
 
 
 def wrap_angle(a: Array) -> Array:

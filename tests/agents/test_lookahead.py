@@ -158,6 +158,46 @@ def test_over_a_long_horizon_a_near_miss_pays_only_for_the_time_spent_close():
     assert reward[0, straight] > cfg.reward_collision > (-0.1 - gap / 2.0) * 2.0 / 0.5
 
 
+def _arrival_step(neighbour_at, backend=np.asarray):
+    """The lookahead's reward (and terminal flag) of driving straight at full speed for
+    an agent 1.5 m from its goal at 1 m/s, with a standing neighbour of radius 0.3 at
+    ``neighbour_at``: the step enters the 0.1 m goal tolerance after 1.4 s."""
+    cfg = CrowdNavConfig(num_agents=2, crowd="static", num_slots=1)
+    la = Lookahead(cfg, horizon=2.0)
+    case = Case(
+        [[0.0, 0.0], neighbour_at], [[1.5, 0.0], [neighbour_at[0], 9.0]], [0.3, 0.3], [1.0, 1.0]
+    )
+    env = CrowdNavEnv(config=cfg, case=case)
+    obs, _ = env.reset(seed=0)
+    _, reward, _, terminal = la.step(backend(obs[None].astype(np.float64)))
+    return float(reward[0, 40]), bool(terminal[0, 40]), cfg, la
+
+
+@pytest.mark.parametrize("backend", [np.asarray, torch.as_tensor])
+def test_over_a_long_horizon_a_close_pass_on_the_way_to_the_goal_still_pays(backend):
+    # The neighbour stands 0.7 m beside the run at x = 0.7 (surface gap 0.1 m), passed
+    # before the agent arrives: the env would charge each step within the comfort
+    # distance before paying +1 on arrival; the goal's reward does not waive that.
+    reward, terminal, cfg, la = _arrival_step([0.7, 0.7], backend)
+    assert terminal
+    arrival = la.gamma ** (1.5 - cfg.goal_tolerance)
+    close = 2.0 * np.sqrt(0.8**2 - 0.7**2)  # time within the comfort distance (s)
+    penalty = (-0.1 - 0.1 / 2.0) * close / cfg.penalty_interval
+    assert reward == pytest.approx(arrival + penalty, rel=1e-6)
+    clear, _, _, _ = _arrival_step([0.7, 3.0], backend)
+    assert clear == pytest.approx(arrival, rel=1e-9)
+
+
+@pytest.mark.parametrize("backend", [np.asarray, torch.as_tensor])
+def test_over_a_long_horizon_what_lies_beyond_the_goal_does_not_count(backend):
+    # A neighbour standing on the run 0.3 m past the goal: holding the velocity for the
+    # whole 2 s would run into it, but the agent leaves the scene on entering the goal
+    # tolerance at 1.4 s, 0.3 m short of contact and beyond the comfort distance of it.
+    reward, terminal, cfg, la = _arrival_step([2.3, 0.0], backend)
+    assert terminal
+    assert reward == pytest.approx(la.gamma ** (1.5 - cfg.goal_tolerance), rel=1e-9)
+
+
 def wrong_side_pass(norm_interval=None, backend=np.asarray):
     """An oncoming neighbour 1.5 m to the right, in the right-handed passing set for
     about 1.5 s of a 2 s horizon and out of it, behind, at the end. Returns the norm

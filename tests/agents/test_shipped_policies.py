@@ -128,3 +128,23 @@ def test_an_agent_with_nobody_in_its_way_does_not_wait():
         extra.append(traj.time_to_goal[1] - straight[1])
     assert stood[0] == 0.0 and extra[0] < 0.3
     assert stood[1] > 3.0 and extra[1] > 3.0
+
+
+@pytest.mark.parametrize("name", agents.POLICY_NAMES[1:])
+def test_agents_arriving_beside_others_paths_keep_their_distance(name):
+    # A 4-agent case (from the 4-agent gate set) where goals lie beside the others'
+    # paths. While the lookahead let an arriving step's +1 waive the proximity penalty
+    # of the pass on its way in, every learned policy cut within 0.02-0.09 m of
+    # someone here; charged as the env's steps would be, they keep 0.2-0.3 m.
+    from crowdnav_gym.metrics import min_separation
+
+    config = CrowdNavConfig(num_agents=4, num_slots=3)
+    case = Case(
+        np.array([[-0.13, -1.81], [4.04, -2.89], [3.59, -1.43], [-1.9, 0.51]]),
+        np.array([[4.58, -2.38], [0.22, -0.57], [-1.47, 2.03], [3.86, 0.73]]),
+        np.array([0.39, 0.28, 0.45, 0.32]),
+        np.array([1.54, 0.32, 1.19, 0.82]),
+    )
+    traj = simulate(case, agents.load_policy(name, config), config).trajectory
+    assert traj.reached.all()
+    assert min_separation(traj) >= 0.15

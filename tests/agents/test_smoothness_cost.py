@@ -137,9 +137,12 @@ def _sharp_turns(policy, cases, cfg):
 
 @pytest.mark.slow
 def test_turning_cost_stops_heading_chatter_in_self_play():
-    cfg = CrowdNavConfig(num_agents=2, num_slots=3)
+    # Chatter arises where each agent predicts the other at its last velocity; the
+    # velocity window and the speed-change cost damp it too, so both are off here to
+    # show the turning cost's own part (with them on, sharp turns are rare either way).
+    cfg = CrowdNavConfig(num_agents=2, num_slots=3, velocity_window=1)
     cases = scenarios.test_set(6, 2, seed=2019, config=cfg, symmetric_fraction=1.0)
     smooth = agents.load_policy("sa-cadrl-right", cfg)
     free = agents.load_policy("sa-cadrl-right", cfg)
-    free.turn_cost = 0.0
+    smooth.speed_cost = free.speed_cost = free.turn_cost = 0.0
     assert _sharp_turns(smooth, cases, cfg) < 0.5 * _sharp_turns(free, cases, cfg)
