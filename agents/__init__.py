@@ -29,6 +29,7 @@ def load_policy(
     config: CrowdNavConfig | None = None,
     weights: str | Path | None = None,
     untrained: bool = False,
+    lookahead_reward: dict | None = None,
 ) -> Policy:
     """The policy called ``name`` (one of :data:`POLICY_NAMES`).
 
@@ -37,11 +38,15 @@ def load_policy(
     and the reward magnitudes (:data:`crowdnav_gym.config.REWARD_FIELDS`) that its weight
     file records; for a file that records none, and for an untrained network, those of
     ``config``. ``weights`` overrides the shipped weight file; ``untrained=True`` builds
-    a fresh network instead (for training or tests).
+    a fresh network instead (for training or tests). ``lookahead_reward`` overrides
+    reward fields of the lookahead last, e.g. ``{"norm_penalty": -0.1}`` to trade norm
+    compliance for time (the paper: the trade-off "can be controlled by tuning q_n").
     """
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(POLICY_NAMES)}")
     config = config or CrowdNavConfig()
+    if name == "orca" and lookahead_reward is not None:
+        raise ValueError("load_policy('orca'): ORCA has no lookahead to take lookahead_reward")
     if name == "orca":
         from agents.orca import ORCAPolicy
 
@@ -52,6 +57,9 @@ def load_policy(
 
     norm = "none" if name == "cadrl" else name.rsplit("-", 1)[1]
     config = config.replace(norm=norm)
+    overrides = _reward_fields(
+        {} if lookahead_reward is None else lookahead_reward, "lookahead_reward"
+    )
     if untrained:
         net = CADRLValueNet() if name == "cadrl" else SymmetricValueNet(config.num_slots)
     else:
@@ -69,8 +77,26 @@ def load_policy(
             raise ValueError(
                 f"{path}: holds a {type(net).__name__}; policy {name!r} needs a {want.__name__}"
             )
+    if overrides:
+        try:
+            config = config.replace(**overrides)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"load_policy({name!r}): lookahead_reward is invalid: {err}") from err
     cls = CADRLPolicy if name == "cadrl" else SACADRLPolicy
     return cls(net, config, name=name)
+
+
+def _reward_fields(part: object, what: str) -> dict:
+    """``part`` as a dict of reward fields; a ``ValueError`` naming the allowed fields
+    otherwise."""
+    from crowdnav_gym.config import REWARD_FIELDS
+
+    if not isinstance(part, dict) or not set(part) <= set(REWARD_FIELDS):
+        raise ValueError(
+            f"{what} must map reward fields to values; allowed fields: "
+            f"{', '.join(REWARD_FIELDS)}; got {part!r}"
+        )
+    return dict(part)
 
 
 def _with_trained_reward(config: CrowdNavConfig, meta: dict, path: Path) -> CrowdNavConfig:
@@ -78,17 +104,9 @@ def _with_trained_reward(config: CrowdNavConfig, meta: dict, path: Path) -> Crow
     reward the network learnt, then ``"lookahead_reward"``, fields its lookahead
     deliberately scores otherwise (the shipped weights learnt R_col's literal proximity
     penalty, but their lookahead scores the monotone one, which keeps wider gaps)."""
-    from crowdnav_gym.config import REWARD_FIELDS
-
     merged: dict = {}
     for key in ("reward", "lookahead_reward"):
-        part = meta.get(key, {})
-        if not isinstance(part, dict) or not set(part) <= set(REWARD_FIELDS):
-            raise ValueError(
-                f"{path}: metadata {key!r} must map reward fields to values; allowed "
-                f"fields: {', '.join(REWARD_FIELDS)}; got {part!r}"
-            )
-        merged.update(part)
+        merged.update(_reward_fields(meta.get(key, {}), f"{path}: metadata {key!r}"))
     try:
         return config.replace(**merged)
     except (TypeError, ValueError) as err:

@@ -236,3 +236,38 @@ def test_numpy_query_path_matches_the_differentiable_torch_path(name):
     assert isinstance(fast, np.ndarray) and isinstance(exact, torch.Tensor)
     assert exact.requires_grad
     assert np.allclose(fast, exact.detach().numpy(), atol=1e-5)
+
+
+def test_lookahead_reward_overrides_the_recorded_reward_field_by_field():
+    shipped = agents.load_policy("sa-cadrl-right")
+    traded = agents.load_policy("sa-cadrl-right", lookahead_reward={"norm_penalty": -0.1})
+    assert traded.config.norm_penalty == traded.lookahead.config.norm_penalty == -0.1
+    assert shipped.config.norm_penalty == -0.25
+    # The other recorded fields stay (the file's 0.3 m lookahead comfort distance).
+    assert traded.config.comfort_distance == shipped.config.comfort_distance == 0.3
+    # A head-on neighbour on the agent's right, inside the right-handed passing set:
+    # the smaller q_n charges the same pass less.
+    from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM
+
+    js = np.zeros((1, EGO_DIM + 3 * OTHER_DIM))
+    js[0, :EGO_DIM] = [8.0, 1.0, 1.0, 0.0, 0.0, 0.3]
+    block = [3.0, -1.0, -1.0, 0.0, 0.3, np.hypot(3.0, 1.0), np.pi, 1.0]
+    js[0, EGO_DIM:] = np.tile(block, 3)
+    full = shipped.lookahead.norm_penalty(js)
+    part = traded.lookahead.norm_penalty(js)
+    assert full.min() < 0.0
+    assert np.allclose(part, full * 0.1 / 0.25)
+
+
+@pytest.mark.parametrize(
+    ("name", "override", "match"),
+    [
+        ("sa-cadrl-right", {"q_n": -0.1}, "allowed fields: goal_tolerance"),
+        ("sa-cadrl-right", {"norm_penalty": 0.5}, "lookahead_reward is invalid.*norm_penalty"),
+        ("cadrl", [("norm_penalty", -0.1)], "lookahead_reward must map reward fields"),
+        ("orca", {"norm_penalty": -0.1}, "ORCA has no lookahead"),
+    ],
+)
+def test_a_bad_lookahead_reward_is_refused_by_name(name, override, match):
+    with pytest.raises(ValueError, match=match):
+        agents.load_policy(name, lookahead_reward=override)
