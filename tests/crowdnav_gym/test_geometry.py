@@ -74,3 +74,19 @@ def test_disc_entry_fraction_matches_dense_sampling(dx, dy, gx, gy, radius):
         assert abs(got - f[inside.argmax()]) <= 1e-4
     else:  # never within: the nearest point, as segment_fraction gives it
         assert abs(got - f[dist.argmin()]) <= 1e-4 + 1e-3 / max(np.hypot(dx, dy), 1e-3)
+
+
+def test_clip_takes_an_upper_bound_per_element_for_numpy_and_torch():
+    import torch
+
+    from crowdnav_gym.geometry import clip
+
+    x = np.array([[-1.0, 0.5, 3.0], [2.0, -0.2, 0.9]])
+    hi = np.array([[1.0], [0.5]])  # one bound per row, broadcast
+    want = np.array([[0.0, 0.5, 1.0], [0.5, 0.0, 0.5]])
+    assert np.array_equal(clip(x, 0.0, hi), want)
+    assert np.array_equal(clip(torch.as_tensor(x), 0.0, torch.as_tensor(hi)).numpy(), want)
+    assert np.array_equal(
+        clip(torch.as_tensor(x), None, torch.as_tensor(hi)).numpy(), np.minimum(x, hi)
+    )
+    assert np.array_equal(clip(torch.as_tensor(x), 0.0, 1.0).numpy(), np.clip(x, 0.0, 1.0))
