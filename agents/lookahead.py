@@ -24,7 +24,11 @@ proximity penalty is charged for the time actually spent within the comfort dist
 for the time spent in a penalty set, sampled every env step (judged at the end of the
 horizon only, a pass on the wrong side that is over within 2 s would cost nothing, one
 just beginning the whole horizon's penalty), and arrival and collision are worth
-gamma^(t v_pref) at the time t they happen.
+gamma^(t v_pref) at the time t they happen. An agent that arrives leaves where it enters
+the goal tolerance: the gaps and near misses of its step count until then, and the +1
+of arrival comes on top of the proximity penalty of its way in, as the env's steps
+before arrival would charge it. Every estimate of the network is capped at the free-run
+value, which no state's value exceeds (:meth:`Lookahead.value_bound`).
 
 The lookahead runs on torch tensors (differentiable, any device; the generic path) or
 on numpy arrays (the query path of the policies, :meth:`Lookahead._step_numpy`): for the
@@ -237,7 +241,7 @@ class Lookahead:
             # gamma^(t v_pref) at the time t they happen: the faster way to the goal
             # wins, and where every action is predicted to collide, the latest contact.
             # The goal's reward comes on top of what the way there costs.
-            reward = collision_reward(min_gap, arrives & False, cfg, close_for)
+            reward = collision_reward(min_gap, torch.zeros_like(arrives), cfg, close_for)
             reward = reward + reached * (cfg.reward_goal * self.gamma ** (entry * dt * vp))
         else:
             reward = collision_reward(min_gap, reached, cfg, close_for)
