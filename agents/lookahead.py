@@ -77,7 +77,7 @@ from crowdnav_gym.joint_state import (
     VY,
     R,
 )
-from crowdnav_gym.norms import SIDES, violations_of
+from crowdnav_gym.norms import GOAL_MARGIN, SIDES, violations_of
 from crowdnav_gym.rewards import collision_reward, norm_charge, norm_reward
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
@@ -589,8 +589,9 @@ class Lookahead:
         the tolerance as the world judges arrival, with no penalty on the way. The run is
         taken as meeting nobody when its least surface gap to every real neighbour, held
         at the observed velocity (the lookahead's model of the others), is at least
-        ``free_run_clearance``, and, under a norm, the centres stay ``NORM_REACH`` apart,
-        beyond every penalty set of eq. 6-8: a run clear of contact may still cross within
+        ``free_run_clearance``, and, under a norm and farther than ``GOAL_MARGIN`` (3 m)
+        from the goal, the centres stay ``NORM_REACH`` apart, beyond every penalty set of
+        eq. 6-8 (nearer the goal no set applies): a run clear of contact may still cross within
         the 2 m of the crossing set or pass on the wrong side (with a 1 m gap alone,
         SA-CADRL(rh) crossed right-handed in 73 % of Table 1's 2-agent trajectories
         instead of 79 %).
@@ -609,7 +610,10 @@ class Lookahead:
         # fire on the way, and no penalty set reaches beyond NORM_REACH.
         reach = self.free_run_clearance + nb[..., OR] + r
         if self.config.norm != "none":
-            reach = clip(reach, NORM_REACH, None)
+            # Within GOAL_MARGIN of the goal no penalty set applies (eq. 6-8 ask
+            # d_g > 3 m), and the run only comes nearer.
+            far = dg > GOAL_MARGIN
+            reach = reach + far * (clip(reach, NORM_REACH, None) - reach)
         virtual = nb[..., BON] <= 0.5
         values = self.value_bound(nxt)
         # A run that starts too near a neighbour is not free: in a query among neighbours

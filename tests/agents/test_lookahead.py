@@ -412,6 +412,21 @@ def test_under_a_norm_a_free_run_keeps_beyond_every_penalty_set():
         assert bool(la.free_run_values(wide)[0][0, 0]) == free_wide
 
 
+@pytest.mark.parametrize("backend", [np.asarray, torch.as_tensor])
+def test_under_a_norm_a_free_run_within_3_m_of_the_goal_needs_only_the_clearance(backend):
+    # Eq. 6-8 apply only farther than 3 m from the goal, and the run only comes nearer:
+    # 2.5 m from the goal, a neighbour standing 1.6 m beside the run (a 1 m gap) leaves
+    # it free under a norm too; 6 m from the goal the same neighbour is within reach of
+    # the passing set.
+    la = Lookahead(CrowdNavConfig(norm="right"), horizon=2.0)
+    near = _ego_with((1.0, -1.6, 0.0, 0.0), dg=2.5)[None, None]
+    far = _ego_with((1.0, -1.6, 0.0, 0.0), dg=6.0)[None, None]
+    assert bool(la.free_run_values(backend(near))[0][0, 0])
+    assert not bool(la.free_run_values(backend(far))[0][0, 0])
+    plain = Lookahead(CrowdNavConfig(), horizon=2.0)
+    assert bool(plain.free_run_values(backend(far))[0][0, 0])
+
+
 def test_the_value_bound_is_what_the_straight_run_is_worth():
     cfg = CrowdNavConfig()
     la = Lookahead(cfg, horizon=2.0)
