@@ -45,9 +45,9 @@ def load_policy(
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(POLICY_NAMES)}")
     config = config or CrowdNavConfig()
-    if name == "orca" and lookahead_reward is not None:
-        raise ValueError("load_policy('orca'): ORCA has no lookahead to take lookahead_reward")
     if name == "orca":
+        if lookahead_reward is not None:
+            raise ValueError("load_policy('orca'): ORCA has no lookahead to take lookahead_reward")
         from agents.orca import ORCAPolicy
 
         return ORCAPolicy(config)
