@@ -241,7 +241,7 @@ class Lookahead:
             # gamma^(t v_pref) at the time t they happen: the faster way to the goal
             # wins, and where every action is predicted to collide, the latest contact.
             # The goal's reward comes on top of what the way there costs.
-            reward = collision_reward(min_gap, torch.zeros_like(arrives), cfg, close_for)
+            reward = collision_reward(min_gap, False, cfg, close_for)
             reward = reward + reached * (cfg.reward_goal * self.gamma ** (entry * dt * vp))
         else:
             reward = collision_reward(min_gap, reached, cfg, close_for)
@@ -414,9 +414,8 @@ class Lookahead:
             # The goal's reward, worth gamma^(t v_pref) at the time t of arrival, comes on
             # top of what the way there costs: a pass within the comfort distance on the
             # way to the goal pays its penalty as the env's steps before arrival would.
-            no_goal = np.zeros(min_gap.shape, dtype=bool)
             reward = (
-                collision_reward(min_gap, no_goal, cfg, close_for)
+                collision_reward(min_gap, False, cfg, close_for)
                 if any_close
                 else np.zeros(min_gap.shape)
             )
