@@ -15,6 +15,11 @@ import numpy as np
 Array = Any  # numpy.ndarray or torch.Tensor
 
 TWO_PI = 2.0 * math.pi
+#: Squared relative speed (m^2/s^2) at and below which two points count as at rest: 1e-15
+#: m/s moves them 1e-14 m in a 10 s horizon, a few float64 ulps of a metre; any faster
+#: motion keeps its own contact and proximity times. Also the floor of the divisors of
+#: those times, representable in float32 (the torch lookahead's dtype in training).
+REST_SPEED_SQ = 1e-30
 
 
 def clip(x: Array, lo: float | None, hi: Any) -> Array:
@@ -60,13 +65,13 @@ class RelativeMotion:
 
     @cached_property
     def a_safe(self) -> Array:
-        """``a`` kept off zero, as a divisor."""
-        return clip(self.a, 1e-18, None)
+        """``a`` kept off zero, as a divisor (the floor is :attr:`moving`'s)."""
+        return clip(self.a, REST_SPEED_SQ, None)
 
     @cached_property
     def moving(self) -> Array:
-        """Relative motion to speak of (also rules out denormal speeds)."""
-        return self.a > 1e-12
+        """Relative motion to speak of: faster than 1e-15 m/s (``REST_SPEED_SQ``)."""
+        return self.a > REST_SPEED_SQ
 
 
 def relative_motion(dpx: Array, dpy: Array, dvx: Array, dvy: Array) -> RelativeMotion:
@@ -137,6 +142,26 @@ def _reach_quadratic(
     return m, c, m.b2 - m.a * c
 
 
+def _numpy(x: Array) -> bool:
+    return isinstance(x, (np.ndarray, np.generic, int, float))
+
+
+def _off_zero(q: Array) -> Array:
+    """``q`` moved ``REST_SPEED_SQ`` away from zero, sign kept: a divisor that is never
+    zero, and unchanged wherever it is not negligible."""
+    if _numpy(q):
+        return q + np.copysign(REST_SPEED_SQ, q)
+    return q + ((q >= 0) * 2.0 - 1.0) * REST_SPEED_SQ
+
+
+def _minimum(x: Array, y: Array) -> Array:
+    return np.minimum(x, y) if _numpy(x) else x.minimum(y)
+
+
+def _maximum(x: Array, y: Array) -> Array:
+    return np.maximum(x, y) if _numpy(x) else x.maximum(y)
+
+
 def time_to_contact(
     dpx: Array,
     dpy: Array,
@@ -150,9 +175,12 @@ def time_to_contact(
     ``reach`` (m) of each other; ``horizon`` + 1 where they never do. ``dp`` relative
     position (m), ``dv`` relative velocity (m/s); ``motion`` see :class:`RelativeMotion`."""
     m, c, disc = _reach_quadratic(dpx, dpy, dvx, dvy, reach, motion)
-    root = (m.neg_b - clip(disc, 0.0, None) ** 0.5) / m.a_safe
-    # a ~ 0: no relative motion, so no new contact.
-    hit = (disc >= 0.0) & (m.b < 0.0) & m.moving & (root <= horizon)
+    # The smaller root (-b - sqrt(disc)) / a, approaching (b < 0), in the form
+    # c / (-b + sqrt(disc)), which has no cancellation: with a relative speed of 1e-11
+    # m/s the other form loses every digit, and it needs no division by a. Where b >= 0
+    # the divisor may vanish; it is kept positive, and the root is not used there.
+    root = c / clip(m.neg_b + clip(disc, 0.0, None) ** 0.5, REST_SPEED_SQ, None)
+    hit = (disc >= 0.0) & (m.b < 0.0) & (root <= horizon)
     never = horizon + 1.0
     t = root * hit + never * ~hit
     return t * (c > 0.0)  # already within reach: contact at t = 0
@@ -171,10 +199,14 @@ def time_within(
     ``reach`` (m): the length of the interval where |dp + dv t| < reach. ``dp`` relative
     position (m), ``dv`` relative velocity (m/s); ``motion`` see :class:`RelativeMotion`."""
     m, c, disc = _reach_quadratic(dpx, dpy, dvx, dvy, reach, motion)
+    # The roots as q / a and c / q with q = -(b + sign(b) sqrt(disc)), which has no
+    # cancellation: the textbook (-b -+ sqrt(disc)) / a loses every digit of one root when
+    # the relative speed is tiny, e.g. 1e-11 m/s from the edge of the reach.
     half = clip(disc, 0.0, None) ** 0.5
-    inv = 1.0 / m.a_safe
-    enter = clip((m.neg_b - half) * inv, 0.0, horizon)
-    leave = clip((m.neg_b + half) * inv, 0.0, horizon)
+    q = -(m.b + (np.copysign(half, m.b) if _numpy(half) else half.copysign(m.b)))
+    r1, r2 = q / m.a_safe, c / _off_zero(q)
+    enter = clip(_minimum(r1, r2), 0.0, horizon)
+    leave = clip(_maximum(r1, r2), 0.0, horizon)
     moving = m.moving
     within = (leave - enter) * (moving & (disc > 0.0))
     if bool(moving.all()):  # the usual case; the term below adds zeros

@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -52,7 +53,11 @@ def test_point_segment_distance_and_wrap():
 @given(coord, coord, coord, coord, st.floats(0.1, 1.0), st.floats(0.1, 3.0))
 def test_time_within_matches_dense_sampling(px, py, vx, vy, reach, horizon):
     t = np.linspace(0.0, horizon, 30001)
-    inside = np.hypot(px + vx * t, py + vy * t) < reach
+    dist = np.hypot(px + vx * t, py + vy * t)
+    # Starting on the edge of the reach or grazing it, float64 sampling cannot tell
+    # inside from outside (1 - 1e-38 == 1): test_slow_relative_motion covers slow motion.
+    assume(abs(dist.min() - reach) > 1e-9 and abs(dist[0] - reach) > 1e-9)
+    inside = dist < reach
     got = float(
         time_within(
             np.array(px), np.array(py), np.array(vx), np.array(vy), np.array(reach), horizon
@@ -60,6 +65,25 @@ def test_time_within_matches_dense_sampling(px, py, vx, vy, reach, horizon):
     )
     assert abs(got - inside.mean() * horizon) <= 2 * horizon / 30000 + 1e-6
     assert 0.0 <= got <= horizon
+
+
+@pytest.mark.parametrize("speed", [1e-3, 1e-7, 1e-9])
+def test_slow_relative_motion_keeps_its_times(speed):
+    """Closing at ``speed`` m/s from 0.1 s of travel outside the reach: contact at 0.1 s
+    and within for the 0.9 s left of a 1 s horizon, however slow (a threshold on the
+    relative speed once took anything below 1e-6 m/s for rest: never within)."""
+    px = np.array([1.0 + 0.1 * speed, -(1.0 + 0.1 * speed)])
+    vx = np.array([-speed, speed])
+    zero, reach = np.zeros(2), np.ones(2)
+    within = time_within(px, zero, vx, zero, reach, 1.0)
+    contact = time_to_contact(px, zero, vx, zero, reach, 1.0)
+    np.testing.assert_allclose(within, 0.9, rtol=1e-5)
+    np.testing.assert_allclose(contact, 0.1, rtol=1e-5)
+    # Moving away from inside: within until it leaves, 0.1 s; no contact to come.
+    out = time_within(1.0 - 0.1 * speed, 0.0, np.array(speed), 0.0, 1.0, 1.0)
+    np.testing.assert_allclose(out, 0.1, rtol=1e-5)
+    # At rest: inside for the whole horizon, or never.
+    assert time_within(np.array([0.5, 1.5]), zero, zero, zero, reach, 1.0).tolist() == [1.0, 0.0]
 
 
 @settings(max_examples=200, deadline=None)
