@@ -33,15 +33,6 @@ def mirror(ego: Array, other: Array) -> tuple[Array, Array]:
     return ego, other
 
 
-def right_handed_violations(ego: Array, other: Array) -> dict[str, Array]:
-    """Membership of the right-handed penalty sets S_pass, S_ovtk, S_cross (eq. 6-8).
-
-    ``ego`` (..., 6) is the agent's block, ``other`` (..., 8) the closest neighbour's
-    block of the joint state. Only a real neighbour (b~on = 1) counts.
-    """
-    return _violations(ego, other, 1.0)
-
-
 #: Strict bounds on p~y of the passing (eq. 7) and overtaking (eq. 8) sets, per side. The
 #: left sets test -p~y against the right sets' bounds, which is the test of p~y against
 #: those bounds negated and swapped, exactly.
@@ -133,7 +124,10 @@ SIDES = {"right": 1.0, "left": -1.0}
 
 
 def violations(ego: Array, other: Array, norm: str) -> dict[str, Array]:
-    """Penalty-set membership for ``norm`` = ``"right"`` or ``"left"``, per kind."""
+    """Membership of the penalty sets S_pass, S_ovtk, S_cross (eq. 6-8) of ``norm`` =
+    ``"right"`` or ``"left"``, per kind. ``ego`` (..., 6) is the agent's block, ``other``
+    (..., 8) the closest neighbour's block of the joint state; only a real neighbour
+    (b~on = 1) counts."""
     if norm not in SIDES:
         raise ValueError(f"norm {norm!r}; allowed: 'left' | 'right'")
     return _violations(ego, other, SIDES[norm])
