@@ -13,14 +13,17 @@ Where the agent's straight run to its goal meets nobody (under that same model),
 state's value is that run's, not the network's estimate (:meth:`Lookahead.free_run_values`).
 
 The lookahead horizon may be longer than the env's time step. The lab's public CADRL
-looks 1 s ahead; the policies here look 2 s ahead (``DEFAULT_HORIZON``): the value
+looks 1 s ahead; the policies here look ahead for the time each agent takes to travel
+2 m at its preferred speed, at most 4 s (``DEFAULT_HORIZON_DISTANCE``, ``DEFAULT_HORIZON``
+of :mod:`agents.value_policy`; about 2 s at the test cases' mean speed): the value
 differences between candidate actions are then twenty times those of a 0.1 s step, well
 above the value network's approximation error, while the agent still re-plans every
-step (measured on 30 random 4-agent cases with the ORCA-initialised network: 0.77 s
-extra time at 2 s against 1.4 s at 1 s, and fewer collisions). With ``horizon = dt`` the
-predicted next state is exactly the env's next observation. Over a longer horizon the
-proximity penalty is charged for the time actually spent within the comfort distance
-(charged for the whole horizon, a near miss would cost more than a collision), R_norm
+step (measured on 30 random 4-agent cases with the ORCA-initialised network and one
+horizon for all: 0.77 s extra time at 2 s against 1.4 s at 1 s, and fewer collisions).
+With ``horizon = dt`` the predicted next state is exactly the env's next observation.
+Over a longer horizon the proximity penalty is charged for the time actually spent
+within the comfort distance (charged for the whole horizon, a near miss would cost more
+than a collision), R_norm
 for the time spent in a penalty set, sampled every env step (judged at the end of the
 horizon only, a pass on the wrong side that is over within 2 s would cost nothing, one
 just beginning the whole horizon's penalty), and arrival and collision are worth
@@ -146,12 +149,21 @@ class Lookahead:
     #: gamma^(max(d_g - goal tolerance, 0)), which no state's true value exceeds
     #: (:meth:`value_bound`).
     bound_values: bool = True
+    #: Where set (m), each agent looks ahead for the time it takes to travel this far at
+    #: its preferred speed, in whole norm intervals (env steps by default), at most
+    #: ``horizon`` (:meth:`horizons`); None: every agent looks ``horizon`` ahead.
+    horizon_distance: float | None = None
 
     def __post_init__(self) -> None:
         if self.horizon is None:
             self.horizon = self.config.dt
         if not 0.0 < self.horizon <= 10.0:
             raise ValueError(f"lookahead horizon {self.horizon!r}; allowed: (0, 10] s")
+        far = self.horizon_distance
+        if far is not None and not (
+            isinstance(far, (int, float)) and not isinstance(far, bool) and 0.0 < far <= 100.0
+        ):
+            raise ValueError(f"horizon_distance {far!r}; allowed: None or (0, 100] m")
         self.actions_np = unit_actions(self.config)
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
@@ -168,12 +180,37 @@ class Lookahead:
         ):
             raise ValueError(f"free_run_clearance {clear!r}; allowed: None or a gap >= 0 m")
         # R_norm is sampled every norm interval of the horizon (at least at its end),
-        # each sample in a penalty set charged for its share of the horizon.
+        # each sample in a penalty set charged for its share of the horizon. Per-agent
+        # horizons are whole numbers of norm intervals, so that the samples of every agent
+        # lie on one grid, each agent's up to its own horizon.
         samples = max(1, round(self.horizon / self.norm_interval))
-        self._norm_times = [self.horizon * (j + 1) / samples for j in range(samples)]
-        self._norm_share = self.horizon / samples
+        if self.horizon_distance is None:
+            self._norm_times = [self.horizon * (j + 1) / samples for j in range(samples)]
+        else:
+            self._norm_times = [self.norm_interval * (j + 1) for j in range(samples)]
+            self.horizon = self._norm_times[-1]
+        self._norm_share = self.horizon / samples if self.horizon_distance is None else step
         self._norm_t = np.array(self._norm_times)[:, None, None]  # (T, 1, 1)
+        # A horizon longer than one env step times arrival, contact and near misses within
+        # it (see the module docstring); per-agent horizons are always taken as long.
+        self._long = self.horizon_distance is not None or self.horizon > self.config.dt
         self._terms: _ActionTerms | None = None
+
+    def horizons(self, vp: Array) -> Array:
+        """Each agent's lookahead time (s) from its preferred speed ``vp`` (B, 1), numpy or
+        torch: ``horizon_distance / vp`` in whole norm intervals (at least one), at most
+        ``horizon``; ``horizon`` itself when ``horizon_distance`` is None."""
+        if self.horizon_distance is None:
+            return self.horizon
+        steps = self.horizon_distance / (vp * self.norm_interval)
+        steps = np.rint(steps) if isinstance(steps, np.ndarray) else steps.round()
+        return clip(steps, 1.0, float(len(self._norm_times))) * self.norm_interval
+
+    def _samples(self, dt: Array) -> list[float]:
+        """The norm sample times that any agent of horizons ``dt`` reaches."""
+        if self.horizon_distance is None:
+            return self._norm_times
+        return self._norm_times[: round(float(dt.max()) / self.norm_interval)]
 
     def step(
         self, js: Array, actions: Array | None = None, norm: bool = True
@@ -191,12 +228,15 @@ class Lookahead:
         self, js: torch.Tensor, actions: torch.Tensor
     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """:meth:`step` on torch tensors: differentiable, on any device."""
-        cfg, dt = self.config, self.horizon
+        cfg = self.config
         b, d = js.shape
         k = (d - EGO_DIM) // OTHER_DIM
         ego = js[:, None, :EGO_DIM]  # (B, 1, 6)
         nb = js[:, None, EGO_DIM:].reshape(b, 1, k, OTHER_DIM)  # (B, 1, K, 8)
         vp, dg, r = ego[..., VPREF], ego[..., DG], ego[..., R]
+        dt = self.horizons(vp)  # a number, or (B, 1)
+        # The horizon against (B, A, K) blocks.
+        dt_k = dt[..., None] if isinstance(dt, torch.Tensor) else dt
         ux, uy = actions[:, 0] * vp, actions[:, 1] * vp  # (B, A) m/s in the old frame
         qx, qy = ux * dt, uy * dt
         full = 0.0 * ux  # (B, A) zeros, to broadcast (B, 1) columns
@@ -210,8 +250,8 @@ class Lookahead:
         arrives = to_goal <= cfg.goal_tolerance
         # Over a horizon of several steps an arriving agent leaves where it enters the
         # goal tolerance: its gaps count until then (as in the numpy path).
-        until: Any = dt
-        if dt > cfg.dt:
+        until: Any = dt_k
+        if self._long:
             entry = disc_entry_fraction(full, full, qx, qy, dg + full, full, cfg.goal_tolerance)
             if bool(arrives.any()):
                 until = torch.where(arrives, entry * dt, full + dt)[..., None]  # (B, A, 1)
@@ -222,7 +262,7 @@ class Lookahead:
         collided = min_gap < 0.0
         reached = arrives & ~collided
         close_for = dt
-        if dt > cfg.dt and bool((min_gap < cfg.comfort_distance).any()):
+        if self._long and bool((min_gap < cfg.comfort_distance).any()):
             # A near miss lasts only part of a long horizon: charged for the whole of
             # it, the proximity penalty (-0.1 - gap/2 per penalty interval) would reach
             # -0.8 over 2 s and outweigh a collision (-0.25), so the lookahead would
@@ -236,7 +276,7 @@ class Lookahead:
                 until,
             )
             close_for = torch.where(nb[..., BON] > 0.5, near, zk).max(-1).values
-        if dt > cfg.dt:
+        if self._long:
             # Over a horizon of several steps, arrival and collision are worth
             # gamma^(t v_pref) at the time t they happen: the faster way to the goal
             # wins, and where every action is predicted to collide, the latest contact.
@@ -245,22 +285,29 @@ class Lookahead:
             reward = reward + reached * (cfg.reward_goal * self.gamma ** (entry * dt * vp))
         else:
             reward = collision_reward(min_gap, reached, cfg, close_for)
-        if dt > cfg.dt and bool(collided.any()):
+        if self._long and bool(collided.any()):
             contact = time_to_contact(
                 px, py, ovx - ux[..., None], ovy - uy[..., None], nb[..., OR] + r[..., None], until
             )
-            contact = torch.where(nb[..., BON] > 0.5, contact, zk + dt + 1.0).min(-1).values
+            # Virtual slots: later than any contact of any horizon.
+            contact = torch.where(nb[..., BON] > 0.5, contact, zk + self.horizon + 1.0)
+            contact = contact.min(-1).values
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         if cfg.norm != "none":
-            for t in self._norm_times:
+            for t in self._samples(dt):
                 at_ego, at_nb = (
-                    (new_ego, new_nb) if t == dt else self._blocks_torch(ego, nb, ux, uy, t)
+                    (new_ego, new_nb)
+                    if not isinstance(dt, torch.Tensor) and t == dt
+                    else self._blocks_torch(ego, nb, ux, uy, t)
                 )
                 # Every penalty set lies within 4.5 m (eq. 6-8): skip when nobody can be.
                 if bool((at_nb[..., DA] < NORM_REACH).any()):
                     idx = at_nb[..., DA].argmin(dim=-1)[..., None, None]
                     closest = at_nb.gather(-2, idx.expand(*idx.shape[:-1], OTHER_DIM))[..., 0, :]
-                    reward = reward + norm_reward(at_ego, closest, cfg, self._norm_share)
+                    charge = norm_reward(at_ego, closest, cfg, self._norm_share)
+                    # Only the agents whose horizon reaches the sample pay it.
+                    per_agent = isinstance(dt, torch.Tensor)
+                    reward = reward + (charge * (t <= dt) if per_agent else charge)
         discount = self.gamma ** (dt * vp) + full
         return nxt, reward, discount, reached | collided
 
@@ -292,7 +339,8 @@ class Lookahead:
 
         px, py, ovx, ovy = nb[..., PX], nb[..., PY], nb[..., OVX], nb[..., OVY]  # (B, 1, K)
         cc, ss, qxx, qyy = c[..., None], s[..., None], qx[..., None], qy[..., None]
-        rx, ry = px + ovx * t - qxx, py + ovy * t - qyy  # (B, A, K), old frame
+        tk = t[..., None] if isinstance(t, torch.Tensor) else t
+        rx, ry = px + ovx * tk - qxx, py + ovy * tk - qyy  # (B, A, K), old frame
         zk = 0.0 * rx
         new_nb = torch.stack(
             [
@@ -322,12 +370,13 @@ class Lookahead:
         the blocks are interleaved into the joint-state layout once, at the end. The
         relative motion's quadratic is shared, and each term is computed only where it
         can occur."""
-        cfg, dt = self.config, self.horizon
+        cfg = self.config
         b, d = js.shape
         k = (d - EGO_DIM) // OTHER_DIM
         na = actions.shape[0]
         terms = self._action_terms(actions)
         vp, dg, r = js[:, VPREF, None], js[:, DG, None], js[:, R, None]  # (B, 1)
+        dt = self.horizons(vp)  # a number, or (B, 1)
         ux, uy = terms.ax * vp, terms.ay * vp  # (B, A) m/s in the old frame
         qx, qy = ux * dt, uy * dt
         gx = dg - qx
@@ -357,10 +406,10 @@ class Lookahead:
         nxt[..., :EGO_DIM] = ego.transpose(1, 2, 0)
         nxt[..., EGO_DIM:].reshape(b, na, k, OTHER_DIM)[:] = nb.transpose(2, 3, 1, 0)
 
-        reward, terminal = self._step_reward(qx, qy, dg, vp, r, old, ux, uy, terms.max_speed)
+        reward, terminal = self._step_reward(qx, qy, dg, vp, r, old, ux, uy, terms.max_speed, dt)
         if norm and cfg.norm != "none":
             heading = np.where(terms.moving, terms.heading, js[:, PSI, None])
-            penalty = self._norm_over_horizon(heading, ux, uy, dg, old)
+            penalty = self._norm_over_horizon(heading, ux, uy, dg, old, dt)
             if penalty is not None:
                 reward = reward + penalty
         discount = np.empty((b, na))
@@ -378,10 +427,12 @@ class Lookahead:
         ux: np.ndarray,
         uy: np.ndarray,
         max_speed: float,
+        dt: Any,
     ) -> tuple[np.ndarray, np.ndarray]:
         """R_col of every action (B, A) and whether it ends the episode, from the step
-        ``q`` (B, A) and the neighbours' blocks ``old`` (8, K, B, 1), fields first."""
-        cfg, dt = self.config, self.horizon
+        ``q`` (B, A) over the horizons ``dt`` (a number or (B, 1)) and the neighbours'
+        blocks ``old`` (8, K, B, 1), fields first."""
+        cfg = self.config
         px, py, ovx, ovy = old[PX], old[PY], old[OVX], old[OVY]
         # Least surface gap over the step to every real neighbour (old frame), w the
         # neighbour's velocity relative to the agent; the relative motion's quadratic
@@ -392,12 +443,12 @@ class Lookahead:
         real = old[BON] > 0.5
         # With every slot real (in a crowd), masking out virtual slots is the identity.
         every = bool(real.all())
-        arrives, frac = self._arrival(qx, qy, dg, vp, max_speed)
+        arrives, frac = self._arrival(qx, qy, dg, vp, max_speed, dt)
         # Over a horizon of several steps, an agent that arrives leaves the scene where it
         # enters the goal tolerance: the gaps, near misses and contacts of its step count
         # until then, as the env's steps would count them.
         until: Any = dt
-        if dt > cfg.dt and arrives is not None and bool(arrives.any()):
+        if self._long and arrives is not None and bool(arrives.any()):
             until = np.where(arrives, frac * dt, dt)
         dist = min_distance_over_step(px, py, wx, wy, until, motion)
         # A virtual slot's reach of -inf makes its gap +inf, out of every minimum.
@@ -407,10 +458,10 @@ class Lookahead:
         any_close = bool((min_gap < cfg.comfort_distance).any())
         any_reached = arrives is not None and bool(reached.any())
         close_for: Any = dt
-        if dt > cfg.dt and any_close:
+        if self._long and any_close:
             near = time_within(px, py, wx, wy, reach + cfg.comfort_distance, until, motion)
             close_for = fold(np.maximum, near if every else np.where(real, near, 0.0))
-        if dt > cfg.dt:
+        if self._long:
             # The goal's reward, worth gamma^(t v_pref) at the time t of arrival, comes on
             # top of what the way there costs: a pass within the comfort distance on the
             # way to the goal pays its penalty as the env's steps before arrival would.
@@ -426,7 +477,7 @@ class Lookahead:
         else:
             reward = np.zeros(min_gap.shape)
         # A collision is a near miss too: without one, no action collides.
-        if dt > cfg.dt and any_close and bool(collided.any()):
+        if self._long and any_close and bool(collided.any()):
             contact = time_to_contact(px, py, wx, wy, reach, until, motion)
             contact = fold(np.minimum, contact if every else np.where(real, contact, dt + 1.0))
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
@@ -453,7 +504,8 @@ class Lookahead:
         ux, uy = ax * vp, ay * vp
         old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
         heading = np.where(moving, heading, js[:, PSI, None])
-        penalty = self._norm_over_horizon(heading, ux, uy, js[:, DG, None], old)
+        dt = self.horizons(vp)
+        penalty = self._norm_over_horizon(heading, ux, uy, js[:, DG, None], old, dt)
         if penalty is None:
             penalty = np.zeros(ux.shape)
         return penalty if rows is None else penalty[:, 0]
@@ -465,10 +517,12 @@ class Lookahead:
         uy: np.ndarray,
         dg: np.ndarray,
         old: np.ndarray,
+        dt: Any,
     ) -> np.ndarray | None:
-        """R_norm of every action (B, A) over the horizon, from each action's heading
-        (standing still keeps the agent's) and velocity (B, A), d_g (B, 1) and the
-        neighbours' blocks ``old`` (8, K, B, 1), fields first: at each sample time t the
+        """R_norm of every action (B, A) over the horizons ``dt`` (a number or (B, 1)),
+        from each action's heading (standing still keeps the agent's) and velocity
+        (B, A), d_g (B, 1) and the neighbours' blocks ``old`` (8, K, B, 1), fields first:
+        at each sample time t within the agent's horizon the
         joint state with the closest neighbour is predicted (action held, neighbours at
         their observed velocity, the goal frame of time t) and tested against the
         penalty sets; each sample in a set pays q_n for its share of the horizon. None
@@ -479,7 +533,7 @@ class Lookahead:
         cost the whole horizon's penalty. All sample times go through each array
         operation at once (a leading axis), and only the closest neighbour's block is
         rotated into the new frame."""
-        cfg, t = self.config, self._norm_t  # (T, 1, 1)
+        cfg, t = self.config, self._norm_t[: len(self._samples(dt))]  # (T, 1, 1)
         if old.shape[1] > _FEW_SLOTS:
             # Only slots that can come within reach of a set over the horizon matter:
             # the closest neighbour, if beyond reach, is in no set, whoever it is.
@@ -534,6 +588,8 @@ class Lookahead:
             speeds=(ux * ux + uy * uy, cvx * cvx + cvy * cvy),
         )
         inside = sets["passing"] | sets["overtaking"] | sets["crossing"]
+        if self.horizon_distance is not None:
+            inside &= t <= dt  # each agent's samples up to its own horizon
         return inside.sum(axis=0) * norm_charge(cfg, self._norm_share)
 
     def _range(self, n: int) -> np.ndarray:
@@ -549,6 +605,7 @@ class Lookahead:
         dg: np.ndarray,
         vp: np.ndarray,
         max_speed: float,
+        dt: Any,
     ) -> tuple[np.ndarray | None, np.ndarray | None]:
         """Whether each step (B, A) comes within the goal tolerance, as the world judges
         arrival (the point of the step nearest the goal), and the fraction of the step at
@@ -563,7 +620,7 @@ class Lookahead:
         and lost 0.05 s at 1 m/s, 0.13 s at 0.34 m/s."""
         # No point of a step of length <= max_speed * vp * dt comes nearer the goal than
         # dg - max_speed * vp * dt; the margin covers the rounding of these bounds.
-        if bool((dg - vp * (max_speed * self.horizon) > self.config.goal_tolerance + 1e-9).all()):
+        if bool((dg - vp * (max_speed * dt) > self.config.goal_tolerance + 1e-9).all()):
             return None, None
         frac = segment_fraction(0.0, 0.0, qx, qy, dg, 0.0)
         tol = self.config.goal_tolerance

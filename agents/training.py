@@ -74,6 +74,7 @@ def train(
     threads: int = 1,
     algo_kwargs: dict[str, Any] | None = None,
     horizon: float | None = None,
+    horizon_distance: float | None = None,
     env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a value network and write ``out`` (weights), ``out`` with
@@ -108,7 +109,16 @@ def train(
             env,
             seed=seed,
             tensorboard_log=tensorboard_log,
-            policy_kwargs={"network": network, **({"horizon": horizon} if horizon else {})},
+            policy_kwargs={
+                "network": network,
+                **({"horizon": horizon} if horizon else {}),
+                # 0 asks for the fixed horizon (no lookahead distance).
+                **(
+                    {"horizon_distance": horizon_distance or None}
+                    if horizon_distance is not None
+                    else {}
+                ),
+            },
             **(algo_kwargs or {}),
         )
         resumed_at = 0

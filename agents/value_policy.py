@@ -27,8 +27,31 @@ from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, PSI, VPREF, VX
 #: little more than one, and the best of several is seldom beaten by the rest, which
 #: would take a second round.
 FIRST_ROUND = 8
-#: Lookahead horizon of the value policies (s): see :mod:`agents.lookahead`.
-DEFAULT_HORIZON = 2.0
+#: Lookahead distance of the value policies (m): each agent looks ahead for the time it
+#: takes to travel this far at its preferred speed (:attr:`Lookahead.horizon_distance`),
+#: so that every agent's candidate steps are equally long and equally discounted
+#: (gamma^2). A fixed 2 s horizon had a fast agent plan 3.1-3.6 m straight runs, which in
+#: a tight pass left it creeping round the other at 0.4 v_pref, and gave a slow agent
+#: 0.6 m steps whose values differ little. Measured with the shipped weights on the gate
+#: sets (``test_set(400, n, 4037 + n, interacting, 30 % symmetric)`` with reflections),
+#: extra time / 10th-percentile separation / collisions / time-outs, fixed 2 s -> 2 m
+#: within at most 4 s:
+#: CADRL 2 agents 0.312 s / 0.261 m / 0.12 % / 0.12 % -> 0.301 / 0.288 / 0 / 0, 4 agents
+#: 0.493 / 0.246 / 0.12 -> 0.456 / 0.269 / 0.12; SA-CADRL(none) 2 agents 0.304 / 0.264 /
+#: 0.25 / 0 -> 0.285 / 0.290 / 0.50 / 0.12, 4 agents 0.473 / 0.254 / 0 -> 0.457 / 0.264 /
+#: 0.50; SA-CADRL(lh) 2 agents 0.550 / 0.265 / 0.12 / 0.50 -> 0.510 / 0.287 / 0.12 /
+#: 0.62, 4 agents 0.938 / 0.224 / 0.62 -> 0.881 / 0.231 / 0.50; SA-CADRL(rh) 2 agents
+#: 0.614 / 0.258 / 0.12 / 0.12 -> 0.582 / 0.288 / 0.38 / 0.12, 4 agents 1.066 / 0.217 /
+#: 0.38 -> 1.001 / 0.231 / 0.62 (no 4-agent time-outs either way); rh's right-handed
+#: passing / crossing / overtaking at 2 agents 94 / 85 / 91 -> 90 / 81 / 88 %.
+#: SA-CADRL(none) at 2 agents with 1.5 m: 0.311 s, 2.5 m: 0.300 s; 2 m within at most
+#: 2 s: 0.298 s, 3 s: 0.292 s; one fixed horizon of 1 s: 0.427 s, 2.5 s: 0.341 s, 3 s:
+#: 0.354 s. A floor of 1.5 s for fast agents did not remove lh's 2-agent time-outs
+#: (cramped symmetric swaps where both stand), 0.75 %.
+DEFAULT_HORIZON_DISTANCE = 2.0
+#: Longest lookahead of the value policies (s), the horizon of agents slower than
+#: 0.5 m/s; with no lookahead distance, every agent's (see :mod:`agents.lookahead`).
+DEFAULT_HORIZON = 4.0
 #: Turning cost of the value policies: seconds of travel per radian of turn beyond
 #: ``FREE_TURN``. With none, two candidate headings of nearly equal value can alternate
 #: from one 0.1 s step to the next (3-4 % of the steps of our self-play turned by more
@@ -81,6 +104,9 @@ LOOKAHEAD_COMFORT_DISTANCE = 0.3
 class ValuePolicy(Policy):
     """Greedy (or epsilon-greedy) in R(s, u) + gamma^(horizon v_pref) V(s_next).
 
+    Each agent looks ahead ``horizon_distance / v_pref`` seconds, at most ``horizon``
+    (``horizon_distance=None``: ``horizon`` for every agent).
+
     With an ``action_mask`` (the env's ``info["action_mask"]`` among static obstacles),
     the greedy action is the best feasible one, as SA-CADRL chooses among the feasible
     directions on the paper's vehicle; exploration draws among feasible actions too.
@@ -96,6 +122,7 @@ class ValuePolicy(Policy):
         horizon: float = DEFAULT_HORIZON,
         turn_cost: float = DEFAULT_TURN_COST,
         speed_cost: float = DEFAULT_SPEED_COST,
+        horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
     ) -> None:
         super().__init__(config)
         for field, value, unit in (
@@ -107,9 +134,10 @@ class ValuePolicy(Policy):
         self.net = net
         self.name = name
         self.horizon = horizon
+        self.horizon_distance = horizon_distance
         self.turn_cost = float(turn_cost)
         self.speed_cost = float(speed_cost)
-        self.lookahead = Lookahead(self.config, horizon=horizon)
+        self.lookahead = Lookahead(self.config, horizon=horizon, horizon_distance=horizon_distance)
         # The turning cost's per-action terms: each candidate's heading in the goal frame
         # and whether it moves at all (stopping turns nothing).
         ua = self.lookahead.actions_np
@@ -298,6 +326,7 @@ class SACADRLPolicy(ValuePolicy):
         horizon: float = DEFAULT_HORIZON,
         turn_cost: float = DEFAULT_TURN_COST,
         speed_cost: float = DEFAULT_SPEED_COST,
+        horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else SymmetricValueNet(num_slots=config.num_slots)
@@ -306,7 +335,7 @@ class SACADRLPolicy(ValuePolicy):
                 f"{name}: network built for {net.num_slots} neighbour slots, env config has "
                 f"num_slots={config.num_slots}; make the env with num_slots={net.num_slots}"
             )
-        super().__init__(net, config, name, horizon, turn_cost, speed_cost)
+        super().__init__(net, config, name, horizon, turn_cost, speed_cost, horizon_distance)
 
 
 class CADRLPolicy(ValuePolicy):
@@ -324,11 +353,14 @@ class CADRLPolicy(ValuePolicy):
         horizon: float = DEFAULT_HORIZON,
         turn_cost: float = DEFAULT_TURN_COST,
         speed_cost: float = DEFAULT_SPEED_COST,
+        horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else CADRLValueNet()
-        super().__init__(net, config, name, horizon, turn_cost, speed_cost)
-        self.pair_lookahead = Lookahead(self.config.replace(num_slots=1), horizon=horizon)
+        super().__init__(net, config, name, horizon, turn_cost, speed_cost, horizon_distance)
+        self.pair_lookahead = Lookahead(
+            self.config.replace(num_slots=1), horizon=horizon, horizon_distance=horizon_distance
+        )
 
     def lookahead_values(self, obs: Any) -> Any:
         is_torch = isinstance(obs, torch.Tensor)

@@ -34,7 +34,13 @@ def main() -> None:
     ap.add_argument("--learning-rate", type=float, default=1e-3)
     ap.add_argument("--eps-start", type=float, default=0.5)
     ap.add_argument("--eps-end", type=float, default=0.05)
-    ap.add_argument("--horizon", type=float, default=None, help="lookahead horizon (s)")
+    ap.add_argument("--horizon", type=float, default=None, help="longest lookahead (s); default 4")
+    ap.add_argument(
+        "--horizon-distance",
+        type=float,
+        default=None,
+        help="lookahead distance at v_pref (m); default 2; 0 for a fixed --horizon",
+    )
     ap.add_argument(
         "--penalty-interval",
         type=float,
@@ -82,6 +88,7 @@ def main() -> None:
         progress_bar=a.progress_bar,
         threads=a.threads,
         horizon=a.horizon,
+        horizon_distance=a.horizon_distance,
         env_kwargs=env_kwargs,
         algo_kwargs={
             "eval_interval": a.eval_interval,

@@ -13,6 +13,7 @@ from stable_baselines3.common.policies import BasePolicy
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from agents.value_policy import (
     DEFAULT_HORIZON,
+    DEFAULT_HORIZON_DISTANCE,
     DEFAULT_SPEED_COST,
     DEFAULT_TURN_COST,
     CADRLPolicy,
@@ -48,6 +49,7 @@ class ValueNetPolicy(BasePolicy):
         horizon: float = DEFAULT_HORIZON,
         turn_cost: float = DEFAULT_TURN_COST,
         speed_cost: float = DEFAULT_SPEED_COST,
+        horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
     ) -> None:
         super().__init__(
             observation_space,
@@ -73,6 +75,7 @@ class ValueNetPolicy(BasePolicy):
             )
         self.network = network
         self.horizon = horizon
+        self.horizon_distance = horizon_distance
         self.turn_cost = turn_cost
         self.speed_cost = speed_cost
         self.net_kwargs = dict(net_kwargs or {})
@@ -84,6 +87,7 @@ class ValueNetPolicy(BasePolicy):
                 horizon=horizon,
                 turn_cost=turn_cost,
                 speed_cost=speed_cost,
+                horizon_distance=horizon_distance,
             )
         else:
             self.value_net = CADRLValueNet(**self.net_kwargs)
@@ -93,6 +97,7 @@ class ValueNetPolicy(BasePolicy):
                 horizon=horizon,
                 turn_cost=turn_cost,
                 speed_cost=speed_cost,
+                horizon_distance=horizon_distance,
             )
         self.value_net_target = copy.deepcopy(self.value_net)
         self.value_net_target.requires_grad_(False)
@@ -117,6 +122,7 @@ class ValueNetPolicy(BasePolicy):
             net_kwargs=self.net_kwargs,
             config=self.config.to_dict(),
             horizon=self.horizon,
+            horizon_distance=self.horizon_distance,
             turn_cost=self.turn_cost,
             speed_cost=self.speed_cost,
             optimizer_class=self.optimizer_class,

@@ -234,9 +234,10 @@ def test_over_a_long_horizon_a_pass_on_the_wrong_side_pays_for_its_time_in_the_s
     assert wrong_side_pass(backend=torch.as_tensor)[0] == pytest.approx(charged)
 
 
-def test_r_norm_of_chosen_state_action_pairs_equals_the_grid_and_the_step():
+@pytest.mark.parametrize("distance", [None, 2.0])
+def test_r_norm_of_chosen_state_action_pairs_equals_the_grid_and_the_step(distance):
     cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", norm="right", area_size=5.0)
-    la = Lookahead(cfg, horizon=2.0)
+    la = Lookahead(cfg, horizon=2.0 if distance is None else 4.0, horizon_distance=distance)
     env = CrowdNavEnv(config=cfg)
     env.reset(seed=1)
     from crowdnav_gym.joint_state import world_joint_states
@@ -259,14 +260,17 @@ def test_a_bad_norm_interval_is_refused(bad):
 
 
 @pytest.mark.parametrize("norm", ["none", "left", "right"])
-@pytest.mark.parametrize("horizon", [0.1, 2.0])
+@pytest.mark.parametrize("horizon", [0.1, 2.0, "2 m"])
 def test_fast_numpy_path_matches_the_generic_torch_path_on_crowded_scenes(norm, horizon):
     # Dense random scenes, so that near misses, predicted collisions, arrivals and norm
-    # penalties all occur among the candidate actions.
-    from crowdnav_gym.joint_state import world_joint_states
+    # penalties all occur among the candidate actions; "2 m": each agent's own horizon.
+    from crowdnav_gym.joint_state import VPREF, world_joint_states
 
     cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", num_slots=3, norm=norm)
-    la = Lookahead(cfg, horizon=horizon)
+    if horizon == "2 m":
+        la = Lookahead(cfg, horizon=4.0, horizon_distance=2.0)
+    else:
+        la = Lookahead(cfg, horizon=horizon)
     seen = {"close": False, "collided": False, "reached": False, "norm": False}
     for seed in range(6):
         env = CrowdNavEnv(config=cfg.replace(area_size=4.0, min_travel=1.0))
@@ -283,13 +287,62 @@ def test_fast_numpy_path_matches_the_generic_torch_path_on_crowded_scenes(norm, 
             seen["collided"] |= bool(((rew < 0) & term).any())
             seen["reached"] |= bool(((rew > 0) & term).any())
             # Proximity alone costs at most 0.2 per penalty interval, less than q_n.
-            norm_cost = cfg.norm_penalty * horizon / cfg.penalty_interval
+            norm_cost = cfg.norm_penalty * la.horizons(js[:, VPREF, None]) / cfg.penalty_interval
             seen["norm"] |= bool(((rew <= norm_cost + 1e-12) & ~term).any())
             _, _, done, trunc, _ = env.step(STRAIGHT)
             if done or trunc:
                 break
     assert seen["close"] and seen["collided"] and seen["reached"]
     assert seen["norm"] == (norm != "none")
+
+
+def test_each_agent_looks_ahead_for_the_time_its_distance_takes_in_whole_steps():
+    from crowdnav_gym.joint_state import VPREF
+
+    la = Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=2.0)
+    vp = np.array([[0.3], [0.5], [0.8], [1.0], [1.3], [1.8], [30.0]])
+    assert np.allclose(la.horizons(vp)[:, 0], [4.0, 4.0, 2.5, 2.0, 1.5, 1.1, 0.1])
+    assert torch.allclose(la.horizons(torch.as_tensor(vp)), torch.as_tensor(la.horizons(vp)))
+    # A fixed horizon without a distance.
+    assert Lookahead(CrowdNavConfig(), horizon=2.0).horizons(vp) == 2.0
+    js = np.zeros((1, CrowdNavConfig().obs_dim))
+    js[0, VPREF] = 0.8
+    assert np.allclose(la.step(js)[2], la.gamma**2.0)  # gamma^(2.5 s * 0.8 m/s)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, 101.0, float("nan"), "2", True])
+def test_a_bad_horizon_distance_is_refused(bad):
+    with pytest.raises(ValueError, match="horizon_distance"):
+        Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=bad)
+
+
+@pytest.mark.parametrize("norm", ["none", "right"])
+def test_per_agent_horizons_score_each_agent_as_its_own_fixed_horizon(norm):
+    # A crowded scene of agents of many speeds: every agent's scores, rewards, discounts,
+    # next states and R_norm equal those of a lookahead with that agent's horizon for all.
+    from crowdnav_gym.joint_state import VPREF, world_joint_states
+
+    cfg = CrowdNavConfig(num_agents=8, crowd="noncooperative", num_slots=3, norm=norm)
+    la = Lookahead(cfg, horizon=4.0, horizon_distance=2.0)
+
+    def value(x):
+        return -0.05 * x[..., 0] - 1.0 / (x[..., 6 + 5] + 0.1)
+
+    env = CrowdNavEnv(config=cfg.replace(area_size=5.0, min_travel=1.0))
+    env.reset(seed=3)
+    for _ in range(10):
+        env.step(STRAIGHT)
+    js = world_joint_states(env.unwrapped.world, np.arange(8), cfg)
+    h = la.horizons(js[:, VPREF, None])[:, 0]
+    assert len(np.unique(h)) >= 4
+    got, q = la.step(js), la.action_values(value, js)
+    for hv in np.unique(h):
+        rows = h == hv
+        fixed = Lookahead(cfg, horizon=float(hv))
+        want = fixed.step(js[rows])
+        for a, b in zip(got, want, strict=True):
+            assert np.allclose(a[rows], b, rtol=0.0, atol=1e-12)
+        assert np.allclose(q[rows], fixed.action_values(value, js[rows]), rtol=0.0, atol=1e-12)
 
 
 def test_a_custom_action_set_scores_as_the_same_actions_of_the_env_set():

@@ -4,6 +4,8 @@ The paper: on perfectly symmetric cases "the left and right-handed SA-CADRL poli
 always select the correct passing side according to the respective norm".
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -82,7 +84,6 @@ def test_a_lone_agent_runs_straight_to_its_goal(name, v_pref):
     # The network's values of neighbouring headings differ by less than its error for a
     # slow agent; the free run's own value (and the cap at it) makes the straight run
     # the best, and the arrival timed at the goal tolerance keeps it straight to the end.
-    from agents.lookahead import Lookahead
 
     config = CrowdNavConfig(num_agents=1, num_slots=3)
     goal = 7.63 * np.array([[np.cos(1.0), np.sin(1.0)]])
@@ -93,11 +94,14 @@ def test_a_lone_agent_runs_straight_to_its_goal(name, v_pref):
     assert traj.reached.all() and abs(traj.time_to_goal[0] - straight) <= 1e-6
     if v_pref > 0.5:
         return
+    # Without free runs and the cap, and with the fixed 2 s horizon of every agent (with the
+    # lookahead distance, a slow agent looks 4 s ahead, where the network's noise matters
+    # less), the network's noise on a lone agent's values shows.
     for attr in ("lookahead", "pair_lookahead"):
         if hasattr(policy, attr):
             la = getattr(policy, attr)
-            bare = Lookahead(
-                la.config, horizon=la.horizon, free_run_clearance=None, bound_values=False
+            bare = replace(
+                la, horizon=2.0, horizon_distance=None, free_run_clearance=None, bound_values=False
             )
             setattr(policy, attr, bare)
     assert simulate(case, policy, config).trajectory.time_to_goal[0] - straight > 0.15
@@ -106,7 +110,6 @@ def test_a_lone_agent_runs_straight_to_its_goal(name, v_pref):
 def test_an_agent_with_nobody_in_its_way_does_not_wait():
     # A 2-agent crossing where the network valued standing still above walking on, and
     # both above what any state can be worth; capped at that bound, walking on wins.
-    from agents.lookahead import Lookahead
 
     config = CrowdNavConfig(num_agents=2, num_slots=3)
     case = Case(
@@ -119,9 +122,11 @@ def test_an_agent_with_nobody_in_its_way_does_not_wait():
     stood, extra = [], []
     for bound in (True, False):
         policy = agents.load_policy("sa-cadrl-none", config)
-        if not bound:
-            la = policy.lookahead
-            policy.lookahead = Lookahead(la.config, horizon=la.horizon, bound_values=False)
+        # The case was found with a fixed 2 s horizon for every agent (with the lookahead
+        # distance the waiting agent looks 2.5 s ahead and walks on, capped or not).
+        policy.lookahead = replace(
+            policy.lookahead, horizon=2.0, horizon_distance=None, bound_values=bound
+        )
         traj = simulate(case, policy, config).trajectory
         speed = np.hypot(*np.diff(traj.position[:, 1], axis=0).T) / config.dt
         stood.append(config.dt * int((speed[:60] < 0.1 * case.v_pref[1]).sum()))
@@ -148,3 +153,23 @@ def test_agents_arriving_beside_others_paths_keep_their_distance(name):
     traj = simulate(case, agents.load_policy(name, config), config).trajectory
     assert traj.reached.all()
     assert min_separation(traj) >= 0.15
+
+
+def test_a_fast_agent_passes_a_slow_one_at_speed_with_its_own_lookahead_distance():
+    # A head-on swap of the 2-agent gate set, 1.55 against 0.3 m/s: with a fixed 2 s
+    # horizon the fast agent plans 3.1 m straight runs, none of which clears the slow
+    # one, and creeps round it at 0.4 v_pref; looking 2 m ahead (1.3 s), it goes round.
+    config = CrowdNavConfig(num_agents=2, num_slots=3)
+    case = scenarios.test_set(400, 2, 4039, config, interacting=True, symmetric_fraction=0.3)[351]
+    assert case.name == "random-swap" and np.allclose(case.v_pref, [1.55, 0.3], atol=0.01)
+    straight = np.hypot(*(case.goal - case.start).T) / case.v_pref
+    extra = {}
+    for label, distance in (("own", 2.0), ("fixed", None)):
+        policy = agents.load_policy("sa-cadrl-none", config)
+        horizon = 4.0 if distance else 2.0
+        policy.lookahead = replace(policy.lookahead, horizon=horizon, horizon_distance=distance)
+        traj = simulate(case, policy, config, np.random.default_rng(351)).trajectory
+        assert traj.reached.all()
+        extra[label] = traj.time_to_goal - straight
+    assert extra["own"][0] < 0.8 < 1.4 < extra["fixed"][0]
+    assert extra["own"].mean() < extra["fixed"].mean() - 0.3

@@ -2,6 +2,7 @@
 chattering they remove."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -86,13 +87,16 @@ def test_speed_change_cost_stops_stop_and_go_in_self_play():
     from crowdnav_gym import metrics
 
     # A 2-agent circle case of the gate set where, with neither the cost nor the
-    # velocity window, one agent stopped and set off on alternate steps for seconds.
+    # velocity window, and a fixed 2 s horizon for both agents, one agent stopped and set
+    # off on alternate steps for seconds (with the lookahead distance, the cycle does not
+    # start here).
     cfg = CrowdNavConfig(num_agents=2, num_slots=3)
     case = scenarios.test_set(100, 2, 2019, cfg, interacting=True, symmetric_fraction=0.3)[178]
     runs = {}
     for window, cost in ((1, 0.0), (1, 1.0), (2, 0.0)):
         config = cfg.replace(velocity_window=window)
         policy = agents.load_policy("sa-cadrl-none", config)
+        policy.lookahead = replace(policy.lookahead, horizon=2.0, horizon_distance=None)
         policy.speed_cost = cost
         traj = simulate(case, policy, config, np.random.default_rng(0)).trajectory
         assert traj.reached.all()
