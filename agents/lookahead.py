@@ -14,8 +14,8 @@ state's value is that run's, not the network's estimate (:meth:`Lookahead.free_r
 
 The lookahead horizon may be longer than the env's time step. The lab's public CADRL
 looks 1 s ahead; the policies here look ahead for the time each agent takes to travel
-2 m at its preferred speed, at most 4 s (``DEFAULT_HORIZON_DISTANCE``, ``DEFAULT_HORIZON``
-of :mod:`agents.value_policy`; about 2 s at the test cases' mean speed): the value
+2 m at its preferred speed, within [1.5, 4] s (``DEFAULT_HORIZON_DISTANCE`` of
+:mod:`agents.value_policy`; about 2 s at the test cases' mean speed): the value
 differences between candidate actions are then twenty times those of a 0.1 s step, well
 above the value network's approximation error, while the agent still re-plans every
 step (measured on 30 random 4-agent cases with the ORCA-initialised network and one
@@ -151,8 +151,12 @@ class Lookahead:
     bound_values: bool = True
     #: Where set (m), each agent looks ahead for the time it takes to travel this far at
     #: its preferred speed, in whole norm intervals (env steps by default), at most
-    #: ``horizon`` (:meth:`horizons`); None: every agent looks ``horizon`` ahead.
+    #: ``horizon`` and at least ``shortest_horizon`` (:meth:`horizons`); None: every agent
+    #: looks ``horizon`` ahead.
     horizon_distance: float | None = None
+    #: The shortest per-agent horizon (s), with ``horizon_distance``; None: one norm
+    #: interval.
+    shortest_horizon: float | None = None
 
     def __post_init__(self) -> None:
         if self.horizon is None:
@@ -164,6 +168,15 @@ class Lookahead:
             isinstance(far, (int, float)) and not isinstance(far, bool) and 0.0 < far <= 100.0
         ):
             raise ValueError(f"horizon_distance {far!r}; allowed: None or (0, 100] m")
+        short = self.shortest_horizon
+        if short is not None and not (
+            isinstance(short, (int, float))
+            and not isinstance(short, bool)
+            and 0.0 < short <= self.horizon
+        ):
+            raise ValueError(
+                f"shortest_horizon {short!r}; allowed: None or (0, horizon = {self.horizon}] s"
+            )
         self.actions_np = unit_actions(self.config)
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
@@ -190,6 +203,8 @@ class Lookahead:
             self._norm_times = [self.norm_interval * (j + 1) for j in range(samples)]
             self.horizon = self._norm_times[-1]
         self._norm_share = self.horizon / samples if self.horizon_distance is None else step
+        short = self.shortest_horizon
+        self._fewest_steps = 1.0 if short is None else float(max(1, round(short / step)))
         self._norm_t = np.array(self._norm_times)[:, None, None]  # (T, 1, 1)
         # A horizon longer than one env step times arrival, contact and near misses within
         # it (see the module docstring); per-agent horizons are always taken as long.
@@ -198,13 +213,14 @@ class Lookahead:
 
     def horizons(self, vp: Array) -> Array:
         """Each agent's lookahead time (s) from its preferred speed ``vp`` (B, 1), numpy or
-        torch: ``horizon_distance / vp`` in whole norm intervals (at least one), at most
-        ``horizon``; ``horizon`` itself when ``horizon_distance`` is None."""
+        torch: ``horizon_distance / vp`` in whole norm intervals, at least
+        ``shortest_horizon`` (one interval by default), at most ``horizon``; ``horizon``
+        itself when ``horizon_distance`` is None."""
         if self.horizon_distance is None:
             return self.horizon
         steps = self.horizon_distance / (vp * self.norm_interval)
         steps = np.rint(steps) if isinstance(steps, np.ndarray) else steps.round()
-        return clip(steps, 1.0, float(len(self._norm_times))) * self.norm_interval
+        return clip(steps, self._fewest_steps, float(len(self._norm_times))) * self.norm_interval
 
     def _samples(self, dt: Array) -> list[float]:
         """The norm sample times that any agent of horizons ``dt`` reaches."""

@@ -29,26 +29,32 @@ from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, PSI, VPREF, VX
 FIRST_ROUND = 8
 #: Lookahead distance of the value policies (m): each agent looks ahead for the time it
 #: takes to travel this far at its preferred speed (:attr:`Lookahead.horizon_distance`),
-#: so that every agent's candidate steps are equally long and equally discounted
-#: (gamma^2). A fixed 2 s horizon had a fast agent plan 3.1-3.6 m straight runs, which in
-#: a tight pass left it creeping round the other at 0.4 v_pref, and gave a slow agent
-#: 0.6 m steps whose values differ little. Measured with the shipped weights on the gate
-#: sets (``test_set(400, n, 4037 + n, interacting, 30 % symmetric)`` with reflections),
-#: extra time / 10th-percentile separation / collisions / time-outs, fixed 2 s -> 2 m
-#: within at most 4 s:
-#: CADRL 2 agents 0.312 s / 0.261 m / 0.12 % / 0.12 % -> 0.301 / 0.288 / 0 / 0, 4 agents
-#: 0.493 / 0.246 / 0.12 -> 0.456 / 0.269 / 0.12; SA-CADRL(none) 2 agents 0.304 / 0.264 /
-#: 0.25 / 0 -> 0.285 / 0.290 / 0.50 / 0.12, 4 agents 0.473 / 0.254 / 0 -> 0.457 / 0.264 /
-#: 0.50; SA-CADRL(lh) 2 agents 0.550 / 0.265 / 0.12 / 0.50 -> 0.510 / 0.287 / 0.12 /
-#: 0.62, 4 agents 0.938 / 0.224 / 0.62 -> 0.881 / 0.231 / 0.50; SA-CADRL(rh) 2 agents
-#: 0.614 / 0.258 / 0.12 / 0.12 -> 0.582 / 0.288 / 0.38 / 0.12, 4 agents 1.066 / 0.217 /
-#: 0.38 -> 1.001 / 0.231 / 0.62 (no 4-agent time-outs either way); rh's right-handed
-#: passing / crossing / overtaking at 2 agents 94 / 85 / 91 -> 90 / 81 / 88 %.
-#: SA-CADRL(none) at 2 agents with 1.5 m: 0.311 s, 2.5 m: 0.300 s; 2 m within at most
-#: 2 s: 0.298 s, 3 s: 0.292 s; one fixed horizon of 1 s: 0.427 s, 2.5 s: 0.341 s, 3 s:
-#: 0.354 s. A floor of 1.5 s for fast agents did not remove lh's 2-agent time-outs
-#: (cramped symmetric swaps where both stand), 0.75 %.
+#: within [``DEFAULT_SHORTEST_HORIZON``, ``DEFAULT_HORIZON``], so that candidate steps are
+#: about equally long and equally discounted. A fixed 2 s horizon had a fast agent plan
+#: 3.1-3.6 m straight runs, which in a tight pass left it creeping round the other at
+#: 0.4 v_pref, and gave a slow agent 0.6 m steps whose values differ little. Measured
+#: with the shipped weights on the gate sets (``test_set(400, n, 4037 + n, interacting,
+#: 30 % symmetric)`` with reflections), extra time / 10th-percentile separation /
+#: collisions / time-outs, fixed 2 s -> 2 m within [1.5, 4] s:
+#: CADRL 2 agents 0.312 s / 0.261 m / 0.12 % / 0.12 % -> 0.301 / 0.285 / 0 / 0, 4 agents
+#: 0.493 / 0.246 / 0.12 -> 0.457 / 0.258 / 0; SA-CADRL(none) 2 agents 0.304 / 0.264 /
+#: 0.25 / 0 -> 0.289 / 0.285 / 0.38 / 0.12, 4 agents 0.473 / 0.254 / 0 -> 0.443 / 0.263 /
+#: 0.50; SA-CADRL(lh) 2 agents 0.550 / 0.265 / 0.12 / 0.50 -> 0.512 / 0.283 / 0.12 /
+#: 0.75, 4 agents 0.938 / 0.224 / 0.62 -> 0.890 / 0.231 / 0.50; SA-CADRL(rh) 2 agents
+#: 0.614 / 0.258 / 0.12 / 0.12 -> 0.580 / 0.286 / 0.12 / 0.12, 4 agents 1.066 / 0.217 /
+#: 0.38 -> 0.987 / 0.238 / 0.75 (no 4-agent time-outs either way); rh's right-handed
+#: passing / crossing / overtaking at 2 agents 94 / 85 / 91 -> 90 / 80 / 83 %.
+#: SA-CADRL(none) at 2 agents with 1.5 m (no floor): 0.311 s, 2.5 m: 0.300 s; 2 m within
+#: [1.1, 2] s: 0.298 s, [1.1, 3] s: 0.292 s; one fixed horizon of 1 s: 0.427 s, 2.5 s:
+#: 0.341 s, 3 s: 0.354 s.
 DEFAULT_HORIZON_DISTANCE = 2.0
+#: Shortest lookahead of the value policies (s), the horizon of agents faster than
+#: 1.33 m/s. With no floor (1.1 s at 1.8 m/s) the gate sets' figures were within 0.015 s
+#: and 0.01 m of these, but on a second draw of Table 1's 4-agent cases (``--seed
+#: 3000``) CADRL, lh and rh collided in 15 of 1,200 trajectories, against 6 with the
+#: floor and 5 with a fixed 2 s (at a 2 s floor, 4, with SA-CADRL(none)'s 2-agent gate
+#: time back at 0.305 s).
+DEFAULT_SHORTEST_HORIZON = 1.5
 #: Longest lookahead of the value policies (s), the horizon of agents slower than
 #: 0.5 m/s; with no lookahead distance, every agent's (see :mod:`agents.lookahead`).
 DEFAULT_HORIZON = 4.0
@@ -104,8 +110,9 @@ LOOKAHEAD_COMFORT_DISTANCE = 0.3
 class ValuePolicy(Policy):
     """Greedy (or epsilon-greedy) in R(s, u) + gamma^(horizon v_pref) V(s_next).
 
-    Each agent looks ahead ``horizon_distance / v_pref`` seconds, at most ``horizon``
-    (``horizon_distance=None``: ``horizon`` for every agent).
+    Each agent looks ahead ``horizon_distance / v_pref`` seconds, at least
+    ``shortest_horizon`` and at most ``horizon`` (``horizon_distance=None``: ``horizon``
+    for every agent).
 
     With an ``action_mask`` (the env's ``info["action_mask"]`` among static obstacles),
     the greedy action is the best feasible one, as SA-CADRL chooses among the feasible
@@ -123,6 +130,7 @@ class ValuePolicy(Policy):
         turn_cost: float = DEFAULT_TURN_COST,
         speed_cost: float = DEFAULT_SPEED_COST,
         horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
+        shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
     ) -> None:
         super().__init__(config)
         for field, value, unit in (
@@ -135,9 +143,10 @@ class ValuePolicy(Policy):
         self.name = name
         self.horizon = horizon
         self.horizon_distance = horizon_distance
+        self.shortest_horizon = shortest_horizon
         self.turn_cost = float(turn_cost)
         self.speed_cost = float(speed_cost)
-        self.lookahead = Lookahead(self.config, horizon=horizon, horizon_distance=horizon_distance)
+        self.lookahead = self._lookahead(self.config)
         # The turning cost's per-action terms: each candidate's heading in the goal frame
         # and whether it moves at all (stopping turns nothing).
         ua = self.lookahead.actions_np
@@ -148,6 +157,16 @@ class ValuePolicy(Policy):
         self.epsilon = 0.0
         self.rng = np.random.default_rng(0)
         self.numpy_net = NumpyValueNet(net) if NumpyValueNet.supports(net) else None
+
+    def _lookahead(self, config: CrowdNavConfig) -> Lookahead:
+        """A lookahead of this policy's horizons for ``config``."""
+        distance = self.horizon_distance
+        return Lookahead(
+            config,
+            horizon=self.horizon,
+            horizon_distance=distance,
+            shortest_horizon=self.shortest_horizon if distance is not None else None,
+        )
 
     def value_fn(self, like: Any):
         """The value network for inputs like ``like``: torch module for tensors, its
@@ -327,6 +346,7 @@ class SACADRLPolicy(ValuePolicy):
         turn_cost: float = DEFAULT_TURN_COST,
         speed_cost: float = DEFAULT_SPEED_COST,
         horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
+        shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else SymmetricValueNet(num_slots=config.num_slots)
@@ -335,7 +355,9 @@ class SACADRLPolicy(ValuePolicy):
                 f"{name}: network built for {net.num_slots} neighbour slots, env config has "
                 f"num_slots={config.num_slots}; make the env with num_slots={net.num_slots}"
             )
-        super().__init__(net, config, name, horizon, turn_cost, speed_cost, horizon_distance)
+        super().__init__(
+            net, config, name, horizon, turn_cost, speed_cost, horizon_distance, shortest_horizon
+        )
 
 
 class CADRLPolicy(ValuePolicy):
@@ -354,13 +376,14 @@ class CADRLPolicy(ValuePolicy):
         turn_cost: float = DEFAULT_TURN_COST,
         speed_cost: float = DEFAULT_SPEED_COST,
         horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
+        shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else CADRLValueNet()
-        super().__init__(net, config, name, horizon, turn_cost, speed_cost, horizon_distance)
-        self.pair_lookahead = Lookahead(
-            self.config.replace(num_slots=1), horizon=horizon, horizon_distance=horizon_distance
+        super().__init__(
+            net, config, name, horizon, turn_cost, speed_cost, horizon_distance, shortest_horizon
         )
+        self.pair_lookahead = self._lookahead(self.config.replace(num_slots=1))
 
     def lookahead_values(self, obs: Any) -> Any:
         is_torch = isinstance(obs, torch.Tensor)

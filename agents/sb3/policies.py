@@ -14,6 +14,7 @@ from agents.networks import CADRLValueNet, SymmetricValueNet
 from agents.value_policy import (
     DEFAULT_HORIZON,
     DEFAULT_HORIZON_DISTANCE,
+    DEFAULT_SHORTEST_HORIZON,
     DEFAULT_SPEED_COST,
     DEFAULT_TURN_COST,
     CADRLPolicy,
@@ -34,6 +35,12 @@ class ValueNetPolicy(BasePolicy):
     :class:`CrowdNavConfig` or its dict) gives the action set, time step and rewards the
     lookahead uses; it must describe the same env the policy acts in. Holds the target
     network V' beside V, as SB3's DQN holds ``q_net_target``.
+
+    ``predict`` scores the lookahead with that config's reward, the one Algorithm 1's
+    episodes are driven and trained with. The weight file the training script writes
+    records the deliberate margin of the shipped policies' lookahead as well
+    (``lookahead_reward``: the proximity penalty within 0.3 m); load it with
+    :func:`agents.load_policy` (``weights=PATH``) to act as they do.
     """
 
     def __init__(
@@ -50,6 +57,7 @@ class ValueNetPolicy(BasePolicy):
         turn_cost: float = DEFAULT_TURN_COST,
         speed_cost: float = DEFAULT_SPEED_COST,
         horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
+        shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
     ) -> None:
         super().__init__(
             observation_space,
@@ -76,6 +84,7 @@ class ValueNetPolicy(BasePolicy):
         self.network = network
         self.horizon = horizon
         self.horizon_distance = horizon_distance
+        self.shortest_horizon = shortest_horizon
         self.turn_cost = turn_cost
         self.speed_cost = speed_cost
         self.net_kwargs = dict(net_kwargs or {})
@@ -88,6 +97,7 @@ class ValueNetPolicy(BasePolicy):
                 turn_cost=turn_cost,
                 speed_cost=speed_cost,
                 horizon_distance=horizon_distance,
+                shortest_horizon=shortest_horizon,
             )
         else:
             self.value_net = CADRLValueNet(**self.net_kwargs)
@@ -98,6 +108,7 @@ class ValueNetPolicy(BasePolicy):
                 turn_cost=turn_cost,
                 speed_cost=speed_cost,
                 horizon_distance=horizon_distance,
+                shortest_horizon=shortest_horizon,
             )
         self.value_net_target = copy.deepcopy(self.value_net)
         self.value_net_target.requires_grad_(False)
@@ -123,6 +134,7 @@ class ValueNetPolicy(BasePolicy):
             config=self.config.to_dict(),
             horizon=self.horizon,
             horizon_distance=self.horizon_distance,
+            shortest_horizon=self.shortest_horizon,
             turn_cost=self.turn_cost,
             speed_cost=self.speed_cost,
             optimizer_class=self.optimizer_class,

@@ -303,8 +303,10 @@ def test_each_agent_looks_ahead_for_the_time_its_distance_takes_in_whole_steps()
     vp = np.array([[0.3], [0.5], [0.8], [1.0], [1.3], [1.8], [30.0]])
     assert np.allclose(la.horizons(vp)[:, 0], [4.0, 4.0, 2.5, 2.0, 1.5, 1.1, 0.1])
     assert torch.allclose(la.horizons(torch.as_tensor(vp)), torch.as_tensor(la.horizons(vp)))
-    # A fixed horizon without a distance.
+    # A fixed horizon without a distance; a floor for fast agents.
     assert Lookahead(CrowdNavConfig(), horizon=2.0).horizons(vp) == 2.0
+    floor = Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=2.0, shortest_horizon=1.5)
+    assert np.allclose(floor.horizons(vp)[:, 0], [4.0, 4.0, 2.5, 2.0, 1.5, 1.5, 1.5])
     js = np.zeros((1, CrowdNavConfig().obs_dim))
     js[0, VPREF] = 0.8
     assert np.allclose(la.step(js)[2], la.gamma**2.0)  # gamma^(2.5 s * 0.8 m/s)
@@ -314,6 +316,10 @@ def test_each_agent_looks_ahead_for_the_time_its_distance_takes_in_whole_steps()
 def test_a_bad_horizon_distance_is_refused(bad):
     with pytest.raises(ValueError, match="horizon_distance"):
         Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=bad)
+    with pytest.raises(ValueError, match="shortest_horizon"):
+        Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=2.0, shortest_horizon=bad)
+    with pytest.raises(ValueError, match="shortest_horizon"):  # longer than the longest
+        Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=2.0, shortest_horizon=5.0)
 
 
 @pytest.mark.parametrize("norm", ["none", "right"])

@@ -158,7 +158,8 @@ def test_agents_arriving_beside_others_paths_keep_their_distance(name):
 def test_a_fast_agent_passes_a_slow_one_at_speed_with_its_own_lookahead_distance():
     # A head-on swap of the 2-agent gate set, 1.55 against 0.3 m/s: with a fixed 2 s
     # horizon the fast agent plans 3.1 m straight runs, none of which clears the slow
-    # one, and creeps round it at 0.4 v_pref; looking 2 m ahead (1.3 s), it goes round.
+    # one, and creeps round it at 0.4 v_pref; looking 2 m ahead (1.5 s, the floor), it
+    # goes round.
     config = CrowdNavConfig(num_agents=2, num_slots=3)
     case = scenarios.test_set(400, 2, 4039, config, interacting=True, symmetric_fraction=0.3)[351]
     assert case.name == "random-swap" and np.allclose(case.v_pref, [1.55, 0.3], atol=0.01)
@@ -171,5 +172,5 @@ def test_a_fast_agent_passes_a_slow_one_at_speed_with_its_own_lookahead_distance
         traj = simulate(case, policy, config, np.random.default_rng(351)).trajectory
         assert traj.reached.all()
         extra[label] = traj.time_to_goal - straight
-    assert extra["own"][0] < 0.8 < 1.4 < extra["fixed"][0]
+    assert extra["own"][0] < 1.0 < 1.4 < extra["fixed"][0]
     assert extra["own"].mean() < extra["fixed"].mean() - 0.3
