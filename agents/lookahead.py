@@ -154,8 +154,8 @@ class Lookahead:
     #: ``horizon`` and at least ``shortest_horizon`` (:meth:`horizons`); None: every agent
     #: looks ``horizon`` ahead.
     horizon_distance: float | None = None
-    #: The shortest per-agent horizon (s), with ``horizon_distance``; None: one norm
-    #: interval.
+    #: The shortest per-agent horizon (s), with ``horizon_distance``, in whole norm
+    #: intervals (rounded up); None: one interval. ``horizon`` wins where they cross.
     shortest_horizon: float | None = None
 
     def __post_init__(self) -> None:
@@ -170,13 +170,9 @@ class Lookahead:
             raise ValueError(f"horizon_distance {far!r}; allowed: None or (0, 100] m")
         short = self.shortest_horizon
         if short is not None and not (
-            isinstance(short, (int, float))
-            and not isinstance(short, bool)
-            and 0.0 < short <= self.horizon
+            isinstance(short, (int, float)) and not isinstance(short, bool) and 0.0 < short <= 10.0
         ):
-            raise ValueError(
-                f"shortest_horizon {short!r}; allowed: None or (0, horizon = {self.horizon}] s"
-            )
+            raise ValueError(f"shortest_horizon {short!r}; allowed: None or (0, 10] s")
         self.actions_np = unit_actions(self.config)
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
@@ -196,15 +192,18 @@ class Lookahead:
         # each sample in a penalty set charged for its share of the horizon. Per-agent
         # horizons are whole numbers of norm intervals, so that the samples of every agent
         # lie on one grid, each agent's up to its own horizon.
-        samples = max(1, round(self.horizon / self.norm_interval))
+        samples = max(1, round(self.horizon / step))
         if self.horizon_distance is None:
             self._norm_times = [self.horizon * (j + 1) / samples for j in range(samples)]
         else:
-            self._norm_times = [self.norm_interval * (j + 1) for j in range(samples)]
+            # At most ``horizon``: whole intervals rounded down (1e-9 for the division's
+            # rounding), and at least ``shortest_horizon``, rounded up.
+            samples = max(1, math.floor(self.horizon / step + 1e-9))
+            self._norm_times = [step * (j + 1) for j in range(samples)]
             self.horizon = self._norm_times[-1]
         self._norm_share = self.horizon / samples if self.horizon_distance is None else step
         short = self.shortest_horizon
-        self._fewest_steps = 1.0 if short is None else float(max(1, round(short / step)))
+        self._fewest_steps = 1.0 if short is None else float(max(1, math.ceil(short / step - 1e-9)))
         self._norm_t = np.array(self._norm_times)[:, None, None]  # (T, 1, 1)
         # A horizon longer than one env step times arrival, contact and near misses within
         # it (see the module docstring); per-agent horizons are always taken as long.
@@ -222,11 +221,11 @@ class Lookahead:
         steps = np.rint(steps) if isinstance(steps, np.ndarray) else steps.round()
         return clip(steps, self._fewest_steps, float(len(self._norm_times))) * self.norm_interval
 
-    def _samples(self, dt: Array) -> list[float]:
-        """The norm sample times that any agent of horizons ``dt`` reaches."""
+    def _sample_count(self, dt: Array) -> int:
+        """How many of the norm sample times any agent of horizons ``dt`` reaches."""
         if self.horizon_distance is None:
-            return self._norm_times
-        return self._norm_times[: round(float(dt.max()) / self.norm_interval)]
+            return len(self._norm_times)
+        return round(float(dt.max()) / self.norm_interval)
 
     def step(
         self, js: Array, actions: Array | None = None, norm: bool = True
@@ -310,7 +309,7 @@ class Lookahead:
             contact = contact.min(-1).values
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         if cfg.norm != "none":
-            for t in self._samples(dt):
+            for t in self._norm_times[: self._sample_count(dt)]:
                 at_ego, at_nb = (
                     (new_ego, new_nb)
                     if not isinstance(dt, torch.Tensor) and t == dt
@@ -549,7 +548,7 @@ class Lookahead:
         cost the whole horizon's penalty. All sample times go through each array
         operation at once (a leading axis), and only the closest neighbour's block is
         rotated into the new frame."""
-        cfg, t = self.config, self._norm_t[: len(self._samples(dt))]  # (T, 1, 1)
+        cfg, t = self.config, self._norm_t[: self._sample_count(dt)]  # (T, 1, 1)
         if old.shape[1] > _FEW_SLOTS:
             # Only slots that can come within reach of a set over the horizon matter:
             # the closest neighbour, if beyond reach, is in no set, whoever it is.

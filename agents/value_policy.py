@@ -160,12 +160,11 @@ class ValuePolicy(Policy):
 
     def _lookahead(self, config: CrowdNavConfig) -> Lookahead:
         """A lookahead of this policy's horizons for ``config``."""
-        distance = self.horizon_distance
         return Lookahead(
             config,
             horizon=self.horizon,
-            horizon_distance=distance,
-            shortest_horizon=self.shortest_horizon if distance is not None else None,
+            horizon_distance=self.horizon_distance,
+            shortest_horizon=self.shortest_horizon,
         )
 
     def value_fn(self, like: Any):

@@ -307,6 +307,12 @@ def test_each_agent_looks_ahead_for_the_time_its_distance_takes_in_whole_steps()
     assert Lookahead(CrowdNavConfig(), horizon=2.0).horizons(vp) == 2.0
     floor = Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=2.0, shortest_horizon=1.5)
     assert np.allclose(floor.horizons(vp)[:, 0], [4.0, 4.0, 2.5, 2.0, 1.5, 1.5, 1.5])
+    # Whole steps: at most the longest (rounded down), at least the shortest (rounded up);
+    # the longest wins where they cross.
+    odd = Lookahead(CrowdNavConfig(), horizon=3.05, horizon_distance=2.0, shortest_horizon=1.41)
+    assert np.allclose(odd.horizons(vp)[:, 0], [3.0, 3.0, 2.5, 2.0, 1.5, 1.5, 1.5])
+    crossed = Lookahead(CrowdNavConfig(), horizon=1.0, horizon_distance=2.0, shortest_horizon=1.5)
+    assert np.allclose(crossed.horizons(vp)[:, 0], 1.0)
     js = np.zeros((1, CrowdNavConfig().obs_dim))
     js[0, VPREF] = 0.8
     assert np.allclose(la.step(js)[2], la.gamma**2.0)  # gamma^(2.5 s * 0.8 m/s)
@@ -318,8 +324,8 @@ def test_a_bad_horizon_distance_is_refused(bad):
         Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=bad)
     with pytest.raises(ValueError, match="shortest_horizon"):
         Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=2.0, shortest_horizon=bad)
-    with pytest.raises(ValueError, match="shortest_horizon"):  # longer than the longest
-        Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=2.0, shortest_horizon=5.0)
+    with pytest.raises(ValueError, match="shortest_horizon"):
+        Lookahead(CrowdNavConfig(), horizon=4.0, horizon_distance=2.0, shortest_horizon=11.0)
 
 
 @pytest.mark.parametrize("norm", ["none", "right"])
