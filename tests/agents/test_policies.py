@@ -271,3 +271,15 @@ def test_lookahead_reward_overrides_the_recorded_reward_field_by_field():
 def test_a_bad_lookahead_reward_is_refused_by_name(name, override, match):
     with pytest.raises(ValueError, match=match):
         agents.load_policy(name, lookahead_reward=override)
+
+
+def test_a_value_policy_with_a_short_horizon_caps_its_floor():
+    # The policies' 1.5 s floor for fast agents gives way to a shorter longest horizon.
+    from agents.value_policy import CADRLPolicy, SACADRLPolicy
+
+    vp = np.array([[0.3], [1.8]])
+    for cls in (SACADRLPolicy, CADRLPolicy):
+        policy = cls(config=CrowdNavConfig(), horizon=1.0)
+        assert np.allclose(policy.lookahead.horizons(vp), 1.0)
+        default = cls(config=CrowdNavConfig())
+        assert np.allclose(default.lookahead.horizons(vp)[:, 0], [4.0, 1.5])
