@@ -16,6 +16,24 @@ import json
 from agents.training import train
 
 
+def _within(lo: float, hi: float, lo_open: bool, unit: str):
+    """An argparse type: a number in (lo, hi] (or [lo, hi]), else a usage error naming
+    the range."""
+
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            x = float("nan")
+        if not ((lo < x if lo_open else lo <= x) and x <= hi):
+            raise argparse.ArgumentTypeError(
+                f"{text!r}; allowed: {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}"
+            )
+        return x
+
+    return parse
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--norm", choices=["none", "left", "right"], default="right")
@@ -34,10 +52,15 @@ def main() -> None:
     ap.add_argument("--learning-rate", type=float, default=1e-3)
     ap.add_argument("--eps-start", type=float, default=0.5)
     ap.add_argument("--eps-end", type=float, default=0.05)
-    ap.add_argument("--horizon", type=float, default=None, help="longest lookahead (s); default 4")
+    ap.add_argument(
+        "--horizon",
+        type=_within(0.0, 10.0, True, "s"),
+        default=None,
+        help="longest lookahead (s); default 4",
+    )
     ap.add_argument(
         "--horizon-distance",
-        type=float,
+        type=_within(0.0, 100.0, False, "m"),
         default=None,
         help="lookahead distance at v_pref (m); default 2; 0 for a fixed --horizon",
     )

@@ -50,3 +50,27 @@ def test_a_run_resumes_from_its_checkpoint_with_the_commands_settings(tmp_path):
     train(out, norm="right", agents=2, episodes=3, algo_kwargs=more, env_kwargs=SMALL_ENV)
     after = VLearning.load(out.with_suffix(".zip"), env=env).policy.value_net.state_dict()
     assert all(torch.equal(before[k], after[k]) for k in before)
+
+
+@pytest.mark.parametrize(
+    "flag, value, allowed",
+    [
+        ("--horizon", "0", "(0, 10] s"),
+        ("--horizon", "x", "(0, 10] s"),
+        ("--horizon-distance", "-1", "[0, 100] m"),
+    ],
+)
+def test_the_training_script_refuses_bad_horizons_by_name(
+    flag, value, allowed, capsys, monkeypatch, tmp_path
+):
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "examples" / "train_sa_cadrl.py"
+    monkeypatch.setattr("sys.argv", [script.name, "--out", str(tmp_path / "w.pt"), flag, value])
+    with pytest.raises(SystemExit) as exit_info:
+        runpy.run_path(str(script), run_name="__main__")
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert flag in err and allowed in err
+    assert not (tmp_path / "w.pt").exists()
