@@ -111,7 +111,7 @@ def train(
             tensorboard_log=tensorboard_log,
             policy_kwargs={
                 "network": network,
-                **({"horizon": horizon} if horizon else {}),
+                **({"horizon": horizon} if horizon is not None else {}),
                 # 0 asks for the fixed horizon (no lookahead distance).
                 **(
                     {"horizon_distance": horizon_distance or None}

@@ -74,3 +74,24 @@ def test_the_training_script_refuses_bad_horizons_by_name(
     err = capsys.readouterr().err
     assert flag in err and allowed in err
     assert not (tmp_path / "w.pt").exists()
+
+
+def test_train_refuses_a_zero_horizon_and_takes_a_fixed_one(tmp_path):
+    # 0 s is no horizon (it once fell back to the default); horizon_distance=0 asks for
+    # one fixed horizon for every agent.
+    with pytest.raises(ValueError, match="lookahead horizon 0.0"):
+        train(tmp_path / "a.pt", norm="right", agents=2, episodes=1, horizon=0.0)
+    out = tmp_path / "b.pt"
+    train(
+        out,
+        norm="right",
+        agents=2,
+        episodes=1,
+        horizon=1.0,
+        horizon_distance=0.0,
+        algo_kwargs=TINY,
+        env_kwargs=SMALL_ENV,
+    )
+    env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1, norm="right", **SMALL_ENV)
+    la = VLearning.load(out.with_suffix(".zip"), env=env).policy.agent_policy.lookahead
+    assert la.horizon_distance is None and la.horizon == 1.0
