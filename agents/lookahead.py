@@ -107,6 +107,13 @@ FREE_RUN_CLEARANCE = 0.5
 Array = Any
 
 
+def _check_optional(name: str, value: Any, hi: float, unit: str) -> None:
+    """``value`` is None or a number in (0, ``hi``]; a ``ValueError`` naming both otherwise."""
+    number = isinstance(value, (int, float)) and not isinstance(value, bool)
+    if value is not None and not (number and 0.0 < value <= hi):
+        raise ValueError(f"{name} {value!r}; allowed: None or (0, {hi:g}] {unit}")
+
+
 @dataclass(frozen=True)
 class _ActionTerms:
     """What the query path needs of a candidate set beyond the velocities themselves."""
@@ -163,16 +170,8 @@ class Lookahead:
             self.horizon = self.config.dt
         if not 0.0 < self.horizon <= 10.0:
             raise ValueError(f"lookahead horizon {self.horizon!r}; allowed: (0, 10] s")
-        far = self.horizon_distance
-        if far is not None and not (
-            isinstance(far, (int, float)) and not isinstance(far, bool) and 0.0 < far <= 100.0
-        ):
-            raise ValueError(f"horizon_distance {far!r}; allowed: None or (0, 100] m")
-        short = self.shortest_horizon
-        if short is not None and not (
-            isinstance(short, (int, float)) and not isinstance(short, bool) and 0.0 < short <= 10.0
-        ):
-            raise ValueError(f"shortest_horizon {short!r}; allowed: None or (0, 10] s")
+        _check_optional("horizon_distance", self.horizon_distance, 100.0, "m")
+        _check_optional("shortest_horizon", self.shortest_horizon, 10.0, "s")
         self.actions_np = unit_actions(self.config)
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]
@@ -309,10 +308,11 @@ class Lookahead:
             contact = contact.min(-1).values
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         if cfg.norm != "none":
+            per_agent = isinstance(dt, torch.Tensor)
             for t in self._norm_times[: self._sample_count(dt)]:
                 at_ego, at_nb = (
                     (new_ego, new_nb)
-                    if not isinstance(dt, torch.Tensor) and t == dt
+                    if not per_agent and t == dt
                     else self._blocks_torch(ego, nb, ux, uy, t)
                 )
                 # Every penalty set lies within 4.5 m (eq. 6-8): skip when nobody can be.
@@ -321,7 +321,6 @@ class Lookahead:
                     closest = at_nb.gather(-2, idx.expand(*idx.shape[:-1], OTHER_DIM))[..., 0, :]
                     charge = norm_reward(at_ego, closest, cfg, self._norm_share)
                     # Only the agents whose horizon reaches the sample pay it.
-                    per_agent = isinstance(dt, torch.Tensor)
                     reward = reward + (charge * (t <= dt) if per_agent else charge)
         discount = self.gamma ** (dt * vp) + full
         return nxt, reward, discount, reached | collided
