@@ -12,10 +12,13 @@ from typing import Any
 import gymnasium as gym
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.save_util import load_from_zip_file
 
-from agents.sb3.vlearning import VLearning
+from agents.sb3.policies import NETWORKS
+from agents.sb3.vlearning import SETTING_RANGES, VLearning
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from agents.weights_io import save_network
+from crowdnav_gym.config import CrowdNavConfig
 
 
 class _Checkpoint(BaseCallback):
@@ -31,20 +34,16 @@ class _Checkpoint(BaseCallback):
         return True
 
 
-#: VLearning settings that a resumed run takes from the command line.
-RESUME_OVERRIDES = (
-    "interacting_fraction",
-    "symmetric_fraction",
-    "n_step",
-    "gradient_steps",
-    "batch_size",
-    "bad_fraction",
-    "mirror_both",
-    "cases_per_episode",
-    "exploration_initial_eps",
-    "exploration_final_eps",
-    "eval_interval",
-)
+class SettingsError(ValueError):
+    """A training run refused before it starts: a setting out of range, or a checkpoint
+    that cannot be resumed with the settings asked for. The message names what was wrong
+    and what is allowed."""
+
+
+#: What a resumed run must share with its checkpoint: the env its network was trained
+#: in and the reward it learnt (the rest of the config is the env's geometry and timing,
+#: which shape the joint states as well).
+_CHECKPOINT_FIXED = ("norm", "num_agents", "num_slots")
 
 
 def git_commit() -> str:
@@ -78,50 +77,58 @@ def train(
     env_kwargs: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a value network and write ``out`` (weights), ``out`` with
-    ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint)."""
-    torch.set_num_threads(threads)
+    ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint).
+
+    Raises :class:`SettingsError` before any training for a setting out of range (of
+    this function, the env's config or :class:`VLearning`) and for a checkpoint that
+    cannot be read or was trained with another norm, agent count, network, reward or
+    lookahead than asked for. A resumed run takes the fine-tuning settings it is given
+    (:meth:`VLearning.update_settings`, ``learning_rate``)."""
+    _check_int("episodes", episodes, 0, 10**9)
+    _check_int("agents", agents, 2, 200)
+    _check_int("seed", seed, 0, 2**32 - 1)
+    _check_int("checkpoint_every", checkpoint_every, 0, 10**9, "0 saves only at the end")
+    _check_int("threads", threads, 1, 1024)
+    if network not in NETWORKS:
+        raise SettingsError(f"train network {network!r}; allowed: {' | '.join(NETWORKS)}")
+    algo_kwargs = dict(algo_kwargs or {})
+    policy_kwargs = {
+        "network": network,
+        **({"horizon": horizon} if horizon is not None else {}),
+        # 0 asks for the fixed horizon (no lookahead distance).
+        **({"horizon_distance": horizon_distance or None} if horizon_distance is not None else {}),
+    }
     out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     ckpt = out.with_suffix(".zip")
     slots = 1 if network == "cadrl" else agents - 1
-    env = gym.make(
-        "CrowdNav-v0", num_agents=agents, num_slots=max(slots, 1), norm=norm, **(env_kwargs or {})
-    )
+    try:
+        env = gym.make(
+            "CrowdNav-v0",
+            num_agents=agents,
+            num_slots=max(slots, 1),
+            norm=norm,
+            **(env_kwargs or {}),
+        )
+        if ckpt.exists():
+            model = _resume(ckpt, env, policy_kwargs, algo_kwargs)
+        else:
+            model = VLearning(
+                "ValueNetPolicy",
+                env,
+                seed=seed,
+                tensorboard_log=tensorboard_log,
+                policy_kwargs=policy_kwargs,
+                **algo_kwargs,
+            )
+    except SettingsError:
+        raise
+    except (ValueError, TypeError) as e:
+        raise SettingsError(str(e)) from e
+    resumed_at = model.num_timesteps
+    torch.set_num_threads(threads)
+    out.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     commit = git_commit()  # the code the run starts with
-    if ckpt.exists():
-        model = VLearning.load(ckpt, env=env)
-        resumed_at = model.num_timesteps
-        # What a resumed run may change (fine-tuning): case sampling, exploration,
-        # value targets and the fitting schedule.
-        for key in RESUME_OVERRIDES:
-            if key in (algo_kwargs or {}):
-                setattr(model, key, algo_kwargs[key])
-        if "learning_rate" in (algo_kwargs or {}):
-            lr = algo_kwargs["learning_rate"]
-            model.learning_rate = lr
-            model._setup_lr_schedule()
-            for group in model.policy.optimizer.param_groups:
-                group["lr"] = lr
-    else:
-        model = VLearning(
-            "ValueNetPolicy",
-            env,
-            seed=seed,
-            tensorboard_log=tensorboard_log,
-            policy_kwargs={
-                "network": network,
-                **({"horizon": horizon} if horizon is not None else {}),
-                # 0 asks for the fixed horizon (no lookahead distance).
-                **(
-                    {"horizon_distance": horizon_distance or None}
-                    if horizon_distance is not None
-                    else {}
-                ),
-            },
-            **(algo_kwargs or {}),
-        )
-        resumed_at = 0
     remaining = episodes - model.num_timesteps
     if remaining > 0:
         model.learn(
@@ -159,6 +166,76 @@ def train(
     save_network(model.policy.value_net, out, metadata=_without_nan(summary))
     out.with_suffix(".json").write_text(json.dumps(record, indent=1, default=str))
     return record
+
+
+def _check_int(name: str, value: Any, lo: int, hi: int, note: str = "") -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        extra = f" ({note})" if note else ""
+        allowed = f"an integer in [{lo}, {hi}]{extra}"
+        raise SettingsError(f"train {name}: got {value!r}; allowed: {allowed}")
+
+
+def _resume(
+    ckpt: Path, env: Any, policy_kwargs: dict[str, Any], algo_kwargs: dict[str, Any]
+) -> VLearning:
+    """The checkpoint's model, refused unless it was trained as asked; then given the
+    fine-tuning settings of ``algo_kwargs``."""
+    restart = f"delete {ckpt} to start afresh, or write to another output path"
+    try:
+        # The config it was trained in, before loading it into the env's (which the
+        # model then takes).
+        data, _, _ = load_from_zip_file(ckpt, device="cpu")
+        saved = data.get("env_config")
+        saved = None if saved is None else CrowdNavConfig.from_kwargs(**saved)
+        model = VLearning.load(ckpt, env=env)
+    except Exception as e:  # a truncated or foreign zip fails in many ways deep inside
+        raise SettingsError(f"checkpoint {ckpt} cannot be resumed ({e}); {restart}") from e
+    asked = env.unwrapped.config
+    differ = []
+    if saved is not None:
+        differ += [
+            f"{field} {getattr(saved, field)!r} (asked: {getattr(asked, field)!r})"
+            for field in _CHECKPOINT_FIXED
+            if getattr(saved, field) != getattr(asked, field)
+        ]
+        differ += [
+            f"{field} {value!r} (asked: {asked.reward()[field]!r})"
+            for field, value in saved.reward().items()
+            if asked.reward()[field] != value
+        ]
+    differ += [
+        f"{key} {model.policy_kwargs.get(key)!r} (asked: {value!r})"
+        for key, value in policy_kwargs.items()
+        if model.policy_kwargs.get(key) != value
+    ]
+    if differ:
+        raise SettingsError(
+            f"checkpoint {ckpt} was trained with {', '.join(differ)}; resume it with its own "
+            f"settings, or {restart}"
+        )
+    lr = algo_kwargs.pop("learning_rate", None)
+    # The rest were used up at the start (e.g. init_cases) or shape the buffers: a
+    # resumed run may repeat them, not change them.
+    fixed = {k: v for k, v in algo_kwargs.items() if k not in SETTING_RANGES}
+    fixed.pop("mirror_both", None)
+    changed = sorted(k for k, v in fixed.items() if getattr(model, k, None) != v)
+    if changed:
+        raise SettingsError(
+            f"checkpoint {ckpt}: {', '.join(changed)} cannot change on resume; allowed: "
+            f"{', '.join((*SETTING_RANGES, 'mirror_both', 'learning_rate'))}"
+        )
+    algo_kwargs = {k: v for k, v in algo_kwargs.items() if k not in fixed}
+    if "mirror_both" in algo_kwargs:
+        model.mirror_both = bool(algo_kwargs.pop("mirror_both"))
+    model.update_settings(**algo_kwargs)
+    if lr is not None:
+        if not (isinstance(lr, (int, float)) and 0.0 < lr <= 1.0):
+            raise SettingsError(f"train learning_rate: got {lr!r}; allowed: (0, 1]")
+        model.learning_rate = lr
+        model._setup_lr_schedule()
+        for group in model.policy.optimizer.param_groups:
+            group["lr"] = lr
+    return model
 
 
 def _without_nan(value: Any) -> Any:

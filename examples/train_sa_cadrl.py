@@ -5,7 +5,9 @@
 
 Writes the weights (``--out``), a JSON record beside them (command, seed, commit,
 training curve, final validation metrics) and a resumable checkpoint (``.zip``): run the
-same command again after a kill and it carries on from the last checkpoint.
+same command again after a kill and it carries on from the last checkpoint. Settings out
+of range, and a checkpoint trained otherwise than asked, are usage errors before any
+training.
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from agents.training import train
+from agents.training import SettingsError, train
 
 
 def _within(lo: float, hi: float, lo_open: bool, unit: str):
@@ -99,7 +101,16 @@ def main() -> None:
         for k, v in (("penalty_interval", a.penalty_interval), ("norm_penalty", a.norm_penalty))
         if v is not None
     }
-    rec = train(
+    try:
+        rec = run(a, env_kwargs)
+    except SettingsError as e:
+        ap.error(str(e))  # a usage error, before any training
+    print(json.dumps(rec["final_validation_metrics"], indent=1, default=str))
+    print(f"episodes per minute: {rec['episodes_per_minute']}")
+
+
+def run(a: argparse.Namespace, env_kwargs: dict) -> dict:
+    return train(
         a.out,
         norm=a.norm,
         agents=a.agents,
@@ -129,8 +140,6 @@ def main() -> None:
             "symmetric_fraction": a.symmetric_fraction,
         },
     )
-    print(json.dumps(rec["final_validation_metrics"], indent=1, default=str))
-    print(f"episodes per minute: {rec['episodes_per_minute']}")
 
 
 if __name__ == "__main__":

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.utils import get_device
 
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from agents.value_policy import (
@@ -25,6 +26,19 @@ from crowdnav_gym.actions import num_actions
 from crowdnav_gym.config import CrowdNavConfig
 
 NETWORKS = ("symmetric", "cadrl")
+#: The lookahead's horizons a new policy gets unless told otherwise.
+LOOKAHEAD_DEFAULTS: dict[str, Any] = {
+    "horizon": DEFAULT_HORIZON,
+    "horizon_distance": DEFAULT_HORIZON_DISTANCE,
+    "shortest_horizon": DEFAULT_SHORTEST_HORIZON,
+}
+#: The horizons of policies and models saved before the per-agent horizons existed:
+#: one fixed horizon for every agent, 2 s unless they recorded their own.
+LEGACY_LOOKAHEAD: dict[str, Any] = {
+    "horizon": 2.0,
+    "horizon_distance": None,
+    "shortest_horizon": None,
+}
 
 
 class ValueNetPolicy(BasePolicy):
@@ -141,6 +155,25 @@ class ValueNetPolicy(BasePolicy):
             optimizer_kwargs=self.optimizer_kwargs,
         )
         return data
+
+    @classmethod
+    def load(cls, path: str, device: torch.device | str = "auto") -> ValueNetPolicy:
+        """A policy saved with :meth:`save`; one saved before the per-agent horizons
+        keeps the fixed horizon it acted with (``LEGACY_LOOKAHEAD``). Raises
+        ``ValueError`` naming the file when it holds no saved policy."""
+        device = get_device(device)
+        try:
+            saved = torch.load(path, map_location=device, weights_only=False)
+            data, state = saved["data"], saved["state_dict"]
+        except FileNotFoundError:
+            raise
+        except Exception as e:  # truncated, corrupt or foreign files fail in many ways
+            raise ValueError(f"{path}: not a saved ValueNetPolicy ({e})") from e
+        if "horizon_distance" not in data:
+            data = {**LEGACY_LOOKAHEAD, **data}
+        model = cls(**data)
+        model.load_state_dict(state)
+        return model.to(device)
 
     def sync_target(self) -> None:
         """V' <- V."""

@@ -27,7 +27,7 @@ from stable_baselines3.common.type_aliases import MaybeCallback
 from agents.lookahead import GAMMA_PER_METRE
 from agents.rollout import Rollout, simulate, simulate_many
 from agents.sb3.experience import ExperienceSet, find_values
-from agents.sb3.policies import ValueNetPolicy
+from agents.sb3.policies import LEGACY_LOOKAHEAD, LOOKAHEAD_DEFAULTS, ValueNetPolicy
 from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.crowd import make_crowd
@@ -107,6 +107,22 @@ class VLearning(BaseAlgorithm):
         device: str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
+        if not callable(learning_rate) and not (
+            isinstance(learning_rate, (int, float))
+            and not isinstance(learning_rate, bool)
+            and 0.0 < learning_rate <= 1.0
+        ):
+            raise ValueError(
+                f"VLearning learning_rate: got {learning_rate!r}; allowed: (0, 1] or a "
+                "schedule (a callable of the remaining progress)"
+            )
+        if seed is not None and not (
+            isinstance(seed, (int, np.integer)) and 0 <= seed < 2**32 and seed is not True
+        ):
+            raise ValueError(f"VLearning seed: got {seed!r}; allowed: None or [0, 2**32 - 1]")
+        # The lookahead's horizons are saved with the model, so that a checkpoint resumes
+        # with the horizons it was trained with, whatever the defaults later become.
+        policy_kwargs = {**LOOKAHEAD_DEFAULTS, **(policy_kwargs or {})}
         space = getattr(env, "action_space", None)
         if space is not None and not isinstance(space, spaces.Discrete):
             raise ValueError(
@@ -125,41 +141,32 @@ class VLearning(BaseAlgorithm):
             supported_action_spaces=(spaces.Discrete,),
             support_multi_env=True,
         )
-        _check("cases_per_episode", cases_per_episode, 1, 10_000)
         _check("mirror_prob", mirror_prob, 0.0, 1.0)
-        _check("exploration_initial_eps", exploration_initial_eps, 0.0, 1.0)
-        _check("exploration_final_eps", exploration_final_eps, 0.0, 1.0)
         _check("exploration_fraction", exploration_fraction, 0.0, 1.0)
-        _check("batch_size", batch_size, 1, 10**7)
-        _check("gradient_steps", gradient_steps, 0, 10**6)
-        _check("bad_fraction", bad_fraction, 0.0, 1.0)
-        _check("eval_interval", eval_interval, 1, 10**7)
         _check("init_cases", init_cases, 0, 10**7)
         _check("init_epochs", init_epochs, 0, 10**6)
-        self.cases_per_episode = cases_per_episode
+        self.update_settings(
+            cases_per_episode=cases_per_episode,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            batch_size=batch_size,
+            gradient_steps=gradient_steps,
+            bad_fraction=bad_fraction,
+            eval_interval=eval_interval,
+            n_step=n_step,
+            interacting_fraction=interacting_fraction,
+            symmetric_fraction=symmetric_fraction,
+        )
         self.max_agents = max_agents
-        self.exploration_initial_eps = exploration_initial_eps
-        self.exploration_final_eps = exploration_final_eps
         self.exploration_fraction = exploration_fraction
         self.mirror_prob = mirror_prob
         self.mirror_both = bool(mirror_both)
-        self.batch_size = batch_size
-        self.gradient_steps = gradient_steps
-        self.bad_fraction = bad_fraction
         self.experience_size = experience_size
         self.bad_experience_size = bad_experience_size
-        self.eval_interval = eval_interval
         self.init_cases = init_cases
         self.init_epochs = init_epochs
         self.num_validation_cases = num_validation_cases
         self.gamma = gamma
-        if n_step is not None:
-            _check("n_step", n_step, 1, 10**6)
-        self.n_step = n_step
-        _check("interacting_fraction", interacting_fraction, 0.0, 1.0)
-        self.interacting_fraction = interacting_fraction
-        _check("symmetric_fraction", symmetric_fraction, 0.0, 1.0)
-        self.symmetric_fraction = symmetric_fraction
         self.initialised = False
         self.exploration_rate = exploration_initial_eps
         self.eval_history: list[dict[str, Any]] = []
@@ -167,8 +174,26 @@ class VLearning(BaseAlgorithm):
         if _init_setup_model:
             self._setup_model()
 
+    def update_settings(self, **settings: Any) -> None:
+        """Set any of ``SETTING_RANGES``' settings (``n_step`` may also be None: one-step
+        targets); a resumed run changes them this way. Raises ``ValueError`` naming the
+        setting and its range, before changing any."""
+        for name, value in settings.items():
+            if name not in SETTING_RANGES:
+                raise ValueError(
+                    f"VLearning setting {name!r}; allowed: {', '.join(SETTING_RANGES)}"
+                )
+            if not (name == "n_step" and value is None):
+                _check(name, value, *SETTING_RANGES[name])
+        for name, value in settings.items():
+            setattr(self, name, value)
+
     # -- set-up ---------------------------------------------------------------------
     def _setup_model(self) -> None:
+        if "horizon_distance" not in self.policy_kwargs:
+            # Saved before the per-agent horizons: one fixed horizon for every agent,
+            # 2 s unless it chose its own.
+            self.policy_kwargs = {**LEGACY_LOOKAHEAD, **self.policy_kwargs}
         self._setup_lr_schedule()
         self.set_random_seed(self.seed)
         config = self._env_config()
@@ -419,8 +444,24 @@ class VLearning(BaseAlgorithm):
         self.policy.sync_target()
 
 
+#: The settings a resumed run may change (:meth:`VLearning.update_settings`): case
+#: sampling, exploration, value targets and the fitting schedule, with their ranges.
+SETTING_RANGES: dict[str, tuple[float, float]] = {
+    "cases_per_episode": (1, 10_000),
+    "exploration_initial_eps": (0.0, 1.0),
+    "exploration_final_eps": (0.0, 1.0),
+    "batch_size": (1, 10**7),
+    "gradient_steps": (0, 10**6),
+    "bad_fraction": (0.0, 1.0),
+    "eval_interval": (1, 10**7),
+    "n_step": (1, 10**6),
+    "interacting_fraction": (0.0, 1.0),
+    "symmetric_fraction": (0.0, 1.0),
+}
+
+
 def _check(name: str, value: float, lo: float, hi: float) -> None:
-    if not isinstance(value, (int, float)) or not lo <= value <= hi:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
         raise ValueError(f"VLearning {name}: got {value!r}; allowed: [{lo}, {hi}]")
 
 

@@ -95,3 +95,83 @@ def test_train_refuses_a_zero_horizon_and_takes_a_fixed_one(tmp_path):
     env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1, norm="right", **SMALL_ENV)
     la = VLearning.load(out.with_suffix(".zip"), env=env).policy.agent_policy.lookahead
     assert la.horizon_distance is None and la.horizon == 1.0
+
+
+def _run_script(args, capsys, monkeypatch):
+    """Runs the training script in-process; its exit code and stderr."""
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[2] / "examples" / "train_sa_cadrl.py"
+    monkeypatch.setattr("sys.argv", [script.name, *args])
+    with pytest.raises(SystemExit) as exit_info:
+        runpy.run_path(str(script), run_name="__main__")
+    return exit_info.value.code, capsys.readouterr().err
+
+
+@pytest.mark.parametrize(
+    "flag, value, named",
+    [
+        ("--episodes", "-1", "train episodes: got -1; allowed: an integer in [0, "),
+        ("--agents", "1", "train agents: got 1; allowed: an integer in [2, 200]"),
+        ("--seed", "-3", "train seed: got -3"),
+        ("--threads", "0", "train threads: got 0"),
+        ("--checkpoint-every", "-1", "train checkpoint_every: got -1"),
+        (
+            "--norm-penalty",
+            "1",
+            "'norm_penalty': got 1.0; allowed: a finite number in [-100.0, 0.0]",
+        ),
+        ("--penalty-interval", "0", "'penalty_interval': got 0.0"),
+        ("--learning-rate", "0", "learning_rate: got 0.0; allowed: (0, 1]"),
+        ("--batch-size", "0", "batch_size: got 0; allowed: [1, "),
+        ("--bad-fraction", "1.5", "bad_fraction: got 1.5; allowed: [0.0, 1.0]"),
+        ("--eps-start", "2", "exploration_initial_eps: got 2.0"),
+        ("--n-step", "0", "n_step: got 0"),
+        ("--interacting-fraction", "-0.1", "interacting_fraction: got -0.1"),
+    ],
+)
+def test_the_training_script_refuses_bad_settings_before_training(
+    flag, value, named, capsys, monkeypatch, tmp_path
+):
+    out = tmp_path / "sub" / "w.pt"
+    code, err = _run_script(["--out", str(out), flag, value], capsys, monkeypatch)
+    assert code == 2 and "error: " in err and named in err
+    assert "Traceback" not in err
+    assert not (tmp_path / "sub").exists()  # nothing written
+
+
+def test_a_corrupt_checkpoint_is_a_usage_error_naming_the_file(capsys, monkeypatch, tmp_path):
+    (tmp_path / "w.zip").write_bytes(b"not a zip")
+    code, err = _run_script(["--out", str(tmp_path / "w.pt")], capsys, monkeypatch)
+    assert code == 2
+    assert f"checkpoint {tmp_path / 'w.zip'} cannot be resumed" in err and "delete" in err
+    assert not (tmp_path / "w.pt").exists()
+
+
+@pytest.mark.slow
+def test_a_checkpoint_resumes_only_as_it_was_trained(tmp_path):
+    from agents.training import SettingsError
+
+    out = tmp_path / "net.pt"
+    base = {"agents": 2, "episodes": 1, "algo_kwargs": TINY, "env_kwargs": SMALL_ENV}
+    train(out, norm="right", **base)
+    weights = out.read_bytes()
+    refused = [
+        ({"norm": "left"}, "norm 'right' (asked: 'left')"),
+        ({"horizon": 3.0}, "horizon 4.0 (asked: 3.0)"),
+        ({"horizon_distance": 0.0}, "horizon_distance 2.0 (asked: None)"),
+        ({"env_kwargs": {**SMALL_ENV, "norm_penalty": -0.1}}, "norm_penalty -0.25 (asked: -0.1)"),
+        ({"algo_kwargs": {**TINY, "init_cases": 5}}, "init_cases cannot change on resume"),
+        ({"algo_kwargs": {**TINY, "bad_fraction": 2.0}}, "bad_fraction: got 2.0"),
+        ({"algo_kwargs": {**TINY, "learning_rate": -1.0}}, "learning_rate: got -1.0"),
+    ]
+    for change, message in refused:
+        kwargs = {"norm": "right", **base, "episodes": 2, **change}
+        with pytest.raises(SettingsError) as info:
+            train(out, **kwargs)
+        assert message in str(info.value)
+        assert out.read_bytes() == weights  # refused before any training
+    # Its own settings, and a fine-tuning change, resume it.
+    again = train(out, norm="right", **{**base, "episodes": 2})
+    assert again["resumed_at_episode"] == 1 and again["episodes"] == 2

@@ -1,3 +1,5 @@
+import re
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -6,6 +8,7 @@ import torch
 from agents.rollout import simulate
 from agents.sb3 import ValueNetPolicy, VLearning
 from agents.sb3.experience import ExperienceSet, find_values
+from agents.value_policy import DEFAULT_HORIZON_DISTANCE
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.crowd import NonCooperative
@@ -190,3 +193,63 @@ def test_training_cases_mix_in_symmetric_cases_in_the_share_asked():
     assert {c.num_agents for c in symmetric} == {2, 3, 4}
     plain = VLearning("ValueNetPolicy", env, seed=3, init_cases=0)._random_cases(50)
     assert all(c.name == "random" for c in plain)
+
+
+def test_models_and_policies_saved_before_per_agent_horizons_keep_their_fixed_horizon(
+    tmp_path,
+):
+    # A model or policy file saved before horizon_distance existed recorded at most its
+    # fixed horizon; it must act as it did, not take the later per-agent default.
+    env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1)
+    model = VLearning("ValueNetPolicy", env, init_cases=0, seed=0)
+    assert model.policy_kwargs["horizon_distance"] == DEFAULT_HORIZON_DISTANCE  # saved
+    for key in ("horizon", "horizon_distance", "shortest_horizon"):
+        del model.policy_kwargs[key]
+    model.save(tmp_path / "old.zip")
+    la = VLearning.load(tmp_path / "old.zip", env=env).policy.agent_policy.lookahead
+    assert la.horizon_distance is None and la.horizon == 2.0
+    model.policy.save(tmp_path / "policy.pt")
+    saved = torch.load(tmp_path / "policy.pt", weights_only=False)
+    del saved["data"]["horizon_distance"], saved["data"]["shortest_horizon"]
+    saved["data"]["horizon"] = 1.5
+    torch.save(saved, tmp_path / "old_policy.pt")
+    la = ValueNetPolicy.load(tmp_path / "old_policy.pt").agent_policy.lookahead
+    assert la.horizon_distance is None and la.horizon == 1.5
+    # A current file keeps the per-agent horizons.
+    la = ValueNetPolicy.load(tmp_path / "policy.pt").agent_policy.lookahead
+    assert la.horizon_distance == DEFAULT_HORIZON_DISTANCE
+
+
+def test_a_corrupt_policy_file_is_refused_by_name(tmp_path):
+    bad = tmp_path / "policy.pt"
+    bad.write_bytes(b"\x80\x02garbage")
+    with pytest.raises(ValueError, match=f"{bad}: not a saved ValueNetPolicy"):
+        ValueNetPolicy.load(bad)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        ({"learning_rate": 0.0}, "learning_rate: got 0.0; allowed: (0, 1]"),
+        ({"learning_rate": float("nan")}, "learning_rate: got nan"),
+        ({"seed": -1}, "seed: got -1; allowed: None or [0, 2**32 - 1]"),
+        ({"seed": 1.5}, "seed: got 1.5"),
+        ({"batch_size": True}, "batch_size: got True"),
+    ],
+)
+def test_vlearning_refuses_bad_learning_rates_and_seeds(kwargs, message):
+    env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1)
+    with pytest.raises(ValueError, match=re.escape(message)):
+        VLearning("ValueNetPolicy", env, init_cases=0, **kwargs)
+
+
+def test_update_settings_checks_every_setting_before_changing_any():
+    env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1)
+    model = VLearning("ValueNetPolicy", env, init_cases=0, gradient_steps=4)
+    with pytest.raises(ValueError, match="bad_fraction: got 3"):
+        model.update_settings(gradient_steps=7, bad_fraction=3)
+    assert model.gradient_steps == 4
+    with pytest.raises(ValueError, match="setting 'gamma'; allowed: cases_per_episode"):
+        model.update_settings(gamma=0.5)
+    model.update_settings(gradient_steps=7, n_step=None)
+    assert model.gradient_steps == 7 and model.n_step is None
