@@ -25,6 +25,7 @@ import time
 import numpy as np
 
 from agents import load_policy
+from agents.cli import integer
 from crowdnav_gym import CrowdNavConfig, CrowdNavEnv
 from crowdnav_gym.metrics import VIOLATION_TIME, norm_violation_times
 from crowdnav_gym.norms import NORM_KINDS
@@ -85,9 +86,9 @@ def summary(rows: list[dict]) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", type=int, default=20, help="cases per scenario")
-    ap.add_argument("--agents", type=int, default=4)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cases", type=integer(1, 100_000), default=20, help="cases per scenario")
+    ap.add_argument("--agents", type=integer(1, 200), default=4)
+    ap.add_argument("--seed", type=integer(0, 2**31), default=0)
     ap.add_argument("--weights", default=None, help="weights file of sa-cadrl-right")
     ap.add_argument("--untrained", action="store_true", help="a fresh, untrained network")
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)

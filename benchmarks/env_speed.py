@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from agents.cli import integer
 from crowdnav_gym import CrowdNavEnv
 
 STRAIGHT_FULL_SPEED = 40
@@ -36,7 +37,7 @@ def steps_per_second(num_agents: int, crowd: str, steps: int, repeats: int = 3) 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=20000)
+    ap.add_argument("--steps", type=integer(1, 10**9), default=20000)
     args = ap.parse_args()
     try:
         import torch

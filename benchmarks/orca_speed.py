@@ -24,6 +24,7 @@ import time
 
 import numpy as np
 
+from agents.cli import integer
 from crowdnav_gym.orca import ORCAParams, ORCASimulator
 
 RADIUS = 0.3  # m
@@ -128,10 +129,12 @@ def timed(runners: list, steps: int) -> list[list[float]]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=int, default=200, help="steps per run (default 200)")
-    ap.add_argument("--reps", type=int, default=3, help="runs per size (default 3)")
-    ap.add_argument("--sizes", type=int, nargs="+", default=[4, 10, 50, 200])
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--steps", type=integer(1, 10**7), default=200, help="steps per run (default 200)"
+    )
+    ap.add_argument("--reps", type=integer(1, 10**5), default=3, help="runs per size (default 3)")
+    ap.add_argument("--sizes", type=integer(1, 10_000), nargs="+", default=[4, 10, 50, 200])
+    ap.add_argument("--seed", type=integer(0, 2**31), default=0)
     ap.add_argument("--scene", choices=sorted(SCENES), default="circle")
     args = ap.parse_args()
     try:

@@ -22,6 +22,7 @@ import numpy as np
 import torch
 
 import agents
+from agents.cli import integer
 from agents.rollout import simulate
 from crowdnav_gym import CrowdNavEnv, scenarios
 from crowdnav_gym.config import CrowdNavConfig
@@ -71,7 +72,7 @@ def mean_ms(policy, states: np.ndarray, clock) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=2000)
+    ap.add_argument("--repeats", type=integer(10, 10**7), default=2000)
     ap.add_argument("--clock", choices=sorted(CLOCKS), default="wall")
     args = ap.parse_args()
     clock = CLOCKS[args.clock]

@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import agents
+from agents.cli import integer, number
 from agents.evaluation import TABLE_HEADER, evaluate, markdown_row, write_json
 from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import CrowdNavConfig
@@ -96,10 +97,12 @@ def _weights(ap: argparse.ArgumentParser, pairs: list[str]) -> dict[str, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cases", type=int, default=200, help="random cases (plus reflections)")
-    ap.add_argument("--agents", type=int, nargs="+", default=[2, 4])
-    ap.add_argument("--processes", type=int, default=2)
-    ap.add_argument("--seed", type=int, default=2017)
+    ap.add_argument(
+        "--cases", type=integer(1, 100_000), default=200, help="random cases (plus reflections)"
+    )
+    ap.add_argument("--agents", type=integer(2, 200), nargs="+", default=[2, 4])
+    ap.add_argument("--processes", type=integer(1, 256), default=2)
+    ap.add_argument("--seed", type=integer(0, 2**31), default=2017)
     ap.add_argument("--out", default="outputs/table1")
     ap.add_argument(
         "--plain",
@@ -109,7 +112,7 @@ def main() -> None:
     )
     ap.add_argument(
         "--symmetric-fraction",
-        type=float,
+        type=number(0.0, 1.0),
         default=scenarios.LAB_SYMMETRIC_FRACTION,
         help="share of random symmetric cases (default: the lab's generator's 0.3)",
     )

@@ -31,6 +31,7 @@ import numpy as np
 import torch
 
 import crowdnav_gym  # noqa: F401  (registers CrowdNav-v0)
+from agents.cli import integer
 from agents.sb3 import VLearning
 
 #: The side each norm passes on in the canonical passing case, and overtakes on.
@@ -79,11 +80,11 @@ class _Timed:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=int, default=300)
-    ap.add_argument("--eval-interval", type=int, default=25)
+    ap.add_argument("--episodes", type=integer(1, 10**7), default=300)
+    ap.add_argument("--eval-interval", type=integer(1, 10**7), default=25)
     ap.add_argument("--norm", choices=sorted(SIDES), default="right")
-    ap.add_argument("--agents", type=int, default=4)
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--agents", type=integer(2, 200), default=4)
+    ap.add_argument("--seed", type=integer(0, 2**31), default=0)
     args = ap.parse_args()
     if args.episodes < args.eval_interval or args.eval_interval < 1:
         ap.error("--episodes must be at least --eval-interval, which must be >= 1")

@@ -15,25 +15,8 @@ from __future__ import annotations
 import argparse
 import json
 
+from agents.cli import number
 from agents.training import SettingsError, train
-
-
-def _within(lo: float, hi: float, lo_open: bool, unit: str):
-    """An argparse type: a number in (lo, hi] (or [lo, hi]), else a usage error naming
-    the range."""
-
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError:
-            x = float("nan")
-        if not ((lo < x if lo_open else lo <= x) and x <= hi):
-            raise argparse.ArgumentTypeError(
-                f"{text!r}; allowed: {'(' if lo_open else '['}{lo:g}, {hi:g}] {unit}"
-            )
-        return x
-
-    return parse
 
 
 def main() -> None:
@@ -56,13 +39,13 @@ def main() -> None:
     ap.add_argument("--eps-end", type=float, default=0.05)
     ap.add_argument(
         "--horizon",
-        type=_within(0.0, 10.0, True, "s"),
+        type=number(0.0, 10.0, lo_open=True, unit="s"),
         default=None,
         help="longest lookahead (s); default 4",
     )
     ap.add_argument(
         "--horizon-distance",
-        type=_within(0.0, 100.0, False, "m"),
+        type=number(0.0, 100.0, unit="m"),
         default=None,
         help="lookahead distance at v_pref (m); default 2; 0 for a fixed --horizon",
     )
