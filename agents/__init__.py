@@ -70,6 +70,15 @@ def load_policy(
                 f"(examples/train_sa_cadrl.py), pass weights=PATH, or untrained=True"
             )
         net, meta = load_network(path)
+        trained = meta.get("norm")
+        if trained is not None and trained != norm:
+            # Its values price the other norm's penalties: scored with this one, its
+            # lookahead would mix two conventions.
+            named = "cadrl or sa-cadrl-none" if trained == "none" else f"sa-cadrl-{trained}"
+            raise ValueError(
+                f"{path}: trained with norm {trained!r}; policy {name!r} acts with norm "
+                f"{norm!r}; load it as {named}"
+            )
         check_slots(net, config.num_slots, path)
         config = _with_trained_reward(config, meta, path)
         want = CADRLValueNet if name == "cadrl" else SymmetricValueNet

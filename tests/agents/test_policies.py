@@ -33,6 +33,19 @@ def test_missing_corrupt_and_mismatched_weight_files(tmp_path):
     save_network(CADRLValueNet(), cadrl, {})
     with pytest.raises(ValueError, match="SymmetricValueNet"):
         agents.load_policy("sa-cadrl-left", weights=cadrl)
+    # Weights trained for one norm are not another norm's policy.
+    right = tmp_path / "right.pt"
+    save_network(SymmetricValueNet(num_slots=3), right, {"norm": "right"})
+    with pytest.raises(ValueError, match="trained with norm 'right'.*load it as sa-cadrl-right"):
+        agents.load_policy("sa-cadrl-left", weights=right)
+    with pytest.raises(ValueError, match="trained with norm 'right'"):
+        agents.load_policy("sa-cadrl-none", weights=right)
+    none = tmp_path / "cadrl-none.pt"
+    save_network(CADRLValueNet(), none, {"norm": "none"})
+    assert agents.load_policy("cadrl", weights=none).config.norm == "none"
+    shipped = {"cadrl": "none", "sa-cadrl-none": "none", "sa-cadrl-left": "left"}
+    for name, norm in {**shipped, "sa-cadrl-right": "right"}.items():
+        assert agents.load_policy(name).config.norm == norm  # their records agree
 
 
 def test_loaded_policy_acts_like_the_saved_one(tmp_path):
