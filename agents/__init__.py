@@ -111,8 +111,8 @@ def _reward_fields(part: object, what: str) -> dict:
 def _with_trained_reward(config: CrowdNavConfig, meta: dict, path: Path) -> CrowdNavConfig:
     """``config`` with the reward a weight file's metadata records: ``"reward"``, the
     reward the network learnt, then ``"lookahead_reward"``, fields its lookahead
-    deliberately scores otherwise (the shipped weights learnt R_col's literal proximity
-    penalty, but their lookahead scores the monotone one, which keeps wider gaps)."""
+    deliberately scores otherwise (the shipped weights' lookahead charges the proximity
+    penalty within 0.3 m rather than the 0.2 m they learnt, which keeps wider gaps)."""
     merged: dict = {}
     for key in ("reward", "lookahead_reward"):
         merged.update(_reward_fields(meta.get(key, {}), f"{path}: metadata {key!r}"))

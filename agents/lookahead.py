@@ -97,7 +97,7 @@ _HELD_FIELDS = [OVX, OVY, PHI, BON]
 #: neighbour, held at its observed velocity, for the run's own value to stand in for the
 #: network's (:meth:`Lookahead.free_run_values`): above the 0.3 m within which the
 #: policies' lookahead charges the proximity penalty, with room for the others to turn.
-#: Measured with the shipped weights on the 4-agent gate set (``test_set(100, 4, 2031,
+#: Measured with the then-shipped weights on the 4-agent gate set (``test_set(100, 4, 2031,
 #: interacting, 30 % symmetric)`` with reflections), extra time / collisions: SA-CADRL
 #: (none) 0.56 s / 1.5 % at 0.5 m, 0.71 s / 1.0 % at 1 m; CADRL 0.61 s / 1.0 % and
 #: 0.69 s / 1.5 %; on 100 two-agent cases (seed 2019) none 0.42 s, 0.46 s and 0.47 s at
@@ -141,7 +141,7 @@ class Lookahead:
     #: R_norm is sampled every this many seconds of the horizon (see
     #: :meth:`_norm_over_horizon`); None means every env step (``config.dt``), so that
     #: the lookahead charges what the env would charge were every velocity held.
-    #: Measured with the shipped SA-CADRL(rh) weights on 100 two-agent cases
+    #: Measured with the then-shipped SA-CADRL(rh) weights on 100 two-agent cases
     #: (interacting, 30 % symmetric, with reflections): judged at the end of the 2 s
     #: horizon only, 74 / 53 / 44 % right-handed passing / crossing / overtaking and
     #: 2.0 % collisions; sampled every 0.5 s, 89 / 62 / 59 % and 0.5 %; every 0.25 s,
@@ -666,7 +666,7 @@ class Lookahead:
         SA-CADRL(rh) crossed right-handed in 73 % of Table 1's 2-agent trajectories
         instead of 79 %).
         Where it holds, the network's estimate is only noise on that value: a lone agent
-        with the shipped SA-CADRL(rh) weights lost 0.27 s on average on 80 straight runs
+        with the then-shipped SA-CADRL(rh) weights lost 0.27 s on average on 80 straight runs
         (0.66 s for v_pref < 0.6 m/s, holding a heading 15 degrees off its goal, worth
         0.003 more to the network), and 0.06 s with the run's value (nothing once arrival was
         timed at the goal tolerance, :meth:`_arrival`)."""

@@ -33,7 +33,7 @@ FIRST_ROUND = 8
 #: about equally long and equally discounted. A fixed 2 s horizon had a fast agent plan
 #: 3.1-3.6 m straight runs, which in a tight pass left it creeping round the other at
 #: 0.4 v_pref, and gave a slow agent 0.6 m steps whose values differ little. Measured
-#: with the shipped weights on the gate sets (``test_set(400, n, 4037 + n, interacting,
+#: with the then-shipped weights on the gate sets (``test_set(400, n, 4037 + n, interacting,
 #: 30 % symmetric)`` with reflections), extra time / 10th-percentile separation /
 #: collisions / time-outs, fixed 2 s -> 2 m within [1.5, 4] s:
 #: CADRL 2 agents 0.312 s / 0.261 m / 0.12 % / 0.12 % -> 0.301 / 0.285 / 0 / 0, 4 agents
@@ -77,7 +77,7 @@ FREE_TURN = math.pi / 12.0
 #: free, and without this two agents that each predict the other at its last velocity
 #: can fall into a stop-and-go cycle, one agent stopping and starting on alternate
 #: 0.1 s steps for seconds (a 2-agent circle case: 3.05 s extra time against ORCA's
-#: 0.33 s). Measured with the shipped weights on the gate sets (``test_set(100, 2, 2019)``
+#: 0.33 s). Measured with the then-shipped weights on the gate sets (``test_set(100, 2, 2019)``
 #: and ``test_set(100, 4, 2031)``, interacting, 30 % symmetric, with reflections), extra
 #: time / 10th-percentile separation / collisions, without -> with 1 s per v_pref:
 #: SA-CADRL(none) 0.36 s / 0.223 m / 0 % -> 0.31 s / 0.224 m / 0 % at 2 agents, 0.49 s /
@@ -100,7 +100,7 @@ FREE_SPEED_CHANGE = 0.2
 #: ends closer when they turn. Weight files record it as their ``lookahead_reward``
 #: (:func:`agents.load_policy`). 0.3 m is the widest at which the monotone penalty at
 #: contact, -0.1 - c / 2, is no worse than the collision reward (-0.25), so that a near
-#: miss never costs more than a collision. Measured with the shipped weights on the
+#: miss never costs more than a collision. Measured with the then-shipped weights on the
 #: 2-agent gate set (``test_set(100, 2, 2019, interacting, 30 % symmetric)`` with
 #: reflections): 10th-percentile separation SA-CADRL(rh) 0.103 -> 0.159 m, (none)
 #: 0.082 -> 0.155 m, CADRL 0.138 -> 0.180 m, at 0.03-0.05 s more extra time.

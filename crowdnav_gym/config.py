@@ -141,7 +141,7 @@ class CrowdNavConfig:
             to -0.2 at contact, so that, as the paper says, R_col "penalizes an agent for
             getting too close"; ``"literal"`` -0.1 - d / 2, the formula as CADRL prints it,
             which within the comfort distance pays more the wider the gap (the shipped
-            weights were trained with it).
+            SA-CADRL(lh) weights were trained with it; the others with the default).
         norm: ``"none" | "left" | "right"`` (default ``"none"``).
         norm_penalty: q_n of eq. 6, paid while the joint state with the closest
             neighbour is inside S_norm (default -0.25; the paper gives no value; the
