@@ -5,6 +5,7 @@ always select the correct passing side according to the respective norm".
 """
 
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +18,11 @@ from crowdnav_gym.metrics import passing_side
 from crowdnav_gym.scenarios import Case
 
 CONFIG = CrowdNavConfig(num_agents=4, num_slots=3)
+#: The SA-CADRL(none) weights shipped until the retraining of 82f1fb4 (600 + 20 episodes,
+#: trained with the literal proximity penalty), with which the mechanism cases below were
+#: found. The retrained network no longer shows those problems in these cases, so the
+#: tests that contrast a mechanism on and off keep the network that needed it.
+EARLIER_NONE = Path(__file__).parent / "data" / "sa-cadrl-none-earlier.pt"
 # (case, side on which agent 0 keeps agent 1 under the right-handed norm)
 CASES = [
     (scenarios.passing(), "right"),
@@ -94,6 +100,8 @@ def test_a_lone_agent_runs_straight_to_its_goal(name, v_pref):
     assert traj.reached.all() and abs(traj.time_to_goal[0] - straight) <= 1e-6
     if v_pref > 0.5:
         return
+    if name == "sa-cadrl-none":
+        policy = agents.load_policy(name, config, weights=EARLIER_NONE)
     # Without free runs and the cap, and with the fixed 2 s horizon of every agent (with the
     # lookahead distance, a slow agent looks 4 s ahead, where the network's noise matters
     # less), the network's noise on a lone agent's values shows.
@@ -121,7 +129,7 @@ def test_an_agent_with_nobody_in_its_way_does_not_wait():
     straight = np.hypot(*(case.goal - case.start).T) / case.v_pref
     stood, extra = [], []
     for bound in (True, False):
-        policy = agents.load_policy("sa-cadrl-none", config)
+        policy = agents.load_policy("sa-cadrl-none", config, weights=EARLIER_NONE)
         # The case was found with a fixed 2 s horizon for every agent (with the lookahead
         # distance the waiting agent looks 2.5 s ahead and walks on, capped or not).
         policy.lookahead = replace(
@@ -133,6 +141,11 @@ def test_an_agent_with_nobody_in_its_way_does_not_wait():
         extra.append(traj.time_to_goal[1] - straight[1])
     assert stood[0] == 0.0 and extra[0] < 0.3
     assert stood[1] > 3.0 and extra[1] > 3.0
+    # The shipped policy, as loaded, walks on too.
+    traj = simulate(case, agents.load_policy("sa-cadrl-none", config), config).trajectory
+    speed = np.hypot(*np.diff(traj.position[:, 1], axis=0).T) / config.dt
+    assert (speed[:60] < 0.1 * case.v_pref[1]).sum() == 0
+    assert traj.time_to_goal[1] - straight[1] < 0.3
 
 
 @pytest.mark.parametrize("name", agents.POLICY_NAMES[1:])
@@ -166,7 +179,7 @@ def test_a_fast_agent_passes_a_slow_one_at_speed_with_its_own_lookahead_distance
     straight = np.hypot(*(case.goal - case.start).T) / case.v_pref
     extra = {}
     for label, distance in (("own", 2.0), ("fixed", None)):
-        policy = agents.load_policy("sa-cadrl-none", config)
+        policy = agents.load_policy("sa-cadrl-none", config, weights=EARLIER_NONE)
         horizon = 4.0 if distance else 2.0
         policy.lookahead = replace(policy.lookahead, horizon=horizon, horizon_distance=distance)
         traj = simulate(case, policy, config, np.random.default_rng(351)).trajectory

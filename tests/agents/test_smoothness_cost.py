@@ -3,6 +3,7 @@ chattering they remove."""
 
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +14,8 @@ from agents.lookahead import GAMMA_PER_METRE
 from agents.rollout import simulate
 from crowdnav_gym import CrowdNavConfig, scenarios
 from crowdnav_gym.joint_state import DG, PSI, VPREF, VX, VY
+
+EARLIER_NONE = Path(__file__).parent / "data" / "sa-cadrl-none-earlier.pt"
 
 
 def _obs(cfg, psi, speed, dg=5.0, vp=1.2):
@@ -95,7 +98,8 @@ def test_speed_change_cost_stops_stop_and_go_in_self_play():
     runs = {}
     for window, cost in ((1, 0.0), (1, 1.0), (2, 0.0)):
         config = cfg.replace(velocity_window=window)
-        policy = agents.load_policy("sa-cadrl-none", config)
+        # The network the case was found with (test_shipped_policies.EARLIER_NONE).
+        policy = agents.load_policy("sa-cadrl-none", config, weights=EARLIER_NONE)
         policy.lookahead = replace(policy.lookahead, horizon=2.0, horizon_distance=None)
         policy.speed_cost = cost
         traj = simulate(case, policy, config, np.random.default_rng(0)).trajectory
