@@ -15,7 +15,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from agents.sb3.policies import NETWORKS
-from agents.sb3.vlearning import SETTING_RANGES, VLearning
+from agents.sb3.vlearning import SETTING_RANGES, VLearning, check_learning_rate
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from agents.weights_io import save_network
 from crowdnav_gym.config import CrowdNavConfig
@@ -229,8 +229,7 @@ def _resume(
         model.mirror_both = bool(algo_kwargs.pop("mirror_both"))
     model.update_settings(**algo_kwargs)
     if lr is not None:
-        if not (isinstance(lr, (int, float)) and 0.0 < lr <= 1.0):
-            raise SettingsError(f"train learning_rate: got {lr!r}; allowed: (0, 1]")
+        check_learning_rate(lr)
         model.learning_rate = lr
         model._setup_lr_schedule()
         for group in model.policy.optimizer.param_groups:

@@ -107,15 +107,8 @@ class VLearning(BaseAlgorithm):
         device: str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
-        if not callable(learning_rate) and not (
-            isinstance(learning_rate, (int, float))
-            and not isinstance(learning_rate, bool)
-            and 0.0 < learning_rate <= 1.0
-        ):
-            raise ValueError(
-                f"VLearning learning_rate: got {learning_rate!r}; allowed: (0, 1] or a "
-                "schedule (a callable of the remaining progress)"
-            )
+        if not callable(learning_rate):
+            check_learning_rate(learning_rate)
         if seed is not None and not (
             isinstance(seed, (int, np.integer)) and 0 <= seed < 2**32 and seed is not True
         ):
@@ -458,6 +451,15 @@ SETTING_RANGES: dict[str, tuple[float, float]] = {
     "interacting_fraction": (0.0, 1.0),
     "symmetric_fraction": (0.0, 1.0),
 }
+
+
+def check_learning_rate(lr: Any) -> None:
+    """Raises ``ValueError`` unless ``lr`` is a number in (0, 1]."""
+    if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not 0.0 < lr <= 1.0:
+        raise ValueError(
+            f"VLearning learning_rate: got {lr!r}; allowed: (0, 1] or a schedule (a "
+            "callable of the remaining progress)"
+        )
 
 
 def _check(name: str, value: float, lo: float, hi: float) -> None:
