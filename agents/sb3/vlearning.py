@@ -463,8 +463,12 @@ def check_learning_rate(lr: Any) -> None:
 
 
 def _check(name: str, value: float, lo: float, hi: float) -> None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
-        raise ValueError(f"VLearning {name}: got {value!r}; allowed: [{lo}, {hi}]")
+    """Integer bounds ask for an integer (a count), float bounds for any number."""
+    counts = isinstance(lo, int) and isinstance(hi, int)
+    kinds = (int, np.integer) if counts else (int, float, np.integer, np.floating)
+    if isinstance(value, bool) or not isinstance(value, kinds) or not lo <= value <= hi:
+        allowed = f"an integer in [{lo}, {hi}]" if counts else f"[{lo}, {hi}]"
+        raise ValueError(f"VLearning {name}: got {value!r}; allowed: {allowed}")
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:

@@ -124,7 +124,7 @@ def _run_script(args, capsys, monkeypatch):
         ),
         ("--penalty-interval", "0", "'penalty_interval': got 0.0"),
         ("--learning-rate", "0", "learning_rate: got 0.0; allowed: (0, 1]"),
-        ("--batch-size", "0", "batch_size: got 0; allowed: [1, "),
+        ("--batch-size", "0", "batch_size: got 0; allowed: an integer in [1, "),
         ("--bad-fraction", "1.5", "bad_fraction: got 1.5; allowed: [0.0, 1.0]"),
         ("--eps-start", "2", "exploration_initial_eps: got 2.0"),
         ("--n-step", "0", "n_step: got 0"),

@@ -235,9 +235,12 @@ def test_a_corrupt_policy_file_is_refused_by_name(tmp_path):
         ({"seed": -1}, "seed: got -1; allowed: None or [0, 2**32 - 1]"),
         ({"seed": 1.5}, "seed: got 1.5"),
         ({"batch_size": True}, "batch_size: got True"),
+        ({"cases_per_episode": 2.5}, "cases_per_episode: got 2.5; allowed: an integer in [1, "),
+        ({"init_epochs": 1.5}, "init_epochs: got 1.5; allowed: an integer in [0, "),
+        ({"bad_fraction": float("nan")}, "bad_fraction: got nan; allowed: [0.0, 1.0]"),
     ],
 )
-def test_vlearning_refuses_bad_learning_rates_and_seeds(kwargs, message):
+def test_vlearning_refuses_bad_learning_rates_seeds_and_counts(kwargs, message):
     env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1)
     with pytest.raises(ValueError, match=re.escape(message)):
         VLearning("ValueNetPolicy", env, init_cases=0, **kwargs)
