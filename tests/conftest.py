@@ -1,3 +1,23 @@
+import runpy
+from pathlib import Path
+
 import matplotlib
+import pytest
 
 matplotlib.use("Agg")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture
+def run_script(capsys, monkeypatch):
+    """Runs one of the project's scripts in-process, as ``python SCRIPT ARGS`` would
+    from the current folder, until it exits; returns its exit code and stderr."""
+
+    def run(script: str, *args: str) -> tuple[object, str]:
+        monkeypatch.setattr("sys.argv", [script, *args])
+        with pytest.raises(SystemExit) as exit_info:
+            runpy.run_path(str(ROOT / script), run_name="__main__")
+        return exit_info.value.code, capsys.readouterr().err
+
+    return run

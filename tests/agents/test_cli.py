@@ -1,12 +1,8 @@
 import argparse
-import runpy
-from pathlib import Path
 
 import pytest
 
 from agents.cli import integer, number
-
-ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_integer_takes_its_range_and_refuses_the_rest_by_range():
@@ -41,13 +37,10 @@ def test_number_takes_its_range_and_refuses_nan_and_the_open_end():
     ],
 )
 def test_the_scripts_refuse_values_out_of_range_by_flag(
-    script, flag, value, capsys, monkeypatch, tmp_path
+    script, flag, value, run_script, monkeypatch, tmp_path
 ):
     monkeypatch.chdir(tmp_path)  # anything written would land here
-    monkeypatch.setattr("sys.argv", [script, flag, value])
-    with pytest.raises(SystemExit) as exit_info:
-        runpy.run_path(str(ROOT / script), run_name="__main__")
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
+    code, err = run_script(script, flag, value)
+    assert code == 2
     assert f"error: argument {flag}: '{value}'; allowed: " in err
     assert not any(tmp_path.iterdir())

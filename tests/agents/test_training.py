@@ -10,6 +10,7 @@ from agents.training import train
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from crowdnav_gym.config import CrowdNavConfig
 
+TRAIN_SCRIPT = "examples/train_sa_cadrl.py"
 SMALL_ENV = {"area_size": 6.0, "min_travel": 3.0, "v_pref_range": (0.8, 1.2), "time_limit": 12.0}
 TINY = {
     "init_cases": 3,
@@ -61,17 +62,10 @@ def test_a_run_resumes_from_its_checkpoint_with_the_commands_settings(tmp_path):
     ],
 )
 def test_the_training_script_refuses_bad_horizons_by_name(
-    flag, value, allowed, capsys, monkeypatch, tmp_path
+    flag, value, allowed, run_script, tmp_path
 ):
-    import runpy
-    from pathlib import Path
-
-    script = Path(__file__).resolve().parents[2] / "examples" / "train_sa_cadrl.py"
-    monkeypatch.setattr("sys.argv", [script.name, "--out", str(tmp_path / "w.pt"), flag, value])
-    with pytest.raises(SystemExit) as exit_info:
-        runpy.run_path(str(script), run_name="__main__")
-    assert exit_info.value.code == 2
-    err = capsys.readouterr().err
+    code, err = run_script(TRAIN_SCRIPT, "--out", str(tmp_path / "w.pt"), flag, value)
+    assert code == 2
     assert flag in err and allowed in err
     assert not (tmp_path / "w.pt").exists()
 
@@ -97,18 +91,6 @@ def test_train_refuses_a_zero_horizon_and_takes_a_fixed_one(tmp_path):
     assert la.horizon_distance is None and la.horizon == 1.0
 
 
-def _run_script(args, capsys, monkeypatch):
-    """Runs the training script in-process; its exit code and stderr."""
-    import runpy
-    from pathlib import Path
-
-    script = Path(__file__).resolve().parents[2] / "examples" / "train_sa_cadrl.py"
-    monkeypatch.setattr("sys.argv", [script.name, *args])
-    with pytest.raises(SystemExit) as exit_info:
-        runpy.run_path(str(script), run_name="__main__")
-    return exit_info.value.code, capsys.readouterr().err
-
-
 @pytest.mark.parametrize(
     "flag, value, named",
     [
@@ -132,18 +114,18 @@ def _run_script(args, capsys, monkeypatch):
     ],
 )
 def test_the_training_script_refuses_bad_settings_before_training(
-    flag, value, named, capsys, monkeypatch, tmp_path
+    flag, value, named, run_script, tmp_path
 ):
     out = tmp_path / "sub" / "w.pt"
-    code, err = _run_script(["--out", str(out), flag, value], capsys, monkeypatch)
+    code, err = run_script(TRAIN_SCRIPT, "--out", str(out), flag, value)
     assert code == 2 and "error: " in err and named in err
     assert "Traceback" not in err
     assert not (tmp_path / "sub").exists()  # nothing written
 
 
-def test_a_corrupt_checkpoint_is_a_usage_error_naming_the_file(capsys, monkeypatch, tmp_path):
+def test_a_corrupt_checkpoint_is_a_usage_error_naming_the_file(run_script, tmp_path):
     (tmp_path / "w.zip").write_bytes(b"not a zip")
-    code, err = _run_script(["--out", str(tmp_path / "w.pt")], capsys, monkeypatch)
+    code, err = run_script(TRAIN_SCRIPT, "--out", str(tmp_path / "w.pt"))
     assert code == 2
     assert f"checkpoint {tmp_path / 'w.zip'} cannot be resumed" in err and "delete" in err
     assert not (tmp_path / "w.pt").exists()
