@@ -253,9 +253,10 @@ def test_numpy_query_path_matches_the_differentiable_torch_path(name):
 
 def test_lookahead_reward_overrides_the_recorded_reward_field_by_field():
     shipped = agents.load_policy("sa-cadrl-right")
-    traded = agents.load_policy("sa-cadrl-right", lookahead_reward={"norm_penalty": -0.1})
-    assert traded.config.norm_penalty == traded.lookahead.config.norm_penalty == -0.1
-    assert shipped.config.norm_penalty == -0.25
+    traded = agents.load_policy("sa-cadrl-right", lookahead_reward={"norm_penalty": -0.025})
+    assert traded.config.norm_penalty == traded.lookahead.config.norm_penalty == -0.025
+    # The file's own lookahead q_n (-0.1), not the -0.05 its network learnt.
+    assert shipped.config.norm_penalty == shipped.lookahead.config.norm_penalty == -0.1
     # The other recorded fields stay (the file's 0.3 m lookahead comfort distance).
     assert traded.config.comfort_distance == shipped.config.comfort_distance == 0.3
     # A head-on neighbour on the agent's right, inside the right-handed passing set:
@@ -269,7 +270,7 @@ def test_lookahead_reward_overrides_the_recorded_reward_field_by_field():
     full = shipped.lookahead.norm_penalty(js)
     part = traded.lookahead.norm_penalty(js)
     assert full.min() < 0.0
-    assert np.allclose(part, full * 0.1 / 0.25)
+    assert np.allclose(part, full * 0.025 / 0.1)
 
 
 @pytest.mark.parametrize(

@@ -16,6 +16,10 @@ from crowdnav_gym import CrowdNavConfig, scenarios
 from crowdnav_gym.joint_state import DG, PSI, VPREF, VX, VY
 
 EARLIER_NONE = Path(__file__).parent / "data" / "sa-cadrl-none-earlier.pt"
+#: The SA-CADRL(rh) weights shipped until q_n = -0.05 (trained at -0.25), with which the
+#: heading chatter below was measured; the network shipped since turns sharply less often
+#: with the turning cost off as well.
+EARLIER_RIGHT = Path(__file__).parent / "data" / "sa-cadrl-right-earlier.pt"
 
 
 def _obs(cfg, psi, speed, dg=5.0, vp=1.2):
@@ -150,7 +154,8 @@ def test_turning_cost_stops_heading_chatter_in_self_play():
     # show the turning cost's own part (with them on, sharp turns are rare either way).
     cfg = CrowdNavConfig(num_agents=2, num_slots=3, velocity_window=1)
     cases = scenarios.test_set(6, 2, seed=2019, config=cfg, symmetric_fraction=1.0)
-    smooth = agents.load_policy("sa-cadrl-right", cfg)
-    free = agents.load_policy("sa-cadrl-right", cfg)
-    smooth.speed_cost = free.speed_cost = free.turn_cost = 0.0
-    assert _sharp_turns(smooth, cases, cfg) < 0.5 * _sharp_turns(free, cases, cfg)
+    for weights, ratio in ((EARLIER_RIGHT, 0.5), (None, 0.8)):
+        smooth = agents.load_policy("sa-cadrl-right", cfg, weights=weights)
+        free = agents.load_policy("sa-cadrl-right", cfg, weights=weights)
+        smooth.speed_cost = free.speed_cost = free.turn_cost = 0.0
+        assert _sharp_turns(smooth, cases, cfg) < ratio * _sharp_turns(free, cases, cfg)
