@@ -75,6 +75,7 @@ def train(
     horizon: float | None = None,
     horizon_distance: float | None = None,
     env_kwargs: dict[str, Any] | None = None,
+    lookahead_norm_penalty: float | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a value network and write ``out`` (weights), ``out`` with
     ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint).
@@ -83,7 +84,12 @@ def train(
     this function, the env's config or :class:`VLearning`) and for a checkpoint that
     cannot be read or was trained with another norm, agent count, network, reward or
     lookahead than asked for. A resumed run takes the fine-tuning settings it is given
-    (:meth:`VLearning.update_settings`, ``learning_rate``)."""
+    (:meth:`VLearning.update_settings`, ``learning_rate``).
+
+    ``lookahead_norm_penalty`` is the q_n with which the written policy's lookahead
+    charges R_norm (the record's ``lookahead_reward``; :func:`agents.load_policy` applies
+    it), where it should differ from the q_n the network learns (the env's
+    ``norm_penalty``). The run's own episodes and validations act with the env's q_n."""
     _check_int("episodes", episodes, 0, 10**9)
     _check_int("agents", agents, 2, 200)
     _check_int("seed", seed, 0, 2**32 - 1)
@@ -91,6 +97,18 @@ def train(
     _check_int("threads", threads, 1, 1024)
     if network not in NETWORKS:
         raise SettingsError(f"train network {network!r}; allowed: {' | '.join(NETWORKS)}")
+    acting = {"comfort_distance": LOOKAHEAD_COMFORT_DISTANCE}
+    if lookahead_norm_penalty is not None:
+        if norm == "none":
+            raise SettingsError(
+                "train lookahead_norm_penalty: a policy without a norm charges no R_norm; "
+                "allowed only with norm 'left' or 'right'"
+            )
+        try:
+            CrowdNavConfig(norm_penalty=lookahead_norm_penalty)
+        except (ValueError, TypeError) as e:
+            raise SettingsError(f"train lookahead_norm_penalty: {e}") from e
+        acting["norm_penalty"] = float(lookahead_norm_penalty)
     algo_kwargs = dict(algo_kwargs or {})
     policy_kwargs = {
         "network": network,
@@ -155,9 +173,10 @@ def train(
         if seconds > 0
         else None,
         # The reward the network learnt, which its policy's lookahead then scores with,
-        # but for the deliberate lookahead margin (see LOOKAHEAD_COMFORT_DISTANCE).
+        # but for the deliberate lookahead margin (see LOOKAHEAD_COMFORT_DISTANCE) and
+        # the lookahead's q_n where one is asked for.
         "reward": model.config.reward(),
-        "lookahead_reward": {"comfort_distance": LOOKAHEAD_COMFORT_DISTANCE},
+        "lookahead_reward": acting,
         "init_validation_loss": model.init_validation_loss,
         "training_curve": model.eval_history,
         "final_validation_metrics": final,

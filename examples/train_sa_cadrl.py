@@ -56,6 +56,13 @@ def main() -> None:
         help="env penalty_interval (s): proximity and norm penalties per this",
     )
     ap.add_argument("--norm-penalty", type=float, default=None, help="env q_n (<= 0)")
+    ap.add_argument(
+        "--lookahead-norm-penalty",
+        type=float,
+        default=None,
+        help="q_n the written policy's lookahead charges (recorded; the run itself acts "
+        "with --norm-penalty); the shipped lh/rh: -0.1, trained at -0.05",
+    )
     ap.add_argument("--n-step", type=int, default=None, help="n-step value targets")
     ap.add_argument("--gradient-steps", type=int, default=10, help="RMSprop updates/episode")
     ap.add_argument("--batch-size", type=int, default=256, help="pairs per RMSprop update")
@@ -107,6 +114,7 @@ def run(a: argparse.Namespace, env_kwargs: dict) -> dict:
         horizon=a.horizon,
         horizon_distance=a.horizon_distance,
         env_kwargs=env_kwargs,
+        lookahead_norm_penalty=a.lookahead_norm_penalty,
         algo_kwargs={
             "eval_interval": a.eval_interval,
             "cases_per_episode": a.cases_per_episode,

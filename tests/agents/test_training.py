@@ -111,6 +111,7 @@ def test_train_refuses_a_zero_horizon_and_takes_a_fixed_one(tmp_path):
         ("--eps-start", "2", "exploration_initial_eps: got 2.0"),
         ("--n-step", "0", "n_step: got 0"),
         ("--interacting-fraction", "-0.1", "interacting_fraction: got -0.1"),
+        ("--lookahead-norm-penalty", "0.1", "lookahead_norm_penalty: config field"),
     ],
 )
 def test_the_training_script_refuses_bad_settings_before_training(
@@ -121,6 +122,42 @@ def test_the_training_script_refuses_bad_settings_before_training(
     assert code == 2 and "error: " in err and named in err
     assert "Traceback" not in err
     assert not (tmp_path / "sub").exists()  # nothing written
+
+
+def test_a_lookahead_norm_penalty_needs_a_norm(run_script, tmp_path):
+    out = tmp_path / "w.pt"
+    code, err = run_script(
+        TRAIN_SCRIPT, "--out", str(out), "--norm", "none", "--lookahead-norm-penalty", "-0.1"
+    )
+    assert code == 2 and "charges no R_norm" in err and "'left' or 'right'" in err
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_the_lookahead_norm_penalty_is_recorded_and_acted_with(tmp_path):
+    out = tmp_path / "net.pt"
+    env = {**SMALL_ENV, "norm_penalty": -0.05}
+    record = train(
+        out,
+        norm="left",
+        agents=2,
+        episodes=1,
+        algo_kwargs=TINY,
+        env_kwargs=env,
+        lookahead_norm_penalty=-0.1,
+    )
+    assert record["reward"]["norm_penalty"] == -0.05
+    assert record["lookahead_reward"] == {
+        "comfort_distance": LOOKAHEAD_COMFORT_DISTANCE,
+        "norm_penalty": -0.1,
+    }
+    policy = agents.load_policy("sa-cadrl-left", CrowdNavConfig(num_slots=1), weights=out)
+    assert policy.lookahead.config.norm_penalty == -0.1
+    # Without the option the policy acts with the q_n its network learnt.
+    plain = tmp_path / "plain.pt"
+    train(plain, norm="left", agents=2, episodes=1, algo_kwargs=TINY, env_kwargs=env)
+    policy = agents.load_policy("sa-cadrl-left", CrowdNavConfig(num_slots=1), weights=plain)
+    assert policy.lookahead.config.norm_penalty == -0.05
 
 
 def test_a_corrupt_checkpoint_is_a_usage_error_naming_the_file(run_script, tmp_path):
