@@ -152,12 +152,9 @@ def test_the_lookahead_norm_penalty_is_recorded_and_acted_with(tmp_path):
         "norm_penalty": -0.1,
     }
     policy = agents.load_policy("sa-cadrl-left", CrowdNavConfig(num_slots=1), weights=out)
+    # Without the option a policy acts with the q_n its network learnt: asserted by
+    # test_a_run_resumes_from_its_checkpoint_with_the_commands_settings.
     assert policy.lookahead.config.norm_penalty == -0.1
-    # Without the option the policy acts with the q_n its network learnt.
-    plain = tmp_path / "plain.pt"
-    train(plain, norm="left", agents=2, episodes=1, algo_kwargs=TINY, env_kwargs=env)
-    policy = agents.load_policy("sa-cadrl-left", CrowdNavConfig(num_slots=1), weights=plain)
-    assert policy.lookahead.config.norm_penalty == -0.05
 
 
 def test_a_corrupt_checkpoint_is_a_usage_error_naming_the_file(run_script, tmp_path):
