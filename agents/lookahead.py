@@ -80,7 +80,7 @@ from crowdnav_gym.joint_state import (
     VY,
     R,
 )
-from crowdnav_gym.norms import GOAL_MARGIN, SIDES, violations_of
+from crowdnav_gym.norms import SIDES, straight_run_meets_sets, violations_of
 from crowdnav_gym.rewards import collision_reward, norm_charge, norm_reward
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
@@ -659,12 +659,15 @@ class Lookahead:
         the tolerance as the world judges arrival, with no penalty on the way. The run is
         taken as meeting nobody when its least surface gap to every real neighbour, held
         at the observed velocity (the lookahead's model of the others), is at least
-        ``free_run_clearance``, and, under a norm and farther than ``GOAL_MARGIN`` (3 m)
-        from the goal, the centres stay ``NORM_REACH`` apart, beyond every penalty set of
-        eq. 6-8 (nearer the goal no set applies): a run clear of contact may still cross within
-        the 2 m of the crossing set or pass on the wrong side (with a 1 m gap alone,
-        SA-CADRL(rh) crossed right-handed in 73 % of Table 1's 2-agent trajectories
-        instead of 79 %).
+        ``free_run_clearance``, and, under a norm, it meets no neighbour in a penalty set
+        of eq. 6-8 on the way (:func:`crowdnav_gym.norms.straight_run_meets_sets`): a run
+        clear of contact may still cross within the 2 m of the crossing set or pass on
+        the wrong side (with a 1 m gap alone, SA-CADRL(rh) crossed right-handed in 73 %
+        of Table 1's 2-agent trajectories instead of 79 %). Before that test, a run
+        under a norm had to keep its centre NORM_REACH (4.5 m) from every neighbour while
+        farther than 3 m from the goal, which left twice as many next states to the
+        network (6,670 against 3,365 of the 17,202 that the rollout states of
+        ``benchmarks/policy_speed.py`` lead to, SA-CADRL(rh)).
         Where it holds, the network's estimate is only noise on that value: a lone agent
         with the then-shipped SA-CADRL(rh) weights lost 0.27 s on average on 80 straight runs
         (0.66 s for v_pref < 0.6 m/s, holding a heading 15 degrees off its goal, worth
@@ -676,14 +679,8 @@ class Lookahead:
         nb = nxt[..., EGO_DIM:].reshape(*nxt.shape[:-1], k, OTHER_DIM)
         dg, vp, r = nxt[..., DG, None], nxt[..., VPREF, None], nxt[..., R, None]
         run = clip(dg - self.config.goal_tolerance, 0.0, None)
-        # The centre distance each real neighbour must keep; under a norm, nor may R_norm
-        # fire on the way, and no penalty set reaches beyond NORM_REACH.
+        # The centre distance each real neighbour must keep.
         reach = self.free_run_clearance + nb[..., OR] + r
-        if self.config.norm != "none":
-            # Within GOAL_MARGIN of the goal no penalty set applies (eq. 6-8 ask
-            # d_g > 3 m), and the run only comes nearer.
-            far = dg > GOAL_MARGIN
-            reach = reach + far * (clip(reach, NORM_REACH, None) - reach)
         virtual = nb[..., BON] <= 0.5
         values = self.value_bound(nxt)
         # A run that starts too near a neighbour is not free: in a query among neighbours
@@ -698,7 +695,14 @@ class Lookahead:
         t = clip(-(px * wx + py * wy) / clip(wx * wx + wy * wy, 1e-18, None), 0.0, None)
         t = (np.minimum if isinstance(t, np.ndarray) else torch.minimum)(t, run / vp)
         x, y = px + wx * t, py + wy * t
-        return (((x * x + y * y) ** 0.5 >= reach) | virtual).all(-1), values
+        clear = (((x * x + y * y) ** 0.5 >= reach) | virtual).all(-1)
+        if self.config.norm == "none":
+            return clear, values
+        # Nor may R_norm fire on the way.
+        meets = straight_run_meets_sets(
+            dg, vp, px, py, nb[..., OVX], wy, nb[..., PHI], nb[..., BON], SIDES[self.config.norm]
+        )
+        return clear & ~meets.any(-1), values
 
     def value_bound(self, nxt: Array) -> Array:
         """gamma^(max(d_g - goal tolerance, 0)) of joint states ``nxt`` (..., D), numpy or

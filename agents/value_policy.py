@@ -23,7 +23,7 @@ from crowdnav_gym.geometry import clip, wrap_angle
 from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, PSI, VPREF, VX, VY
 
 #: The greedy choice first computes R_norm for this many of each row's best actions
-#: (:meth:`ValuePolicy._greedy_with_norm`): numpy's per-operation cost makes a few cost
+#: (:meth:`ValuePolicy._with_norm_where_it_counts`): numpy's per-operation cost makes a few cost
 #: little more than one, and the best of several is seldom beaten by the rest, which
 #: would take a second round.
 FIRST_ROUND = 8
@@ -287,20 +287,50 @@ class ValuePolicy(Policy):
     def greedy(self, obs: np.ndarray, action_mask: Any = None) -> np.ndarray:
         """The best feasible action (B,) of each joint state (B, D), without exploration:
         argmax of :meth:`action_values`. R_norm is computed only for the actions that
-        can still win (:meth:`_greedy_with_norm`)."""
+        can still win (:meth:`_with_norm_where_it_counts`)."""
         pruned = self._adds_norm_last()
         q = self._values_before_norm(obs) if pruned else self.action_values(obs)
         if action_mask is not None:
             q = np.where(self._check_mask(action_mask, q.shape), q, -np.inf)
-        return self._greedy_with_norm(obs, q) if pruned else q.argmax(axis=1)
+        if pruned:
+            q = self._with_norm_where_it_counts(obs, q)
+        return self._break_ties(obs, q)
 
-    def _greedy_with_norm(self, obs: np.ndarray, q: np.ndarray) -> np.ndarray:
-        """argmax of ``q + R_norm`` per row, from the scores ``q`` (B, A) before R_norm,
-        with R_norm computed for few actions: it is never positive, so an action whose
-        score before it is below the best score found after it cannot win. The score
-        after R_norm is computed for each row's ``FIRST_ROUND`` best actions before it,
-        then for every other action scoring at least the best of those; the rest keep
-        -inf. Same argmax, ties included, as over every action."""
+    def _break_ties(self, obs: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """argmax of each row of scores ``q`` (B, A); where several actions share the best
+        score, the one whose next state the network values most (then the first).
+
+        Exact ties come from free runs (:meth:`Lookahead.free_run_values`), which are
+        worth their run's value whatever the network says: two mirror-image steps of a
+        symmetric scene that both leave the way to the goal free score the same, and the
+        first in the action list would win, whatever the norm. The network's estimate
+        carries what it learnt about the scene beyond the lookahead's model, e.g. that
+        overtaking a slower agent on the norm's side is worth more than on the other
+        (at the start of the canonical overtaking case, where the walker ahead has no
+        observed velocity yet, both wide steps are free runs)."""
+        best = q.argmax(axis=1)
+        tied = q == q[np.arange(len(q)), best][:, None]
+        rows = np.flatnonzero(tied.sum(axis=1) > 1)
+        if rows.size:
+            r, a = np.nonzero(tied[rows])
+            est = np.full((rows.size, q.shape[1]), -np.inf)
+            est[r, a] = self.next_state_values(obs[rows], r, a)
+            best[rows] = est.argmax(axis=1)
+        return best
+
+    def next_state_values(self, obs: np.ndarray, rows: np.ndarray, acts: np.ndarray) -> np.ndarray:
+        """The network's estimate (N,) of the next state that action ``acts[i]`` leads to
+        from joint state ``obs[rows[i]]`` (numpy)."""
+        nxt = self.lookahead.step(obs, norm=False)[0]
+        return self.value_fn(obs)(nxt[rows, acts].astype(np.float32))
+
+    def _with_norm_where_it_counts(self, obs: np.ndarray, q: np.ndarray) -> np.ndarray:
+        """``q + R_norm`` (B, A) from the scores ``q`` before R_norm, where it can be the
+        best of its row, -inf elsewhere; R_norm computed for few actions: it is never
+        positive, so an action whose score before it is below the best score found after
+        it cannot win. The score after R_norm is computed for each row's ``FIRST_ROUND``
+        best actions before it, then for every other action scoring at least the best of
+        those. Same best score and the same actions sharing it as over every action."""
         b, na = q.shape
         m = min(FIRST_ROUND, na)
         # Each row's m best actions before R_norm (in any order), then the rest that
@@ -315,7 +345,7 @@ class ValuePolicy(Policy):
         r, a = np.nonzero(rest)
         if r.size:
             final[r, a] = q[r, a] + self.lookahead.norm_penalty(obs, r, a)
-        return final.argmax(axis=1)
+        return final
 
     def _check_mask(self, action_mask: Any, shape: tuple[int, int]) -> np.ndarray:
         """The mask as bool (B, A); raises ``ValueError`` for a wrong shape or a row
@@ -384,26 +414,40 @@ class CADRLPolicy(ValuePolicy):
         )
         self.pair_lookahead = self._lookahead(self.config.replace(num_slots=1))
 
-    def lookahead_values(self, obs: Any) -> Any:
-        is_torch = isinstance(obs, torch.Tensor)
+    def _pairs(self, obs: Any) -> tuple[Any, Any]:
+        """Each agent's joint state with each neighbour slot alone (B K, 14), and which
+        slots count in the minimum (B, K): the real ones; an agent with no real
+        neighbour keeps slot 0 (far virtual agents). Virtual slots copy the closest
+        neighbour, so they never change the minimum."""
         b, k = obs.shape[0], self.config.num_slots
         nb = obs[:, EGO_DIM:].reshape(b, k, OTHER_DIM)
         ego = obs[:, None, :EGO_DIM]
-        if is_torch:
+        if isinstance(obs, torch.Tensor):
             pairs = torch.cat([ego.expand(b, k, EGO_DIM), nb], dim=-1)
         else:
             # Two block writes cost a fraction of concatenating a broadcast view.
             pairs = np.empty((b, k, EGO_DIM + OTHER_DIM))
             pairs[..., :EGO_DIM], pairs[..., EGO_DIM:] = ego, nb
-        q = self.pair_lookahead.action_values(self.value_fn(obs), pairs.reshape(b * k, -1))
-        q = q.reshape(b, k, -1)
-        # Virtual slots copy the closest neighbour, so they never change the minimum;
-        # an agent with no real neighbour keeps slot 0 (far virtual agents).
         real = nb[..., BON] > 0.5
         real[:, 0] = True
-        if is_torch:
+        return pairs.reshape(b * k, -1), real
+
+    def lookahead_values(self, obs: Any) -> Any:
+        pairs, real = self._pairs(obs)
+        q = self.pair_lookahead.action_values(self.value_fn(obs), pairs)
+        q = q.reshape(*real.shape, -1)
+        if isinstance(obs, torch.Tensor):
             return torch.where(real[..., None], q, torch.full_like(q, float("inf"))).amin(1)
         return _min_over_real_slots(q, real)
+
+    def next_state_values(self, obs: np.ndarray, rows: np.ndarray, acts: np.ndarray) -> np.ndarray:
+        """The worst over the real neighbours of the network's estimate (N,) of the next
+        pair state that action ``acts[i]`` leads to from ``obs[rows[i]]``."""
+        pairs, real = self._pairs(obs)
+        nxt = self.pair_lookahead.step(pairs, norm=False)[0]
+        nxt = nxt.reshape(*real.shape, *nxt.shape[1:])[rows, :, acts]  # (N, K, 14)
+        v = self.value_fn(obs)(nxt.astype(np.float32))
+        return np.where(real[rows], v, np.inf).min(axis=1)
 
 
 def _min_over_real_slots(q: np.ndarray, real: np.ndarray) -> np.ndarray:

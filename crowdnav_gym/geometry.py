@@ -122,6 +122,34 @@ def disc_entry_fraction(
     return clip((along - disc**0.5) / dd, 0.0, 1.0)
 
 
+def segment_meets_box(
+    px: Array,
+    py: Array,
+    dx: Array,
+    dy: Array,
+    duration: Array,
+    x_bounds: tuple[float, float],
+    y_bounds: tuple[float, float],
+) -> Array:
+    """Whether the point ``p + d t`` comes into the closed box ``x_bounds`` x
+    ``y_bounds`` for some ``t`` in [0, ``duration``] (numpy or torch; ``duration`` a
+    number or an array that broadcasts). Along each axis the point is within the box's
+    band between two times; the box is met where the two spans and [0, duration]
+    overlap. A negligible rate keeps its sign off zero (as :func:`_off_zero` does), so a
+    point at rest along an axis is within the band at all times or at none."""
+    enter_x, leave_x = _band_times(px, dx, *x_bounds)
+    enter_y, leave_y = _band_times(py, dy, *y_bounds)
+    enter = clip(_maximum(enter_x, enter_y), 0.0, None)
+    return enter <= _minimum(_minimum(leave_x, leave_y), duration)
+
+
+def _band_times(p: Array, rate: Array, lo: float, hi: float) -> tuple[Array, Array]:
+    """The times between which ``p + rate t`` lies within [lo, hi]."""
+    inv = 1.0 / _off_zero(rate)
+    a, b = (lo - p) * inv, (hi - p) * inv
+    return _minimum(a, b), _maximum(a, b)
+
+
 def point_segment_distance(
     px: Array, py: Array, dx: Array, dy: Array, gx: Array, gy: Array
 ) -> Array:

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_gym.geometry import wrap_angle
+from crowdnav_gym.geometry import clip, min_distance_over_step, segment_meets_box, wrap_angle
 from crowdnav_gym.joint_state import BON, DA, DG, OVX, OVY, PHI, PSI, PX, PY, VX, VY
 
 Array = Any
@@ -117,6 +117,53 @@ def violations_of(
             dvy = ovy - vy if side > 0 else vy - ovy
             crossing = crossing & ((ovx - vx) / dvy > 0)
     return {"passing": passing, "overtaking": overtaking, "crossing": crossing}
+
+
+def straight_run_meets_sets(
+    dg: Array,
+    vp: Array,
+    px: Array,
+    py: Array,
+    ovx: Array,
+    ovy: Array,
+    phi: Array,
+    bon: Array,
+    side: float,
+) -> Array:
+    """Whether an agent's straight run to its goal at preferred speed ``vp`` may meet
+    each neighbour in a penalty set of eq. 6-8 (``side`` as :func:`violations_of`)
+    while it is farther than ``GOAL_MARGIN`` from the goal: (..., K) from the agent's
+    ``dg``, ``vp`` (..., 1) and the neighbours' fields (..., K), numpy or torch.
+
+    On the run the agent's goal frame does not turn, its velocity is (v_pref, 0) and its
+    heading 0, and the neighbour is held at its observed velocity (the lookahead's model
+    of the others). So each set's heading, speed and phi~_rot conditions hold for the
+    whole run or not at all, and its position conditions bound a box (passing,
+    overtaking) or the 2 m disc (crossing) that the neighbour's relative motion, a
+    straight line, either meets within the run or does not. The test may err only
+    towards meeting: its bounds are closed, the sign of phi~_rot's ratio is read from
+    the product of its terms, and every neighbour is taken as the closest."""
+    far = (dg > GOAL_MARGIN) & (bon > 0.5)
+    run = clip(dg - GOAL_MARGIN, 0.0, None) / vp
+    wx, dphi = ovx - vp, wrap_angle(phi)
+    adphi = abs(dphi)
+    (pass_lo, pass_hi), (ovtk_lo, ovtk_hi) = _PY_BOUNDS[side]
+    passing = (adphi >= 3 * math.pi / 4) & segment_meets_box(
+        px, py, wx, ovy, run, (1.0, 4.0), (pass_lo, pass_hi)
+    )
+    overtaking = (
+        (adphi <= math.pi / 4)
+        & (vp * vp >= ovx * ovx + ovy * ovy)
+        & segment_meets_box(px, py, wx, ovy, run, (0.0, 3.0), (ovtk_lo, ovtk_hi))
+    )
+    lo_phi, hi_phi = _CROSSING_DPHI[side]
+    crossing = (
+        (dphi >= lo_phi)
+        & (dphi <= hi_phi)
+        & (side * wx * ovy >= 0.0)  # phi~_rot > 0 needs (v~x - v_x) (v~y - v_y) side > 0
+        & (min_distance_over_step(px, py, wx, ovy, run) <= 2.0)
+    )
+    return far & (passing | overtaking | crossing)
 
 
 #: The ``side`` argument of :func:`violations_of` per norm.

@@ -1,3 +1,5 @@
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -466,30 +468,52 @@ def test_a_bad_free_run_clearance_is_refused(bad):
         Lookahead(CrowdNavConfig(), horizon=2.0, free_run_clearance=bad)
 
 
-def test_under_a_norm_a_free_run_keeps_beyond_every_penalty_set():
-    # 3 m beside the run: clear of contact and comfort, but within the passing set's
-    # reach, so under a norm R_norm might still fire on the way.
-    js = _ego_with((3.0, 3.0, 0.0, 0.0))[None, None]
-    wide = _ego_with((3.0, 4.8, 0.0, 0.0))[None, None]
-    for norm, free, free_wide in (("none", True, True), ("right", False, True)):
+@pytest.mark.parametrize("backend", [np.asarray, torch.as_tensor])
+def test_under_a_norm_a_free_run_meets_no_penalty_set_on_the_way(backend):
+    # Clear of contact and comfort, each neighbour below leaves the run free without a
+    # norm; under one, a run on which R_norm would fire on the way is not free.
+    from crowdnav_gym.joint_state import EGO_DIM, PHI
+
+    def state(neighbour, phi):
+        js = _ego_with(neighbour)
+        js[EGO_DIM + PHI :: 8] = phi
+        return backend(js[None, None])
+
+    head_on_right = state((4.0, -1.5, -0.5, 0.0), math.pi)  # passing set of the right norm
+    head_on_left = state((4.0, 1.5, -0.5, 0.0), math.pi)
+    standing_beside = state((3.0, 3.0, 0.0, 0.0), 0.0)  # within 4.5 m, in no set
+    cases = {
+        "none": (True, True, True),
+        "right": (False, True, True),
+        "left": (True, False, True),
+    }
+    for norm, want in cases.items():
         la = Lookahead(CrowdNavConfig(norm=norm), horizon=2.0)
-        assert bool(la.free_run_values(js)[0][0, 0]) == free
-        assert bool(la.free_run_values(wide)[0][0, 0]) == free_wide
+        got = [
+            bool(la.free_run_values(js)[0][0, 0])
+            for js in (head_on_right, head_on_left, standing_beside)
+        ]
+        assert got == list(want), norm
 
 
 @pytest.mark.parametrize("backend", [np.asarray, torch.as_tensor])
 def test_under_a_norm_a_free_run_within_3_m_of_the_goal_needs_only_the_clearance(backend):
     # Eq. 6-8 apply only farther than 3 m from the goal, and the run only comes nearer:
-    # 2.5 m from the goal, a neighbour standing 1.6 m beside the run (a 1 m gap) leaves
-    # it free under a norm too; 6 m from the goal the same neighbour is within reach of
-    # the passing set.
+    # 2.5 m from the goal, a neighbour walking head-on 1.6 m to the right of the run (a
+    # 1 m gap) leaves it free under the right-handed norm too; 6 m from the goal the
+    # run meets it in the passing set.
+    from crowdnav_gym.joint_state import EGO_DIM, PHI
+
+    def state(dg):
+        js = _ego_with((1.5, -1.6, -0.5, 0.0), dg=dg)
+        js[EGO_DIM + PHI :: 8] = math.pi
+        return backend(js[None, None])
+
     la = Lookahead(CrowdNavConfig(norm="right"), horizon=2.0)
-    near = _ego_with((1.0, -1.6, 0.0, 0.0), dg=2.5)[None, None]
-    far = _ego_with((1.0, -1.6, 0.0, 0.0), dg=6.0)[None, None]
-    assert bool(la.free_run_values(backend(near))[0][0, 0])
-    assert not bool(la.free_run_values(backend(far))[0][0, 0])
+    assert bool(la.free_run_values(state(2.5))[0][0, 0])
+    assert not bool(la.free_run_values(state(6.0))[0][0, 0])
     plain = Lookahead(CrowdNavConfig(), horizon=2.0)
-    assert bool(plain.free_run_values(backend(far))[0][0, 0])
+    assert bool(plain.free_run_values(state(6.0))[0][0, 0])
 
 
 def test_the_value_bound_is_what_the_straight_run_is_worth():

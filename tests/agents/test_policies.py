@@ -177,11 +177,16 @@ def test_greedy_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(
         for _ in range(15):
             js = world_joint_states(env.unwrapped.world, np.arange(6), cfg)
             full = policy.action_values(js)
-            assert np.array_equal(policy.act_batch(js), full.argmax(axis=1))
+            # The same choice, exact ties broken alike, as over every action's score.
+            chosen = policy.act_batch(js)
+            assert np.array_equal(chosen, policy._break_ties(js, full))
+            assert np.array_equal(full[np.arange(len(js)), chosen], full.max(axis=1))
             mask = rng.random(full.shape) < 0.7
             mask[:, 40] = True
-            masked = np.where(mask, full, -np.inf).argmax(axis=1)
-            assert np.array_equal(policy.act_batch(js, action_mask=mask), masked)
+            masked = np.where(mask, full, -np.inf)
+            assert np.array_equal(
+                policy.act_batch(js, action_mask=mask), policy._break_ties(js, masked)
+            )
             changed += int((full.argmax(axis=1) != policy._values_before_norm(js).argmax(1)).sum())
             _, _, done, trunc, _ = env.step(40)
             if done or trunc:
@@ -297,3 +302,28 @@ def test_a_value_policy_with_a_short_horizon_caps_its_floor():
         assert np.allclose(policy.lookahead.horizons(vp), 1.0)
         default = cls(config=CrowdNavConfig())
         assert np.allclose(default.lookahead.horizons(vp)[:, 0], [4.0, 1.5])
+
+
+@pytest.mark.parametrize("norm", ["right", "left"])
+def test_exact_ties_go_to_the_action_the_network_values_more(norm):
+    # At the start of the canonical overtaking case the walker ahead has no observed
+    # velocity yet, and the wide steps 45 degrees to either side both leave the way to
+    # the goal free: their scores tie exactly (free runs are worth their run's value).
+    # The network's estimate decides, not the action's place in the list: rh steps to
+    # the left of the slower agent, lh to its right.
+    from agents.rollout import simulate
+
+    cfg = CrowdNavConfig(num_agents=4, num_slots=3)
+    policy = agents.load_policy(f"sa-cadrl-{norm}", cfg)
+    run = simulate(
+        scenarios.overtaking(), policy, cfg, np.random.default_rng(0), record_states=True
+    )
+    js = run.states[0, :1].astype(np.float64)
+    q = policy.action_values(js)[0]
+    tied = np.flatnonzero(q == q.max())
+    assert len(tied) >= 2
+    chosen = int(policy.act(js[0]))
+    est = policy.next_state_values(js, np.zeros(len(tied), dtype=int), tied)
+    assert chosen == tied[est.argmax()] and est.max() > est.min()
+    heading = np.arctan2(*policy.lookahead.actions_np[chosen, ::-1])
+    assert heading == pytest.approx(np.pi / 4 if norm == "right" else -np.pi / 4)

@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+import torch
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
@@ -7,6 +8,7 @@ from crowdnav_gym.geometry import (
     disc_entry_fraction,
     min_distance_over_step,
     point_segment_distance,
+    segment_meets_box,
     time_to_contact,
     time_within,
     wrap_angle,
@@ -114,3 +116,29 @@ def test_clip_takes_an_upper_bound_per_element_for_numpy_and_torch():
         clip(torch.as_tensor(x), None, torch.as_tensor(hi)).numpy(), np.minimum(x, hi)
     )
     assert np.array_equal(clip(torch.as_tensor(x), 0.0, 1.0).numpy(), np.clip(x, 0.0, 1.0))
+
+
+@settings(max_examples=300, deadline=None)
+@given(coord, coord, coord, coord, st.floats(0.0, 4.0))
+def test_segment_meets_box_matches_dense_sampling(px, py, vx, vy, duration):
+    box = ((1.0, 4.0), (-2.0, 0.0))
+    t = np.linspace(0.0, duration, 20001)
+    x, y = px + vx * t, py + vy * t
+    inside = (x >= 1.0) & (x <= 4.0) & (y >= -2.0) & (y <= 0.0)
+    # Deep inside somewhere, or everywhere at least 1e-3 m outside: not a graze.
+    depth = np.minimum.reduce([x - 1.0, 4.0 - x, y + 2.0, -y])
+    assume(depth.max() > 1e-3 or depth.max() < -1e-3)
+    got = segment_meets_box(*map(np.array, (px, py, vx, vy)), duration, *box)
+    assert bool(got) == bool(inside.any())
+    got_t = segment_meets_box(*map(torch.tensor, (px, py, vx, vy, duration)), *box)
+    assert bool(got_t) == bool(inside.any())
+
+
+def test_segment_meets_box_at_rest_along_an_axis():
+    box = ((1.0, 4.0), (-2.0, 0.0))
+    args = np.array([0.0, -1.0, 1.0, 0.0])  # moving along x at y = -1, inside the y-band
+    assert segment_meets_box(*args, 2.0, *box)
+    assert not segment_meets_box(*args, 0.5, *box)  # stops short of x = 1
+    assert not segment_meets_box(*np.array([0.0, 0.5, 1.0, 0.0]), 10.0, *box)  # y beside
+    assert segment_meets_box(*np.array([2.0, -1.0, 0.0, 0.0]), 0.0, *box)  # at rest inside
+    assert not segment_meets_box(*np.array([5.0, -1.0, 0.0, 0.0]), 9.0, *box)  # at rest out

@@ -6,7 +6,15 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.norms import in_norm_set, mirror, violations
+from crowdnav_gym.norms import (
+    GOAL_MARGIN,
+    SIDES,
+    in_norm_set,
+    mirror,
+    straight_run_meets_sets,
+    violations,
+    violations_of,
+)
 from crowdnav_gym.rewards import collision_reward, norm_reward
 
 
@@ -144,3 +152,71 @@ def test_monotone_proximity_penalty_grows_as_the_gap_shrinks():
         assert np.all(r > cfg.reward_collision)
     with pytest.raises(ValueError, match="proximity_penalty"):
         CrowdNavConfig(proximity_penalty="linear")
+
+
+def _run_violations(dg, vp, nb, side, dt=0.005):
+    """Whether sampling the straight run every ``dt`` finds the neighbour ``nb`` =
+    (px, py, vx, vy, phi) in a penalty set while farther than 3 m from the goal."""
+    px, py, vx, vy, phi = nb
+    t = np.arange(0.0, max(dg - GOAL_MARGIN, 0.0) / vp, dt)
+    rx, ry = px + (vx - vp) * t, py + vy * t
+    sets = violations_of(
+        dg - vp * t, vp, 0.0, rx, ry, vx, vy, np.hypot(rx, ry), phi + 0 * t, 1.0 + 0 * t, side
+    )
+    return bool((sets["passing"] | sets["overtaking"] | sets["crossing"]).any())
+
+
+def test_a_straight_run_said_to_miss_every_set_misses_them_along_the_way():
+    # The free-run test of the lookahead: it may err only towards meeting a set. On
+    # random neighbours within reach, each run it clears is sampled every 5 ms and
+    # found in no set; and of the runs it does not clear, nearly all do meet one.
+    rng = np.random.default_rng(7)
+    n = 3000
+    dg, vp = rng.uniform(2.0, 10.0, n), rng.uniform(0.3, 1.8, n)
+    nbs = np.stack(
+        [
+            rng.uniform(-3.0, 8.0, n),
+            rng.uniform(-4.0, 4.0, n),
+            rng.uniform(-1.8, 1.8, n),
+            rng.uniform(-1.8, 1.8, n),
+            rng.uniform(-math.pi, math.pi, n),
+        ],
+        axis=1,
+    )
+    for side in SIDES.values():
+        meets = straight_run_meets_sets(dg, vp, *nbs[:, :4].T, nbs[:, 4], np.ones(n), side)
+        found = np.array([_run_violations(dg[i], vp[i], nbs[i], side) for i in range(n)])
+        assert not (found & ~meets).any()
+        assert meets.sum() > 150 and (~meets).sum() > 150
+        assert found[meets].mean() > 0.97
+
+
+@pytest.mark.parametrize(
+    ("py", "right", "left"),
+    [(-1.5, True, False), (1.5, False, True), (3.0, False, False)],
+)
+def test_a_straight_run_meets_a_head_on_walker_only_on_the_wrong_side(py, right, left):
+    # Walking head-on 1.5 m to the agent's right is the right-handed passing set on the
+    # way (1 < p~x < 4, -2 < p~y < 0); on its left the left-handed one; 3 m beside, none.
+    args = (np.array([6.0]), np.array([1.0]), np.array([5.0]), np.array([py]))
+    walker = (np.array([-1.0]), np.array([0.0]), np.array([math.pi]), np.array([1.0]))
+    assert bool(straight_run_meets_sets(*args, *walker, SIDES["right"])[0]) == right
+    assert bool(straight_run_meets_sets(*args, *walker, SIDES["left"])[0]) == left
+    near_goal = (np.array([2.9]), *args[1:])
+    assert not straight_run_meets_sets(*near_goal, *walker, SIDES["right"])[0]
+    virtual = (*walker[:3], np.array([0.0]))
+    assert not straight_run_meets_sets(*args, *virtual, SIDES["right"])[0]
+
+
+def test_straight_run_meets_sets_in_torch_as_in_numpy():
+    import torch
+
+    rng = np.random.default_rng(3)
+    cols = [rng.uniform(3.5, 9.0, 500), rng.uniform(0.3, 1.8, 500)]
+    cols += [rng.uniform(-3, 6, 500), rng.uniform(-3, 3, 500)]
+    cols += [rng.uniform(-1.5, 1.5, 500), rng.uniform(-1.5, 1.5, 500)]
+    cols += [rng.uniform(-3.1, 3.1, 500), np.ones(500)]
+    for side in SIDES.values():
+        want = straight_run_meets_sets(*cols, side)
+        got = straight_run_meets_sets(*map(torch.as_tensor, cols), side)
+        assert np.array_equal(want, got.numpy())
