@@ -80,7 +80,7 @@ from crowdnav_gym.joint_state import (
     VY,
     R,
 )
-from crowdnav_gym.norms import SIDES, straight_run_meets_sets, violations_of
+from crowdnav_gym.norms import GOAL_MARGIN, SIDES, straight_run_meets_sets, violations_of
 from crowdnav_gym.rewards import collision_reward, norm_charge, norm_reward
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
@@ -695,14 +695,37 @@ class Lookahead:
         t = clip(-(px * wx + py * wy) / clip(wx * wx + wy * wy, 1e-18, None), 0.0, None)
         t = (np.minimum if isinstance(t, np.ndarray) else torch.minimum)(t, run / vp)
         x, y = px + wx * t, py + wy * t
-        clear = (((x * x + y * y) ** 0.5 >= reach) | virtual).all(-1)
+        dist = (x * x + y * y) ** 0.5
+        clear = ((dist >= reach) | virtual).all(-1)
         if self.config.norm == "none":
             return clear, values
-        # Nor may R_norm fire on the way.
+        # Nor may R_norm fire on the way. Only a real neighbour that comes within
+        # NORM_REACH of a clear run farther than 3 m from the goal can be in a set; the
+        # exact test runs on those alone (in a query, a few of the rows).
+        near = clear[..., None] & (dist < NORM_REACH) & ~virtual & (dg > GOAL_MARGIN)
+        if not bool(near.any()):
+            return clear, values
+        ego = nxt[..., None, :EGO_DIM]
+        ego = (
+            np.broadcast_to(ego, (*nb.shape[:-1], EGO_DIM))
+            if isinstance(ego, np.ndarray)
+            else ego.expand(*nb.shape[:-1], EGO_DIM)
+        )[near]
+        o = nb[near]
         meets = straight_run_meets_sets(
-            dg, vp, px, py, nb[..., OVX], wy, nb[..., PHI], nb[..., BON], SIDES[self.config.norm]
+            ego[:, DG],
+            ego[:, VPREF],
+            o[:, PX],
+            o[:, PY],
+            o[:, OVX],
+            o[:, OVY],
+            o[:, PHI],
+            o[:, BON],
+            SIDES[self.config.norm],
         )
-        return clear & ~meets.any(-1), values
+        hit = near & False
+        hit[near] = meets
+        return clear & ~hit.any(-1), values
 
     def value_bound(self, nxt: Array) -> Array:
         """gamma^(max(d_g - goal tolerance, 0)) of joint states ``nxt`` (..., D), numpy or

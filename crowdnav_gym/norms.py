@@ -148,22 +148,22 @@ def straight_run_meets_sets(
     wx, dphi = ovx - vp, wrap_angle(phi)
     adphi = abs(dphi)
     (pass_lo, pass_hi), (ovtk_lo, ovtk_hi) = _PY_BOUNDS[side]
-    passing = (adphi >= 3 * math.pi / 4) & segment_meets_box(
-        px, py, wx, ovy, run, (1.0, 4.0), (pass_lo, pass_hi)
-    )
-    overtaking = (
-        (adphi <= math.pi / 4)
-        & (vp * vp >= ovx * ovx + ovy * ovy)
-        & segment_meets_box(px, py, wx, ovy, run, (0.0, 3.0), (ovtk_lo, ovtk_hi))
-    )
     lo_phi, hi_phi = _CROSSING_DPHI[side]
-    crossing = (
-        (dphi >= lo_phi)
-        & (dphi <= hi_phi)
-        & (side * wx * ovy >= 0.0)  # phi~_rot > 0 needs (v~x - v_x) (v~y - v_y) side > 0
-        & (min_distance_over_step(px, py, wx, ovy, run) <= 2.0)
-    )
-    return far & (passing | overtaking | crossing)
+    # The heading conditions pick at most one kind per neighbour; the geometry of a kind
+    # no neighbour has is skipped.
+    passing = far & (adphi >= 3 * math.pi / 4)
+    if bool(passing.any()):
+        passing = passing & segment_meets_box(px, py, wx, ovy, run, (1.0, 4.0), (pass_lo, pass_hi))
+    overtaking = far & (adphi <= math.pi / 4) & (vp * vp >= ovx * ovx + ovy * ovy)
+    if bool(overtaking.any()):
+        overtaking = overtaking & segment_meets_box(
+            px, py, wx, ovy, run, (0.0, 3.0), (ovtk_lo, ovtk_hi)
+        )
+    # phi~_rot > 0 needs side (v~x - v_x) (v~y - v_y) > 0.
+    crossing = far & (dphi >= lo_phi) & (dphi <= hi_phi) & (side * wx * ovy >= 0.0)
+    if bool(crossing.any()):
+        crossing = crossing & (min_distance_over_step(px, py, wx, ovy, run) <= 2.0)
+    return passing | overtaking | crossing
 
 
 #: The ``side`` argument of :func:`violations_of` per norm.

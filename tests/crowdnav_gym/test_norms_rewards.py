@@ -220,3 +220,37 @@ def test_straight_run_meets_sets_in_torch_as_in_numpy():
         want = straight_run_meets_sets(*cols, side)
         got = straight_run_meets_sets(*map(torch.as_tensor, cols), side)
         assert np.array_equal(want, got.numpy())
+
+
+def _crossing_pair(speed_a, angle, speed_b=1.0):
+    """A at the origin heading along +x (its goal ahead); B 1 m ahead and 1 m to A's
+    left, heading at ``angle`` (rad, negative: across A's way from left to right), its
+    goal ahead of it. Each agent's block of the other, each in its own goal frame."""
+    c, s = math.cos(angle), math.sin(angle)
+    vb = (speed_b * c, speed_b * s)
+    a_sees = other(1.0, 1.0, vx=vb[0], vy=vb[1], phi=angle)
+    # B's frame: x along its heading; A relative to B, and A's velocity, rotated.
+    rx, ry = -1.0, -1.0
+    px, py = c * rx + s * ry, -s * rx + c * ry
+    vx, vy = c * speed_a, -s * speed_a
+    b_sees = other(px, py, vx=vx, vy=vy, phi=-angle)
+    return (ego(vx=speed_a), a_sees), (ego(vx=speed_b), b_sees)
+
+
+def test_a_close_right_angle_crossing_is_in_a_set_of_each_side_at_once():
+    # Whoever goes first: the agent the other comes at from its left is in the
+    # right-handed crossing set, the other in the left-handed one, so the norm
+    # preference of such a crossing is one trajectory each way.
+    for speed_a in (0.2, 1.0, 1.5):
+        (ea, oa), (eb, ob) = _crossing_pair(speed_a, -math.pi / 2)
+        assert hits(ea, oa, "right")["crossing"] and not hits(ea, oa, "left")["crossing"]
+        assert hits(eb, ob, "left")["crossing"] and not hits(eb, ob, "right")["crossing"]
+
+
+def test_at_an_acute_crossing_the_slower_agent_from_the_right_is_in_no_set():
+    # Crossing at 60 degrees, A is in the right-handed set only while faster than B's
+    # speed along A's way (1 m/s x cos 60 = 0.5 m/s); B stays in the left-handed one.
+    for speed_a, a_in in ((0.3, False), (0.45, False), (0.7, True), (1.0, True)):
+        (ea, oa), (eb, ob) = _crossing_pair(speed_a, -math.pi / 3)
+        assert hits(ea, oa, "right")["crossing"] == a_in
+        assert hits(eb, ob, "left")["crossing"]
