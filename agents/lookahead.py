@@ -80,7 +80,7 @@ from crowdnav_gym.joint_state import (
     VY,
     R,
 )
-from crowdnav_gym.norms import GOAL_MARGIN, SIDES, straight_run_meets_sets, violations_of
+from crowdnav_gym.norms import SIDES, straight_run_meets_sets, violations_of
 from crowdnav_gym.rewards import collision_reward, norm_charge, norm_reward
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
@@ -699,22 +699,15 @@ class Lookahead:
         clear = ((dist >= reach) | virtual).all(-1)
         if self.config.norm == "none":
             return clear, values
-        # Nor may R_norm fire on the way. Only a real neighbour that comes within
-        # NORM_REACH of a clear run farther than 3 m from the goal can be in a set; the
-        # exact test runs on those alone (in a query, a few of the rows).
-        near = clear[..., None] & (dist < NORM_REACH) & ~virtual & (dg > GOAL_MARGIN)
+        # Nor may R_norm fire on the way. Only a neighbour that comes within NORM_REACH
+        # of a clear run can be in a set; the exact test runs on those alone.
+        near = clear[..., None] & (dist < NORM_REACH)
         if not bool(near.any()):
             return clear, values
-        ego = nxt[..., None, :EGO_DIM]
-        ego = (
-            np.broadcast_to(ego, (*nb.shape[:-1], EGO_DIM))
-            if isinstance(ego, np.ndarray)
-            else ego.expand(*nb.shape[:-1], EGO_DIM)
-        )[near]
-        o = nb[near]
+        o, per_slot = nb[near], 0.0 * px
         meets = straight_run_meets_sets(
-            ego[:, DG],
-            ego[:, VPREF],
+            (dg + per_slot)[near],
+            (vp + per_slot)[near],
             o[:, PX],
             o[:, PY],
             o[:, OVX],

@@ -128,12 +128,12 @@ def segment_meets_box(
     dx: Array,
     dy: Array,
     duration: Array,
-    x_bounds: tuple[float, float],
-    y_bounds: tuple[float, float],
+    x_bounds: tuple[Array, Array],
+    y_bounds: tuple[Array, Array],
 ) -> Array:
     """Whether the point ``p + d t`` comes into the closed box ``x_bounds`` x
-    ``y_bounds`` for some ``t`` in [0, ``duration``] (numpy or torch; ``duration`` a
-    number or an array that broadcasts). Along each axis the point is within the box's
+    ``y_bounds`` for some ``t`` in [0, ``duration``] (numpy or torch; ``duration`` and
+    the bounds numbers or arrays that broadcast). Along each axis the point is within the box's
     band between two times; the box is met where the two spans and [0, duration]
     overlap. A negligible rate keeps its sign off zero (as :func:`_off_zero` does), so a
     point at rest along an axis is within the band at all times or at none."""
@@ -143,7 +143,7 @@ def segment_meets_box(
     return enter <= _minimum(_minimum(leave_x, leave_y), duration)
 
 
-def _band_times(p: Array, rate: Array, lo: float, hi: float) -> tuple[Array, Array]:
+def _band_times(p: Array, rate: Array, lo: Array, hi: Array) -> tuple[Array, Array]:
     """The times between which ``p + rate t`` lies within [lo, hi]."""
     inv = 1.0 / _off_zero(rate)
     a, b = (lo - p) * inv, (hi - p) * inv

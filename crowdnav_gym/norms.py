@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_gym.geometry import clip, min_distance_over_step, segment_meets_box, wrap_angle
+from crowdnav_gym.geometry import clip, segment_meets_box, wrap_angle
 from crowdnav_gym.joint_state import BON, DA, DG, OVX, OVY, PHI, PSI, PX, PY, VX, VY
 
 Array = Any
@@ -149,21 +149,26 @@ def straight_run_meets_sets(
     adphi = abs(dphi)
     (pass_lo, pass_hi), (ovtk_lo, ovtk_hi) = _PY_BOUNDS[side]
     lo_phi, hi_phi = _CROSSING_DPHI[side]
-    # The heading conditions pick at most one kind per neighbour; the geometry of a kind
+    # The heading conditions pick at most one kind per neighbour, so one box test serves
+    # passing and overtaking, each neighbour with its kind's box; the geometry of a kind
     # no neighbour has is skipped.
-    passing = far & (adphi >= 3 * math.pi / 4)
-    if bool(passing.any()):
-        passing = passing & segment_meets_box(px, py, wx, ovy, run, (1.0, 4.0), (pass_lo, pass_hi))
-    overtaking = far & (adphi <= math.pi / 4) & (vp * vp >= ovx * ovx + ovy * ovy)
-    if bool(overtaking.any()):
-        overtaking = overtaking & segment_meets_box(
-            px, py, wx, ovy, run, (0.0, 3.0), (ovtk_lo, ovtk_hi)
+    passing = adphi >= 3 * math.pi / 4
+    boxed = far & (passing | ((adphi <= math.pi / 4) & (vp * vp >= ovx * ovx + ovy * ovy)))
+    if bool(boxed.any()):
+        x_bounds = (passing * 1.0, 3.0 + passing * 1.0)  # passing (1, 4), overtaking (0, 3)
+        y_bounds = (
+            ovtk_lo + passing * (pass_lo - ovtk_lo),
+            ovtk_hi + passing * (pass_hi - ovtk_hi),
         )
+        boxed = boxed & segment_meets_box(px, py, wx, ovy, run, x_bounds, y_bounds)
     # phi~_rot > 0 needs side (v~x - v_x) (v~y - v_y) > 0.
-    crossing = far & (dphi >= lo_phi) & (dphi <= hi_phi) & (side * wx * ovy >= 0.0)
+    crossing = far & (dphi >= lo_phi) & (dphi <= hi_phi) & (wx * ovy * side >= 0.0)
     if bool(crossing.any()):
-        crossing = crossing & (min_distance_over_step(px, py, wx, ovy, run) <= 2.0)
-    return passing | overtaking | crossing
+        # Within 2 m at the closest approach of the run, t = -(p . w) / |w|^2 clipped.
+        t = clip(-(px * wx + py * ovy) / clip(wx * wx + ovy * ovy, 1e-18, None), 0.0, run)
+        x, y = px + wx * t, py + ovy * t
+        crossing = crossing & (x * x + y * y <= 4.0)
+    return boxed | crossing
 
 
 #: The ``side`` argument of :func:`violations_of` per norm.
