@@ -309,9 +309,9 @@ class ValuePolicy(Policy):
         (at the start of the canonical overtaking case, where the walker ahead has no
         observed velocity yet, both wide steps are free runs)."""
         best = q.argmax(axis=1)
-        tied = q == q[np.arange(len(q)), best][:, None]
-        rows = np.flatnonzero(tied.sum(axis=1) > 1)
-        if rows.size:
+        tied = q == q.max(axis=1, keepdims=True)
+        if np.count_nonzero(tied) > len(q):  # some row has more than one best action
+            rows = np.flatnonzero(tied.sum(axis=1) > 1)
             r, a = np.nonzero(tied[rows])
             est = np.full((rows.size, q.shape[1]), -np.inf)
             est[r, a] = self.next_state_values(obs[rows], r, a)
