@@ -716,7 +716,7 @@ class Lookahead:
             o[:, BON],
             SIDES[self.config.norm],
         )
-        hit = near & False
+        hit = near & False  # all False, numpy or torch alike
         hit[near] = meets
         return clear & ~hit.any(-1), values
 
