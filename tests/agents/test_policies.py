@@ -327,3 +327,30 @@ def test_exact_ties_go_to_the_action_the_network_values_more(norm):
     assert chosen == tied[est.argmax()] and est.max() > est.min()
     heading = np.arctan2(*policy.lookahead.actions_np[chosen, ::-1])
     assert heading == pytest.approx(np.pi / 4 if norm == "right" else -np.pi / 4)
+
+
+def test_cadrl_values_a_next_state_by_its_worst_real_neighbour():
+    # The tie-break's estimate for CADRL: the two-agent network on the next pair state
+    # with each real neighbour alone, the worst of them.
+    from crowdnav_gym.joint_state import BON, EGO_DIM, OTHER_DIM
+
+    cfg = CrowdNavConfig(num_agents=4, crowd="noncooperative")
+    env = CrowdNavEnv(config=cfg)
+    env.reset(seed=1)
+    for _ in range(5):
+        env.step(40)
+    js = world_joint_states(env.unwrapped.world, np.arange(4), cfg)
+    policy = agents.load_policy("cadrl", cfg)
+    rows, acts = np.array([0, 1, 2, 3, 0]), np.array([3, 10, 40, 45, 20])
+    got = policy.next_state_values(js, rows, acts)
+    for value, r, a in zip(got, rows, acts, strict=True):
+        worst = np.inf
+        for k in range(cfg.num_slots):
+            block = js[r, EGO_DIM + OTHER_DIM * k : EGO_DIM + OTHER_DIM * (k + 1)]
+            if k > 0 and block[BON] < 0.5:
+                continue
+            pair = np.concatenate([js[r, :EGO_DIM], block])[None]
+            nxt = policy.pair_lookahead.step(pair, norm=False)[0][0, a]
+            worst = min(worst, float(policy.value_fn(pair)(nxt[None].astype(np.float32))[0]))
+        assert value == pytest.approx(worst, abs=1e-6)
+    assert len(set(np.round(got, 6))) == len(got)  # distinct states, distinct values
