@@ -1,0 +1,46 @@
+"""The README's commands end to end, sized small: the main demo and the Table 1 benchmark
+run as a user runs them and write what they say they write."""
+
+import json
+import runpy
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _run(script: str, *args: str, monkeypatch, capsys) -> str:
+    monkeypatch.setattr("sys.argv", [script, *args])
+    runpy.run_path(str(ROOT / script), run_name="__main__")
+    return capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_the_demo_runs_every_shipped_policy_and_writes_its_picture(tmp_path, monkeypatch, capsys):
+    out = _run("examples/demo.py", "--out", str(tmp_path), monkeypatch=monkeypatch, capsys=capsys)
+    rows = [line.split() for line in out.splitlines() if line.split()[:1] != ["policy"]]
+    rows = [r for r in rows if len(r) == 5]
+    names = {"orca", "cadrl", "sa-cadrl-none", "sa-cadrl-left", "sa-cadrl-right"}
+    assert {r[0] for r in rows} == names
+    assert all(r[2] == "True" for r in rows)  # every policy reaches both cases' goals
+    assert (tmp_path / "demo.png").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_table1_writes_its_json_and_markdown_beside_the_papers(tmp_path, monkeypatch, capsys):
+    args = ["--cases", "2", "--agents", "2", "--processes", "1", "--out", str(tmp_path)]
+    args += ["--policies", "orca", "sa-cadrl-right"]
+    out = _run("benchmarks/table1.py", *args, monkeypatch=monkeypatch, capsys=capsys)
+    assert "Paper (Chen et al., IROS 2017, Table 1)" in out
+    results = json.loads((tmp_path / "table1.json").read_text())["results"]
+    assert set(results) == {"2-agents/orca", "2-agents/sa-cadrl-right"}
+    for res in results.values():
+        summary = res["summary"]
+        assert np.isfinite(summary["extra_time_avg"]) and summary["extra_time_avg"] >= 0.0
+        assert summary["success_rate"] + summary["collision_rate"] + summary["timeout_rate"] == (
+            pytest.approx(100.0)
+        )
+    table = (tmp_path / "table1.md").read_text()
+    assert "| 2 | ORCA |" in table and "| 2 | SA-CADRL(rh) |" in table
