@@ -30,6 +30,7 @@ def load_policy(
     weights: str | Path | None = None,
     untrained: bool = False,
     lookahead_reward: dict | None = None,
+    norm_window: float | None = None,
 ) -> Policy:
     """The policy called ``name`` (one of :data:`POLICY_NAMES`).
 
@@ -41,13 +42,17 @@ def load_policy(
     a fresh network instead (for training or tests). ``lookahead_reward`` overrides
     reward fields of the lookahead last, e.g. ``{"norm_penalty": -0.1}`` to trade norm
     compliance for time (the paper: the trade-off "can be controlled by tuning q_n").
+    ``norm_window`` (s) charges R_norm only over the first seconds of the lookahead
+    horizon (:attr:`agents.lookahead.Lookahead.norm_window`); None, the default, over the
+    whole horizon.
     """
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(POLICY_NAMES)}")
     config = config or CrowdNavConfig()
     if name == "orca":
-        if lookahead_reward is not None:
-            raise ValueError("load_policy('orca'): ORCA has no lookahead to take lookahead_reward")
+        for option, value in (("lookahead_reward", lookahead_reward), ("norm_window", norm_window)):
+            if value is not None:
+                raise ValueError(f"load_policy('orca'): ORCA has no lookahead to take {option}")
         from agents.orca import ORCAPolicy
 
         return ORCAPolicy(config)
@@ -92,7 +97,7 @@ def load_policy(
         except (TypeError, ValueError) as err:
             raise ValueError(f"load_policy({name!r}): lookahead_reward is invalid: {err}") from err
     cls = CADRLPolicy if name == "cadrl" else SACADRLPolicy
-    return cls(net, config, name=name)
+    return cls(net, config, name=name, norm_window=norm_window)
 
 
 def _reward_fields(part: object, what: str) -> dict:

@@ -112,7 +112,8 @@ class ValuePolicy(Policy):
 
     Each agent looks ahead ``horizon_distance / v_pref`` seconds, at least
     ``shortest_horizon`` and at most ``horizon`` (``horizon_distance=None``: ``horizon``
-    for every agent).
+    for every agent); ``norm_window`` limits R_norm to the first seconds of the horizon
+    (:attr:`Lookahead.norm_window`).
 
     With an ``action_mask`` (the env's ``info["action_mask"]`` among static obstacles),
     the greedy action is the best feasible one, as SA-CADRL chooses among the feasible
@@ -131,6 +132,7 @@ class ValuePolicy(Policy):
         speed_cost: float = DEFAULT_SPEED_COST,
         horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
         shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
+        norm_window: float | None = None,
     ) -> None:
         super().__init__(config)
         for field, value, unit in (
@@ -144,6 +146,7 @@ class ValuePolicy(Policy):
         self.horizon = horizon
         self.horizon_distance = horizon_distance
         self.shortest_horizon = shortest_horizon
+        self.norm_window = norm_window
         self.turn_cost = float(turn_cost)
         self.speed_cost = float(speed_cost)
         self.lookahead = self._lookahead(self.config)
@@ -165,6 +168,7 @@ class ValuePolicy(Policy):
             horizon=self.horizon,
             horizon_distance=self.horizon_distance,
             shortest_horizon=self.shortest_horizon,
+            norm_window=self.norm_window,
         )
 
     def value_fn(self, like: Any):
@@ -376,6 +380,7 @@ class SACADRLPolicy(ValuePolicy):
         speed_cost: float = DEFAULT_SPEED_COST,
         horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
         shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
+        norm_window: float | None = None,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else SymmetricValueNet(num_slots=config.num_slots)
@@ -385,7 +390,15 @@ class SACADRLPolicy(ValuePolicy):
                 f"num_slots={config.num_slots}; make the env with num_slots={net.num_slots}"
             )
         super().__init__(
-            net, config, name, horizon, turn_cost, speed_cost, horizon_distance, shortest_horizon
+            net,
+            config,
+            name,
+            horizon,
+            turn_cost,
+            speed_cost,
+            horizon_distance,
+            shortest_horizon,
+            norm_window,
         )
 
 
@@ -406,11 +419,20 @@ class CADRLPolicy(ValuePolicy):
         speed_cost: float = DEFAULT_SPEED_COST,
         horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
         shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
+        norm_window: float | None = None,
     ) -> None:
         config = config or CrowdNavConfig()
         net = net if net is not None else CADRLValueNet()
         super().__init__(
-            net, config, name, horizon, turn_cost, speed_cost, horizon_distance, shortest_horizon
+            net,
+            config,
+            name,
+            horizon,
+            turn_cost,
+            speed_cost,
+            horizon_distance,
+            shortest_horizon,
+            norm_window,
         )
         self.pair_lookahead = self._lookahead(self.config.replace(num_slots=1))
 

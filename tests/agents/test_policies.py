@@ -354,3 +354,46 @@ def test_cadrl_values_a_next_state_by_its_worst_real_neighbour():
             worst = min(worst, float(policy.value_fn(pair)(nxt[None].astype(np.float32))[0]))
         assert value == pytest.approx(worst, abs=1e-6)
     assert len(set(np.round(got, 6))) == len(got)  # distinct states, distinct values
+
+
+def test_a_norm_window_charges_r_norm_only_early_in_the_horizon():
+    # A walker head-on 1 m to the agent's right, 6 m ahead, closing at 2 m/s: walking
+    # straight on, the agent meets it in the right-handed passing set (p~x < 4) after
+    # 1 s of its 2 s horizon. Charged over the whole horizon that costs; within a 0.5 s
+    # window it does not. The horizons themselves do not change.
+    from crowdnav_gym.joint_state import BON, DA, EGO_DIM, OR, OVX, PHI, PX, PY
+
+    cfg = CrowdNavConfig(num_agents=2, num_slots=3, norm="right")
+    js = np.zeros((1, EGO_DIM + 3 * 8))
+    js[0, :EGO_DIM] = [8.0, 1.0, 1.0, 0.0, 0.0, 0.3]
+    nb = np.zeros(8)
+    nb[[PX, PY, OVX, OR, PHI, BON]] = [6.0, -1.0, -1.0, 0.3, np.pi, 1.0]
+    nb[DA] = np.hypot(6.0, -1.0)
+    js[0, EGO_DIM:] = np.tile(nb, 3)
+    js[0, EGO_DIM + 8 + BON :: 8] = 0.0  # the empty slots: virtual copies
+    whole = agents.load_policy("sa-cadrl-right", cfg)
+    early = agents.load_policy("sa-cadrl-right", cfg, norm_window=0.5)
+    assert early.lookahead.norm_window == 0.5
+    straight = int(np.argmin(np.hypot(*(whole.lookahead.actions_np - [1.0, 0.0]).T)))
+    assert whole.lookahead.norm_penalty(js)[0, straight] < 0.0
+    assert early.lookahead.norm_penalty(js)[0, straight] == 0.0
+    vp = np.array([[0.3], [1.0], [1.8]])
+    assert np.array_equal(whole.lookahead.horizons(vp), early.lookahead.horizons(vp))
+    # Never more than over the whole horizon, anywhere, and the torch path agrees.
+    env = CrowdNavEnv(config=CrowdNavConfig(num_agents=4, crowd="noncooperative", norm="right"))
+    env.reset(seed=2)
+    scene = world_joint_states(env.unwrapped.world, np.arange(4))
+    cfg4 = CrowdNavConfig(num_agents=4, norm="right")
+    whole4 = agents.load_policy("sa-cadrl-right", cfg4)
+    early4 = agents.load_policy("sa-cadrl-right", cfg4, norm_window=0.5)
+    assert (early4.lookahead.norm_penalty(scene) >= whole4.lookahead.norm_penalty(scene)).all()
+    q = early4.action_values(torch.as_tensor(scene)).detach().numpy()
+    assert np.allclose(q, early4.action_values(scene), atol=1e-5)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, 11.0, "0.5", True])
+def test_a_bad_norm_window_is_refused_by_name(bad):
+    with pytest.raises(ValueError, match="norm_window"):
+        agents.load_policy("sa-cadrl-right", norm_window=bad)
+    with pytest.raises(ValueError, match="ORCA has no lookahead to take norm_window"):
+        agents.load_policy("orca", norm_window=0.5)
