@@ -375,13 +375,10 @@ class SACADRLPolicy(ValuePolicy):
         net: SymmetricValueNet | None = None,
         config: CrowdNavConfig | None = None,
         name: str = "sa-cadrl",
-        horizon: float = DEFAULT_HORIZON,
-        turn_cost: float = DEFAULT_TURN_COST,
-        speed_cost: float = DEFAULT_SPEED_COST,
-        horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
-        shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
-        norm_window: float | None = None,
+        **options: Any,
     ) -> None:
+        """``net`` defaults to a fresh network for ``config``'s slots; ``options`` are
+        :class:`ValuePolicy`'s lookahead and smoothness settings, by keyword."""
         config = config or CrowdNavConfig()
         net = net if net is not None else SymmetricValueNet(num_slots=config.num_slots)
         if net.num_slots != config.num_slots:
@@ -389,17 +386,7 @@ class SACADRLPolicy(ValuePolicy):
                 f"{name}: network built for {net.num_slots} neighbour slots, env config has "
                 f"num_slots={config.num_slots}; make the env with num_slots={net.num_slots}"
             )
-        super().__init__(
-            net,
-            config,
-            name,
-            horizon,
-            turn_cost,
-            speed_cost,
-            horizon_distance,
-            shortest_horizon,
-            norm_window,
-        )
+        super().__init__(net, config, name, **options)
 
 
 class CADRLPolicy(ValuePolicy):
@@ -414,26 +401,13 @@ class CADRLPolicy(ValuePolicy):
         net: CADRLValueNet | None = None,
         config: CrowdNavConfig | None = None,
         name: str = "cadrl",
-        horizon: float = DEFAULT_HORIZON,
-        turn_cost: float = DEFAULT_TURN_COST,
-        speed_cost: float = DEFAULT_SPEED_COST,
-        horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
-        shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
-        norm_window: float | None = None,
+        **options: Any,
     ) -> None:
+        """``net`` defaults to a fresh network; ``options`` are :class:`ValuePolicy`'s
+        lookahead and smoothness settings, by keyword."""
         config = config or CrowdNavConfig()
         net = net if net is not None else CADRLValueNet()
-        super().__init__(
-            net,
-            config,
-            name,
-            horizon,
-            turn_cost,
-            speed_cost,
-            horizon_distance,
-            shortest_horizon,
-            norm_window,
-        )
+        super().__init__(net, config, name, **options)
         self.pair_lookahead = self._lookahead(self.config.replace(num_slots=1))
 
     def _pairs(self, obs: Any) -> tuple[Any, Any]:
