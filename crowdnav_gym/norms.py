@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from crowdnav_gym.geometry import clip, segment_meets_box, wrap_angle
+from crowdnav_gym.geometry import clip, min_distance_over_step, segment_meets_box, wrap_angle
 from crowdnav_gym.joint_state import BON, DA, DG, OVX, OVY, PHI, PSI, PX, PY, VX, VY
 
 Array = Any
@@ -164,10 +164,7 @@ def straight_run_meets_sets(
     # phi~_rot > 0 needs side (v~x - v_x) (v~y - v_y) > 0.
     crossing = far & (dphi >= lo_phi) & (dphi <= hi_phi) & (wx * ovy * side >= 0.0)
     if bool(crossing.any()):
-        # Within 2 m at the closest approach of the run, t = -(p . w) / |w|^2 clipped.
-        t = clip(-(px * wx + py * ovy) / clip(wx * wx + ovy * ovy, 1e-18, None), 0.0, run)
-        x, y = px + wx * t, py + ovy * t
-        crossing = crossing & (x * x + y * y <= 4.0)
+        crossing = crossing & (min_distance_over_step(px, py, wx, ovy, run) <= 2.0)
     return boxed | crossing
 
 
