@@ -43,8 +43,11 @@ def load_policy(
     reward fields of the lookahead last, e.g. ``{"norm_penalty": -0.1}`` to trade norm
     compliance for time (the paper: the trade-off "can be controlled by tuning q_n").
     ``norm_window`` (s) charges R_norm only over the first seconds of the lookahead
-    horizon (:attr:`agents.lookahead.Lookahead.norm_window`); None, the default, over the
-    whole horizon.
+    horizon (:attr:`agents.lookahead.Lookahead.norm_window`); None, the default, takes
+    the window the weight file records (its ``"lookahead"`` metadata, see
+    :func:`agents.training.train`), or the whole horizon where it records none. A window
+    of 10 s (the longest allowed, no shorter than any horizon) charges the whole horizon
+    whatever the file records.
     """
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(POLICY_NAMES)}")
@@ -86,6 +89,8 @@ def load_policy(
             )
         check_slots(net, config.num_slots, path)
         config = _with_trained_reward(config, meta, path)
+        if norm_window is None:
+            norm_window = _recorded_norm_window(meta, path)
         want = CADRLValueNet if name == "cadrl" else SymmetricValueNet
         if not isinstance(net, want):
             raise ValueError(
@@ -111,6 +116,25 @@ def _reward_fields(part: object, what: str) -> dict:
             f"{', '.join(REWARD_FIELDS)}; got {part!r}"
         )
     return dict(part)
+
+
+def _recorded_norm_window(meta: dict, path: Path) -> float | None:
+    """The R_norm window (s) a weight file's ``"lookahead"`` metadata records, or None;
+    a ``ValueError`` naming the file for a record that is not one."""
+    options = meta.get("lookahead", {})
+    if not isinstance(options, dict) or not set(options) <= {"norm_window"}:
+        raise ValueError(
+            f"{path}: metadata 'lookahead' must map 'norm_window' to seconds; got {options!r}"
+        )
+    window = options.get("norm_window")
+    if window is not None:
+        from agents.lookahead import Lookahead
+
+        try:  # the lookahead's own check, named after the file
+            Lookahead(CrowdNavConfig(), norm_window=window)
+        except ValueError as err:
+            raise ValueError(f"{path}: metadata 'lookahead': {err}") from err
+    return window
 
 
 def _with_trained_reward(config: CrowdNavConfig, meta: dict, path: Path) -> CrowdNavConfig:

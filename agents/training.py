@@ -14,6 +14,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
 
+from agents.lookahead import Lookahead
 from agents.sb3.policies import NETWORKS
 from agents.sb3.vlearning import SETTING_RANGES, VLearning, check_learning_rate
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
@@ -76,6 +77,7 @@ def train(
     horizon_distance: float | None = None,
     env_kwargs: dict[str, Any] | None = None,
     lookahead_norm_penalty: float | None = None,
+    lookahead_norm_window: float | None = None,
 ) -> dict[str, Any]:
     """Train (or resume) a value network and write ``out`` (weights), ``out`` with
     ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint).
@@ -89,7 +91,10 @@ def train(
     ``lookahead_norm_penalty`` is the q_n with which the written policy's lookahead
     charges R_norm (the record's ``lookahead_reward``; :func:`agents.load_policy` applies
     it), where it should differ from the q_n the network learns (the env's
-    ``norm_penalty``). The run's own episodes and validations act with the env's q_n."""
+    ``norm_penalty``). ``lookahead_norm_window`` (s) is the window of the horizon over
+    which it charges R_norm (the record's ``lookahead``;
+    :attr:`agents.lookahead.Lookahead.norm_window`). The run's own episodes and
+    validations act with the env's q_n over the whole horizon."""
     _check_int("episodes", episodes, 0, 10**9)
     _check_int("agents", agents, 2, 200)
     _check_int("seed", seed, 0, 2**32 - 1)
@@ -109,6 +114,18 @@ def train(
         except (ValueError, TypeError) as e:
             raise SettingsError(f"train lookahead_norm_penalty: {e}") from e
         acting["norm_penalty"] = float(lookahead_norm_penalty)
+    options = {}
+    if lookahead_norm_window is not None:
+        if norm == "none":
+            raise SettingsError(
+                "train lookahead_norm_window: a policy without a norm charges no R_norm; "
+                "allowed only with norm 'left' or 'right'"
+            )
+        try:
+            Lookahead(CrowdNavConfig(), norm_window=lookahead_norm_window)
+        except (ValueError, TypeError) as e:
+            raise SettingsError(f"train lookahead_norm_window: {e}") from e
+        options["norm_window"] = float(lookahead_norm_window)
     algo_kwargs = dict(algo_kwargs or {})
     policy_kwargs = {
         "network": network,
@@ -177,6 +194,7 @@ def train(
         # the lookahead's q_n where one is asked for.
         "reward": model.config.reward(),
         "lookahead_reward": acting,
+        **({"lookahead": options} if options else {}),
         "init_validation_loss": model.init_validation_loss,
         "training_curve": model.eval_history,
         "final_validation_metrics": final,

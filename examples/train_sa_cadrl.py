@@ -61,7 +61,14 @@ def main() -> None:
         type=float,
         default=None,
         help="q_n the written policy's lookahead charges (recorded; the run itself acts "
-        "with --norm-penalty); the shipped lh/rh: -0.1, trained at -0.05",
+        "with --norm-penalty); the shipped lh/rh: -0.25, trained at -0.05",
+    )
+    ap.add_argument(
+        "--lookahead-norm-window",
+        type=float,
+        default=None,
+        help="seconds at the start of the lookahead horizon over which the written "
+        "policy charges R_norm (recorded; default the whole horizon); the shipped lh/rh: 0.5",
     )
     ap.add_argument("--n-step", type=int, default=None, help="n-step value targets")
     ap.add_argument("--gradient-steps", type=int, default=10, help="RMSprop updates/episode")
@@ -115,6 +122,7 @@ def run(a: argparse.Namespace, env_kwargs: dict) -> dict:
         horizon_distance=a.horizon_distance,
         env_kwargs=env_kwargs,
         lookahead_norm_penalty=a.lookahead_norm_penalty,
+        lookahead_norm_window=a.lookahead_norm_window,
         algo_kwargs={
             "eval_interval": a.eval_interval,
             "cases_per_episode": a.cases_per_episode,

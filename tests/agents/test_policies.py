@@ -260,8 +260,10 @@ def test_lookahead_reward_overrides_the_recorded_reward_field_by_field():
     shipped = agents.load_policy("sa-cadrl-right")
     traded = agents.load_policy("sa-cadrl-right", lookahead_reward={"norm_penalty": -0.025})
     assert traded.config.norm_penalty == traded.lookahead.config.norm_penalty == -0.025
-    # The file's own lookahead q_n (-0.1), not the -0.05 its network learnt.
-    assert shipped.config.norm_penalty == shipped.lookahead.config.norm_penalty == -0.1
+    # The file's own lookahead q_n (-0.25) and R_norm window (0.5 s), not the -0.05 its
+    # network learnt over the whole horizon.
+    assert shipped.config.norm_penalty == shipped.lookahead.config.norm_penalty == -0.25
+    assert shipped.lookahead.norm_window == traded.lookahead.norm_window == 0.5
     # The other recorded fields stay (the file's 0.3 m lookahead comfort distance).
     assert traded.config.comfort_distance == shipped.config.comfort_distance == 0.3
     # A head-on neighbour on the agent's right, inside the right-handed passing set:
@@ -275,7 +277,7 @@ def test_lookahead_reward_overrides_the_recorded_reward_field_by_field():
     full = shipped.lookahead.norm_penalty(js)
     part = traded.lookahead.norm_penalty(js)
     assert full.min() < 0.0
-    assert np.allclose(part, full * 0.025 / 0.1)
+    assert np.allclose(part, full * 0.025 / 0.25)
 
 
 @pytest.mark.parametrize(
@@ -371,7 +373,7 @@ def test_a_norm_window_charges_r_norm_only_early_in_the_horizon():
     nb[DA] = np.hypot(6.0, -1.0)
     js[0, EGO_DIM:] = np.tile(nb, 3)
     js[0, EGO_DIM + 8 + BON :: 8] = 0.0  # the empty slots: virtual copies
-    whole = agents.load_policy("sa-cadrl-right", cfg)
+    whole = agents.load_policy("sa-cadrl-right", cfg, norm_window=10.0)
     early = agents.load_policy("sa-cadrl-right", cfg, norm_window=0.5)
     assert early.lookahead.norm_window == 0.5
     straight = int(np.argmin(np.hypot(*(whole.lookahead.actions_np - [1.0, 0.0]).T)))
@@ -384,11 +386,56 @@ def test_a_norm_window_charges_r_norm_only_early_in_the_horizon():
     env.reset(seed=2)
     scene = world_joint_states(env.unwrapped.world, np.arange(4))
     cfg4 = CrowdNavConfig(num_agents=4, norm="right")
-    whole4 = agents.load_policy("sa-cadrl-right", cfg4)
+    whole4 = agents.load_policy("sa-cadrl-right", cfg4, norm_window=10.0)
     early4 = agents.load_policy("sa-cadrl-right", cfg4, norm_window=0.5)
     assert (early4.lookahead.norm_penalty(scene) >= whole4.lookahead.norm_penalty(scene)).all()
     q = early4.action_values(torch.as_tensor(scene)).detach().numpy()
     assert np.allclose(q, early4.action_values(scene), atol=1e-5)
+
+
+def test_a_weight_files_recorded_norm_window_is_acted_with_unless_overridden(tmp_path):
+    from agents.weights_io import load_network, save_network
+
+    net, meta = load_network(agents.weights_path("sa-cadrl-right"))
+    plain = {k: v for k, v in meta.items() if k != "lookahead"}
+    save_network(net, tmp_path / "plain.pt", plain)
+    save_network(net, tmp_path / "early.pt", {**plain, "lookahead": {"norm_window": 1.0}})
+    cfg = CrowdNavConfig(num_agents=4, crowd="noncooperative", norm="right")
+    env = CrowdNavEnv(config=cfg)
+    env.reset(seed=3)
+    for _ in range(6):
+        env.step(env.action_space.sample())
+    scene = world_joint_states(env.unwrapped.world, np.arange(4))
+
+    def load(path, **kw):
+        return agents.load_policy("sa-cadrl-right", cfg, weights=tmp_path / path, **kw)
+
+    assert load("plain.pt").lookahead.norm_window is None
+    assert load("early.pt").lookahead.norm_window == 1.0
+    assert load("early.pt", norm_window=0.5).lookahead.norm_window == 0.5
+    # The longest window allowed charges every horizon whole: the file's record undone.
+    whole = load("early.pt", norm_window=10.0).action_values(scene)
+    assert np.array_equal(whole, load("plain.pt").action_values(scene))
+    assert not np.array_equal(whole, load("early.pt").action_values(scene))
+
+
+@pytest.mark.parametrize(
+    "record, named",
+    [
+        ({"norm_window": -1.0}, "norm_window -1.0; allowed"),
+        ({"norm_window": "0.5"}, "norm_window '0.5'; allowed"),
+        ({"horizon": 2.0}, "must map 'norm_window' to seconds"),
+        (0.5, "must map 'norm_window' to seconds"),
+    ],
+)
+def test_a_bad_recorded_norm_window_names_the_file(record, named, tmp_path):
+    from agents.weights_io import load_network, save_network
+
+    net, meta = load_network(agents.weights_path("sa-cadrl-right"))
+    path = save_network(net, tmp_path / "bad.pt", {**meta, "lookahead": record})
+    with pytest.raises(ValueError, match="bad.pt: metadata 'lookahead'") as err:
+        agents.load_policy("sa-cadrl-right", weights=path)
+    assert named in str(err.value)
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, 11.0, "0.5", True])

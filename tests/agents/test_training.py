@@ -43,9 +43,11 @@ def test_a_run_resumes_from_its_checkpoint_with_the_commands_settings(tmp_path):
     # policy's lookahead scores with it.
     assert record["reward"] == CrowdNavConfig(**SMALL_ENV).reward()
     assert record["lookahead_reward"] == {"comfort_distance": LOOKAHEAD_COMFORT_DISTANCE}
+    assert "lookahead" not in record  # no R_norm window asked for
     policy = agents.load_policy("sa-cadrl-right", CrowdNavConfig(num_slots=1), weights=out)
     lookahead = {**record["reward"], "comfort_distance": LOOKAHEAD_COMFORT_DISTANCE}
     assert policy.config.reward() == lookahead
+    assert policy.lookahead.norm_window is None  # R_norm over the whole horizon
     # A third call asks for no more episodes: nothing trains, the weights stay.
     before = {k: v.clone() for k, v in model.policy.value_net.state_dict().items()}
     train(out, norm="right", agents=2, episodes=3, algo_kwargs=more, env_kwargs=SMALL_ENV)
@@ -112,6 +114,8 @@ def test_train_refuses_a_zero_horizon_and_takes_a_fixed_one(tmp_path):
         ("--n-step", "0", "n_step: got 0"),
         ("--interacting-fraction", "-0.1", "interacting_fraction: got -0.1"),
         ("--lookahead-norm-penalty", "0.1", "lookahead_norm_penalty: config field"),
+        ("--lookahead-norm-window", "0", "lookahead_norm_window: norm_window 0.0; allowed"),
+        ("--lookahead-norm-window", "11", "lookahead_norm_window: norm_window 11.0; allowed"),
     ],
 )
 def test_the_training_script_refuses_bad_settings_before_training(
@@ -124,12 +128,14 @@ def test_the_training_script_refuses_bad_settings_before_training(
     assert not (tmp_path / "sub").exists()  # nothing written
 
 
-def test_a_lookahead_norm_penalty_needs_a_norm(run_script, tmp_path):
+@pytest.mark.parametrize(
+    "flag, value", [("--lookahead-norm-penalty", "-0.1"), ("--lookahead-norm-window", "0.5")]
+)
+def test_a_lookahead_norm_setting_needs_a_norm(flag, value, run_script, tmp_path):
     out = tmp_path / "w.pt"
-    code, err = run_script(
-        TRAIN_SCRIPT, "--out", str(out), "--norm", "none", "--lookahead-norm-penalty", "-0.1"
-    )
+    code, err = run_script(TRAIN_SCRIPT, "--out", str(out), "--norm", "none", flag, value)
     assert code == 2 and "charges no R_norm" in err and "'left' or 'right'" in err
+    assert flag[2:].replace("-", "_") in err
     assert not out.exists()
 
 
@@ -145,16 +151,19 @@ def test_the_lookahead_norm_penalty_is_recorded_and_acted_with(tmp_path):
         algo_kwargs=TINY,
         env_kwargs=env,
         lookahead_norm_penalty=-0.1,
+        lookahead_norm_window=0.5,
     )
     assert record["reward"]["norm_penalty"] == -0.05
     assert record["lookahead_reward"] == {
         "comfort_distance": LOOKAHEAD_COMFORT_DISTANCE,
         "norm_penalty": -0.1,
     }
+    assert record["lookahead"] == {"norm_window": 0.5}
     policy = agents.load_policy("sa-cadrl-left", CrowdNavConfig(num_slots=1), weights=out)
-    # Without the option a policy acts with the q_n its network learnt: asserted by
-    # test_a_run_resumes_from_its_checkpoint_with_the_commands_settings.
+    # Without the options a policy acts with the q_n its network learnt over the whole
+    # horizon: asserted by test_a_run_resumes_from_its_checkpoint_with_the_commands_settings.
     assert policy.lookahead.config.norm_penalty == -0.1
+    assert policy.lookahead.norm_window == 0.5
 
 
 def test_a_corrupt_checkpoint_is_a_usage_error_naming_the_file(run_script, tmp_path):
