@@ -17,7 +17,8 @@ the paper's figures and writes ``table1.json`` and ``table1.md`` to ``--out``.
 ``--weights sa-cadrl-right=runs/mine.pt`` puts your own trained weights in a policy's
 row. Each value policy scores its lookahead with the reward its weight file records
 (the one it was trained with; see :func:`agents.load_policy`), so weights trained with
-another reward than the defaults are scored with theirs; the JSON records each row's.
+another reward than the defaults are scored with theirs; the JSON records each row's,
+and the R_norm window its lookahead charges (``norm_window``, from the weight file).
 """
 
 from __future__ import annotations
@@ -162,7 +163,9 @@ def main() -> None:
             res["seconds"] = round(time.perf_counter() - t0, 1)
             res["weights"] = path
             if name != "orca":
-                res["lookahead_reward"] = agents.load_policy(name, config, path).config.reward()
+                policy = agents.load_policy(name, config, path)
+                res["lookahead_reward"] = policy.config.reward()
+                res["norm_window"] = policy.lookahead.norm_window
             results[f"{n}-agents/{name}"] = res
             label = LABELS[name] + (" minimax" if name == "cadrl" and n > 2 else "")
             label += f" ({path})" if path else ""
@@ -204,6 +207,7 @@ def main() -> None:
                     "seconds": v["seconds"],
                     "weights": v["weights"],
                     "lookahead_reward": v.get("lookahead_reward"),
+                    "norm_window": v.get("norm_window"),
                 }
                 for k, v in results.items()
             },

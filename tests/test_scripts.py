@@ -36,6 +36,10 @@ def test_table1_writes_its_json_and_markdown_beside_the_papers(tmp_path, monkeyp
     assert "Paper (Chen et al., IROS 2017, Table 1)" in out
     results = json.loads((tmp_path / "table1.json").read_text())["results"]
     assert set(results) == {"2-agents/orca", "2-agents/sa-cadrl-right"}
+    # Each value policy's row records the lookahead it acted with: the weight file's.
+    rh = results["2-agents/sa-cadrl-right"]
+    assert rh["norm_window"] == 0.5 and rh["lookahead_reward"]["norm_penalty"] == -0.25
+    assert results["2-agents/orca"]["norm_window"] is None
     for res in results.values():
         summary = res["summary"]
         assert np.isfinite(summary["extra_time_avg"]) and summary["extra_time_avg"] >= 0.0
