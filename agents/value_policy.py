@@ -20,7 +20,7 @@ from agents.lookahead import Lookahead
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import clip, wrap_angle
-from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, PSI, VPREF, VX, VY
+from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI, VPREF, VX, VY
 
 #: The greedy choice first computes R_norm for this many of each row's best actions
 #: (:meth:`ValuePolicy._with_norm_where_it_counts`): numpy's per-operation cost makes a few cost
@@ -156,6 +156,8 @@ class ValuePolicy(Policy):
         self._action_heading = np.arctan2(ua[:, 1], ua[:, 0])
         self._action_speed = np.hypot(ua[:, 0], ua[:, 1])  # in units of v_pref
         self._action_moves = (self._action_speed > 0.0).astype(np.float64)
+        still = np.flatnonzero(self._action_speed == 0.0)
+        self._stand = int(still[0]) if still.size else None
         self._rate_per_metre = -math.log(self.lookahead.gamma)
         self.epsilon = 0.0
         self.rng = np.random.default_rng(0)
@@ -187,11 +189,59 @@ class ValuePolicy(Policy):
 
     def action_values(self, obs: Any) -> Any:
         """(B, A) scores of the candidate actions of joint states (B, D): the lookahead's
-        R(s, u) + gamma^(horizon v_pref) V(s_next), less the smoothness cost. numpy in,
-        numpy out (fast path); torch in, torch out (differentiable)."""
+        R(s, u) + gamma^(horizon v_pref) V(s_next), less the smoothness cost, with
+        standing still in a state it leaves as it is scored by what follows it
+        (:meth:`_score_standing`). numpy in, numpy out (fast path); torch in, torch out
+        (differentiable)."""
+        return self._score_standing(obs, self._scores(obs))
+
+    def _scores(self, obs: Any) -> Any:
+        """:meth:`action_values` before :meth:`_score_standing`."""
         if isinstance(obs, torch.Tensor) or not self._adds_norm_last():
             return self._less_smoothness_cost(self.lookahead_values(obs), obs)
         return self._values_before_norm(obs) + self.lookahead.norm_penalty(obs)
+
+    def _at_rest_among_resting(self, obs: Any) -> Any:
+        """(B,) whether the agent and every real neighbour have zero observed velocity:
+        then standing still leaves the joint state exactly as it is, since the
+        lookahead holds the others at their observed velocity."""
+        k = (obs.shape[-1] - EGO_DIM) // OTHER_DIM
+        nb = obs[:, EGO_DIM:].reshape(obs.shape[0], k, OTHER_DIM)
+        still = (nb[..., OVX] == 0) & (nb[..., OVY] == 0) | (nb[..., BON] <= 0.5)
+        return (obs[:, VX] == 0) & (obs[:, VY] == 0) & still.all(-1)
+
+    def _score_standing(self, obs: Any, q: Any) -> Any:
+        """Scores ``q`` (B, A) with standing still rescored where it leaves the state as
+        it is (:meth:`_at_rest_among_resting`): its next state is then the state
+        itself, and what the agent can get from there is not the network's value of
+        it but what acting from it is worth, the best score of the other candidates
+        (-inf for infeasible ones). Standing is scored as its step's reward plus that
+        best score discounted over its horizon, so it wins only where every way on is
+        worth less than waiting; scored with the network's value, it can stay a hair
+        above setting off, which pays the speed-change cost, step after step while
+        nothing changes. Two SA-CADRL(rh) agents 2.3 m apart in a swap, each with its
+        goal where the other stands, stood for good that way (2 of the 800 trajectories
+        of the 2-agent gate set timed out)."""
+        stand = self._stand
+        if stand is None:
+            return q
+        static = self._at_rest_among_resting(obs)
+        if not bool(static.any()):
+            return q
+        torch_in = isinstance(q, torch.Tensor)
+        rows = torch.nonzero(static)[:, 0] if torch_in else np.flatnonzero(static)
+        _, reward, discount, _ = self.lookahead.step(obs[rows])
+        others = q[rows].clone() if torch_in else q[rows].copy()
+        others[:, stand] = -math.inf
+        best = others.max(dim=1).values if torch_in else others.max(axis=1)
+        after = reward[:, stand] + discount[:, stand] * best
+        if torch_in:
+            after = after.to(q.dtype)
+        # Where standing is the only feasible action it keeps its score.
+        keep = torch.isinf(best) if torch_in else np.isinf(best)
+        out = q.clone() if torch_in else q.copy()
+        out[rows, stand] = (torch.where if torch_in else np.where)(keep, q[rows, stand], after)
+        return out
 
     def _adds_norm_last(self) -> bool:
         """Whether R_norm is added to the action values as the last term (numpy):
@@ -298,6 +348,18 @@ class ValuePolicy(Policy):
             q = np.where(self._check_mask(action_mask, q.shape), q, -np.inf)
         if pruned:
             q = self._with_norm_where_it_counts(obs, q)
+        if self._stand is not None:
+            # Where standing may win in a state it leaves as it is, every score counts.
+            # Rescored, it can overtake the best way on b only if its step's reward r
+            # (never positive before arrival) exceeds (1 - discount) b, so only if b < 0.
+            top = q.max(axis=1)
+            may_win = (q[:, self._stand] == top) | (top < 0.0)
+            rows = np.flatnonzero(may_win & self._at_rest_among_resting(obs))
+            if rows.size:
+                full = self._scores(obs[rows])
+                if action_mask is not None:
+                    full = np.where(self._check_mask(action_mask, q.shape)[rows], full, -np.inf)
+                q[rows] = self._score_standing(obs[rows], full)
         return self._break_ties(obs, q)
 
     def _break_ties(self, obs: np.ndarray, q: np.ndarray) -> np.ndarray:

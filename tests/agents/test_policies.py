@@ -10,7 +10,7 @@ from agents.value_policy import CADRLPolicy, SACADRLPolicy
 from agents.weights_io import save_network
 from crowdnav_gym import CrowdNavEnv, scenarios
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.joint_state import world_joint_states
+from crowdnav_gym.joint_state import VX, world_joint_states
 
 
 def test_unknown_policy_name_lists_the_allowed_ones():
@@ -183,7 +183,8 @@ def test_greedy_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(
             assert np.array_equal(full[np.arange(len(js)), chosen], full.max(axis=1))
             mask = rng.random(full.shape) < 0.7
             mask[:, 40] = True
-            masked = np.where(mask, full, -np.inf)
+            # Standing is rescored over the feasible actions alone (test_standing.py).
+            masked = policy._score_standing(js, np.where(mask, policy._scores(js), -np.inf))
             assert np.array_equal(
                 policy.act_batch(js, action_mask=mask), policy._break_ties(js, masked)
             )
@@ -217,6 +218,10 @@ def test_minimax_picks_the_action_whose_worst_neighbour_is_best():
     obs, _ = env.reset(seed=0)
     policy = CADRLPolicy(DistanceNet(), cfg)
     js = obs[None].astype(np.float64)
+    # The agent creeps forward at 1 mm/s (below the turning cost's threshold), so that
+    # the scene is not one that standing leaves as it is: with DistanceNet's negative
+    # values standing would be rescored above every way on (tested apart).
+    js[0, VX] = 1e-3
     per_neighbour = []
     for slot in range(cfg.num_slots):
         block = js[:, 6 + 8 * slot : 14 + 8 * slot]
@@ -224,7 +229,7 @@ def test_minimax_picks_the_action_whose_worst_neighbour_is_best():
         per_neighbour.append(policy.pair_lookahead.action_values(policy.value_fn(pair), pair)[0])
     q = np.stack(per_neighbour[:2])  # slot 2 is virtual
     expected = int(q.min(axis=0).argmax())
-    assert policy.act(obs) == expected
+    assert policy.act(js[0]) == expected
     assert expected != int(q[0].argmax()) and expected != int(q[1].argmax())
 
 

@@ -67,7 +67,11 @@ def test_speed_change_cost_is_seconds_of_travel_per_v_pref_of_change():
         # One step of the speed grid is free; stopping and setting off pay 0.8 v_pref.
         assert np.all(cost[np.abs(speed - now) < 0.2 + 1e-6] == 0.0)
         assert np.isclose(cost.max(), 2.0 * rate * 0.8)
-    # The scores are the lookahead's values less both costs, in numpy and in torch.
+    # The scores are the lookahead's values less both costs, in numpy and in torch (for
+    # the agent in motion: at rest, with the neighbour at rest too, standing is
+    # rescored, test_standing.py).
+    js = _obs(cfg, psi=0.3, speed=1.2)
+    cost = policy.speed_change_cost(js)[0]
     q = policy.action_values(js)
     assert np.allclose(q, policy.lookahead_values(js) - policy.turning_cost(js) - cost)
     qt = policy.action_values(torch.as_tensor(js, dtype=torch.float32))
