@@ -348,19 +348,27 @@ class ValuePolicy(Policy):
             q = np.where(self._check_mask(action_mask, q.shape), q, -np.inf)
         if pruned:
             q = self._with_norm_where_it_counts(obs, q)
-        if self._stand is not None:
-            # Where standing may win in a state it leaves as it is, every score counts.
-            # Rescored, it can overtake the best way on b only if its step's reward r
-            # (never positive before arrival) exceeds (1 - discount) b, so only if b < 0.
-            top = q.max(axis=1)
-            may_win = (q[:, self._stand] == top) | (top < 0.0)
-            rows = np.flatnonzero(may_win & self._at_rest_among_resting(obs))
-            if rows.size:
-                full = self._scores(obs[rows])
-                if action_mask is not None:
-                    full = np.where(self._check_mask(action_mask, q.shape)[rows], full, -np.inf)
-                q[rows] = self._score_standing(obs[rows], full)
-        return self._break_ties(obs, q)
+        return self._break_ties(obs, self._rescore_standing(obs, q, action_mask))
+
+    def _rescore_standing(self, obs: np.ndarray, q: np.ndarray, action_mask: Any) -> np.ndarray:
+        """The greedy choice's scores ``q`` (B, A) with :meth:`_score_standing` applied
+        over every (feasible) score of the rows where standing may win in a state it
+        leaves as it is. Rescored, standing can overtake the best way on b only if its
+        step's reward r (never positive before arrival) exceeds (1 - discount) b, so
+        only where it is already best or b < 0."""
+        if self._stand is None:
+            return q
+        top = q.max(axis=1)
+        may_win = (q[:, self._stand] == top) | (top < 0.0)
+        if not may_win.any():
+            return q
+        rows = np.flatnonzero(may_win & self._at_rest_among_resting(obs))
+        if rows.size:
+            full = self._scores(obs[rows])
+            if action_mask is not None:
+                full = np.where(self._check_mask(action_mask, q.shape)[rows], full, -np.inf)
+            q[rows] = self._score_standing(obs[rows], full)
+        return q
 
     def _break_ties(self, obs: np.ndarray, q: np.ndarray) -> np.ndarray:
         """argmax of each row of scores ``q`` (B, A); where several actions share the best
