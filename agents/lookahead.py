@@ -173,7 +173,8 @@ class Lookahead:
     #: overtaking, whole horizon at q_n -0.1 -> 0.5 s at q_n -0.25: SA-CADRL(rh) 2 agents
     #: 0.465 s, 92 / 79 / 96 % -> 0.442 s, 91 / 81 / 94 %, 4 agents 0.735 s, 83 / 77 / 90 %
     #: -> 0.656 s, 86 / 77 / 90 % (collisions 0.25 -> 0.50 %); SA-CADRL(lh) 2 agents
-    #: 0.503 s, 89 / 80 / 85 % -> 0.464 s, 89 / 80 / 91 %.
+    #: 0.503 s, 89 / 80 / 85 % -> 0.464 s, 89 / 80 / 91 %. The shipped SA-CADRL(lh) and
+    #: (rh) weight files record 0.5 s (:func:`agents.load_policy` applies it).
     norm_window: float | None = None
 
     def __post_init__(self) -> None:
