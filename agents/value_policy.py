@@ -207,7 +207,7 @@ class ValuePolicy(Policy):
         lookahead holds the others at their observed velocity."""
         k = (obs.shape[-1] - EGO_DIM) // OTHER_DIM
         nb = obs[:, EGO_DIM:].reshape(obs.shape[0], k, OTHER_DIM)
-        still = (nb[..., OVX] == 0) & (nb[..., OVY] == 0) | (nb[..., BON] <= 0.5)
+        still = ((nb[..., OVX] == 0) & (nb[..., OVY] == 0)) | (nb[..., BON] <= 0.5)
         return (obs[:, VX] == 0) & (obs[:, VY] == 0) & still.all(-1)
 
     def _score_standing(self, obs: Any, q: Any) -> Any:
@@ -230,11 +230,14 @@ class ValuePolicy(Policy):
             return q
         torch_in = isinstance(q, torch.Tensor)
         rows = torch.nonzero(static)[:, 0] if torch_in else np.flatnonzero(static)
-        _, reward, discount, _ = self.lookahead.step(obs[rows])
+        standing = self.lookahead.actions_np[stand : stand + 1]
+        if torch_in:
+            standing = torch.as_tensor(standing, dtype=obs.dtype)
+        _, reward, discount, _ = self.lookahead.step(obs[rows], standing)
         others = q[rows].clone() if torch_in else q[rows].copy()
         others[:, stand] = -math.inf
         best = others.max(dim=1).values if torch_in else others.max(axis=1)
-        after = reward[:, stand] + discount[:, stand] * best
+        after = reward[:, 0] + discount[:, 0] * best
         if torch_in:
             after = after.to(q.dtype)
         # Where standing is the only feasible action it keeps its score.
@@ -343,7 +346,8 @@ class ValuePolicy(Policy):
         argmax of :meth:`action_values`. R_norm is computed only for the actions that
         can still win (:meth:`_with_norm_where_it_counts`)."""
         pruned = self._adds_norm_last()
-        q = self._values_before_norm(obs) if pruned else self.action_values(obs)
+        # Standing is rescored below, only where that can change the choice.
+        q = self._values_before_norm(obs) if pruned else self._scores(obs)
         if action_mask is not None:
             q = np.where(self._check_mask(action_mask, q.shape), q, -np.inf)
         if pruned:
@@ -353,13 +357,13 @@ class ValuePolicy(Policy):
     def _rescore_standing(self, obs: np.ndarray, q: np.ndarray, action_mask: Any) -> np.ndarray:
         """The greedy choice's scores ``q`` (B, A) with :meth:`_score_standing` applied
         over every (feasible) score of the rows where standing may win in a state it
-        leaves as it is. Rescored, standing can overtake the best way on b only if its
-        step's reward r (never positive before arrival) exceeds (1 - discount) b, so
-        only where it is already best or b < 0."""
+        leaves as it is. Rescored, standing can reach the best way on b only if its
+        step's reward r (never positive before arrival) is at least (1 - discount) b,
+        so only where it is already best or b <= 0."""
         if self._stand is None:
             return q
         top = q.max(axis=1)
-        may_win = (q[:, self._stand] == top) | (top < 0.0)
+        may_win = (q[:, self._stand] == top) | (top <= 0.0)
         if not may_win.any():
             return q
         rows = np.flatnonzero(may_win & self._at_rest_among_resting(obs))
