@@ -127,13 +127,12 @@ def _recorded_norm_window(meta: dict, path: Path) -> float | None:
             f"{path}: metadata 'lookahead' must map 'norm_window' to seconds; got {options!r}"
         )
     window = options.get("norm_window")
-    if window is not None:
-        from agents.lookahead import Lookahead
+    from agents.lookahead import check_norm_window
 
-        try:  # the lookahead's own check, named after the file
-            Lookahead(CrowdNavConfig(), norm_window=window)
-        except ValueError as err:
-            raise ValueError(f"{path}: metadata 'lookahead': {err}") from err
+    try:  # the lookahead's own check, named after the file
+        check_norm_window(window)
+    except ValueError as err:
+        raise ValueError(f"{path}: metadata 'lookahead': {err}") from err
     return window
 
 

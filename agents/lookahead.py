@@ -114,6 +114,11 @@ def _check_optional(name: str, value: Any, hi: float, unit: str) -> None:
         raise ValueError(f"{name} {value!r}; allowed: None or (0, {hi:g}] {unit}")
 
 
+def check_norm_window(value: Any) -> None:
+    """A ``ValueError`` unless ``value`` is a valid :attr:`Lookahead.norm_window`."""
+    _check_optional("norm_window", value, 10.0, "s")
+
+
 @dataclass(frozen=True)
 class _ActionTerms:
     """What the query path needs of a candidate set beyond the velocities themselves."""
@@ -184,7 +189,7 @@ class Lookahead:
             raise ValueError(f"lookahead horizon {self.horizon!r}; allowed: (0, 10] s")
         _check_optional("horizon_distance", self.horizon_distance, 100.0, "m")
         _check_optional("shortest_horizon", self.shortest_horizon, 10.0, "s")
-        _check_optional("norm_window", self.norm_window, 10.0, "s")
+        check_norm_window(self.norm_window)
         self.actions_np = unit_actions(self.config)
         self.actions = torch.as_tensor(self.actions_np)  # float64; cast per call
         self.num_actions = self.actions_np.shape[0]

@@ -14,7 +14,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
 
-from agents.lookahead import Lookahead
+from agents.lookahead import check_norm_window
 from agents.sb3.policies import NETWORKS
 from agents.sb3.vlearning import SETTING_RANGES, VLearning, check_learning_rate
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
@@ -122,8 +122,8 @@ def train(
                 "allowed only with norm 'left' or 'right'"
             )
         try:
-            Lookahead(CrowdNavConfig(), norm_window=lookahead_norm_window)
-        except (ValueError, TypeError) as e:
+            check_norm_window(lookahead_norm_window)
+        except ValueError as e:
             raise SettingsError(f"train lookahead_norm_window: {e}") from e
         options["norm_window"] = float(lookahead_norm_window)
     algo_kwargs = dict(algo_kwargs or {})

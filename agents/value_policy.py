@@ -348,18 +348,23 @@ class ValuePolicy(Policy):
         pruned = self._adds_norm_last()
         # Standing is rescored below, only where that can change the choice.
         q = self._values_before_norm(obs) if pruned else self._scores(obs)
-        if action_mask is not None:
-            q = np.where(self._check_mask(action_mask, q.shape), q, -np.inf)
+        mask = None if action_mask is None else self._check_mask(action_mask, q.shape)
+        if mask is not None:
+            q = np.where(mask, q, -np.inf)
         if pruned:
             q = self._with_norm_where_it_counts(obs, q)
-        return self._break_ties(obs, self._rescore_standing(obs, q, action_mask))
+        return self._break_ties(obs, self._rescore_standing(obs, q, mask, complete=not pruned))
 
-    def _rescore_standing(self, obs: np.ndarray, q: np.ndarray, action_mask: Any) -> np.ndarray:
+    def _rescore_standing(
+        self, obs: np.ndarray, q: np.ndarray, mask: np.ndarray | None, complete: bool
+    ) -> np.ndarray:
         """The greedy choice's scores ``q`` (B, A) with :meth:`_score_standing` applied
-        over every (feasible) score of the rows where standing may win in a state it
-        leaves as it is. Rescored, standing can reach the best way on b only if its
-        step's reward r (never positive before arrival) is at least (1 - discount) b,
-        so only where it is already best or b <= 0."""
+        over every (feasible, ``mask``) score of the rows where standing may win in a
+        state it leaves as it is; ``complete``: ``q`` already holds every score, else
+        (R_norm computed for few actions) those rows' scores are computed whole.
+        Rescored, standing can reach the best way on b only if its step's reward r
+        (never positive before arrival) is at least (1 - discount) b, so only where it
+        is already best or b <= 0."""
         if self._stand is None:
             return q
         top = q.max(axis=1)
@@ -368,9 +373,9 @@ class ValuePolicy(Policy):
             return q
         rows = np.flatnonzero(may_win & self._at_rest_among_resting(obs))
         if rows.size:
-            full = self._scores(obs[rows])
-            if action_mask is not None:
-                full = np.where(self._check_mask(action_mask, q.shape)[rows], full, -np.inf)
+            full = q[rows] if complete else self._scores(obs[rows])
+            if mask is not None and not complete:
+                full = np.where(mask[rows], full, -np.inf)
             q[rows] = self._score_standing(obs[rows], full)
         return q
 
