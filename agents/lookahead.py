@@ -80,7 +80,7 @@ from crowdnav_gym.joint_state import (
     VY,
     R,
 )
-from crowdnav_gym.norms import SIDES, straight_run_meets_sets, violations_of
+from crowdnav_gym.norms import GOAL_MARGIN, SIDES, straight_run_meets_sets, violations_of
 from crowdnav_gym.rewards import collision_reward, norm_charge, norm_reward
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
@@ -522,6 +522,36 @@ class Lookahead:
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         return reward, reached | collided
 
+    def norm_possible(self, js: np.ndarray) -> np.ndarray:
+        """(B,) whether R_norm may be nonzero for some candidate action of joint state
+        ``js[i]`` (numpy); where False it is zero for every action, bit for bit as
+        :meth:`norm_penalty` computes it, at a few array operations instead of a few
+        dozen. The sets of eq. 6-8 need a real closest neighbour and an agent farther
+        than ``GOAL_MARGIN`` from its goal. On the states agent 0 meets in the rollouts
+        of ``benchmarks/policy_speed.py``, 48 % are settled so (209 of 435, nearly all
+        within 3 m of the goal)."""
+        if self.config.norm == "none":
+            return np.zeros(js.shape[0], dtype=bool)
+        k = (js.shape[1] - EGO_DIM) // OTHER_DIM
+        real = (js[:, EGO_DIM + BON :: OTHER_DIM][:, :k] > 0.5).any(axis=1)
+        terms = self._action_terms(self.actions_np)
+        vp = js[:, VPREF, None]
+        dg, dt = js[:, DG, None], self.horizons(vp)
+        far = self._may_leave_goal_margin(dg, terms.ax * vp, terms.ay * vp, dt)
+        return real & far[:, 0]
+
+    def _may_leave_goal_margin(
+        self, dg: np.ndarray, ux: np.ndarray, uy: np.ndarray, dt: Any
+    ) -> np.ndarray:
+        """(B, 1) whether an agent at ``dg`` (B, 1) under some action of velocities
+        ``ux``, ``uy`` (B, A) can be farther than ``GOAL_MARGIN`` from its goal at a
+        norm sample time within horizons ``dt``. Its distance to the goal is convex in
+        time along a held velocity, so over the samples it is at most the larger of d_g
+        and the distance at the last sample time; the margin covers the rounding."""
+        t = self._norm_times[self._sample_count(dt) - 1]
+        last = np.hypot(dg - ux * t, uy * t).max(axis=1, keepdims=True)
+        return np.maximum(dg, last) >= GOAL_MARGIN - 1e-9
+
     def norm_penalty(
         self, js: np.ndarray, rows: np.ndarray | None = None, acts: np.ndarray | None = None
     ) -> np.ndarray:
@@ -573,10 +603,13 @@ class Lookahead:
         operation at once (a leading axis), and only the closest neighbour's block is
         rotated into the new frame."""
         cfg, t = self.config, self._norm_t[: self._sample_count(dt)]  # (T, 1, 1)
+        live = self._may_leave_goal_margin(dg, ux, uy, dt) & (old[BON] > 0.5).any(axis=0)
+        if not bool(live.any()):
+            return None
         if old.shape[1] > _FEW_SLOTS:
+            speed = math.sqrt(float((ux * ux + uy * uy).max()))
             # Only slots that can come within reach of a set over the horizon matter:
             # the closest neighbour, if beyond reach, is in no set, whoever it is.
-            speed = math.sqrt(float((ux * ux + uy * uy).max()))
             reach = NORM_REACH + self.horizon * (speed + float(np.hypot(old[OVX], old[OVY]).max()))
             slots = (old[DA][..., 0] < reach).any(axis=1)
             if not bool(slots.any()):
@@ -725,8 +758,9 @@ class Lookahead:
         if self.config.norm == "none":
             return clear, values
         # Nor may R_norm fire on the way. Only a neighbour that comes within NORM_REACH
-        # of a clear run can be in a set; the exact test runs on those alone.
-        near = clear[..., None] & (dist < NORM_REACH)
+        # of a clear run can be in a set, and only a real one while the agent is farther
+        # than GOAL_MARGIN from its goal; the exact test runs on those alone.
+        near = clear[..., None] & (dist < NORM_REACH) & ~virtual & (dg > GOAL_MARGIN)
         if not bool(near.any()):
             return clear, values
         o, per_slot = nb[near], 0.0 * px

@@ -413,7 +413,16 @@ class ValuePolicy(Policy):
         positive, so an action whose score before it is below the best score found after
         it cannot win. The score after R_norm is computed for each row's ``FIRST_ROUND``
         best actions before it, then for every other action scoring at least the best of
-        those. Same best score and the same actions sharing it as over every action."""
+        those. Same best score and the same actions sharing it as over every action.
+        Rows where R_norm is zero for every action (:meth:`Lookahead.norm_possible`)
+        keep their scores."""
+        live = self.lookahead.norm_possible(obs)
+        if not live.all():
+            if not live.any():
+                return q
+            out = q.copy()
+            out[live] = self._with_norm_where_it_counts(obs[live], q[live])
+            return out
         b, na = q.shape
         m = min(FIRST_ROUND, na)
         # Each row's m best actions before R_norm (in any order), then the rest that

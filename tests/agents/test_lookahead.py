@@ -555,3 +555,67 @@ def test_next_state_values_are_capped_at_the_bound(backend):
     # ... and below it the estimate stands.
     low = float(bound.min()) / 2
     assert np.allclose(q(capped, low), q(raw, low), atol=1e-9)
+
+
+def _scene_states(cfg, seeds=range(4), steps=60):
+    """Joint states of every agent along dense random scenes, up to arrival and after:
+    agents near their goals, neighbours gone (virtual), and neighbours in the sets."""
+    from crowdnav_gym.joint_state import world_joint_states
+
+    states = []
+    for seed in seeds:
+        env = CrowdNavEnv(config=cfg.replace(area_size=4.0, min_travel=1.0))
+        env.reset(seed=seed)
+        for _ in range(steps):
+            states.append(world_joint_states(env.unwrapped.world, np.arange(cfg.num_agents), cfg))
+            _, _, done, trunc, _ = env.step(STRAIGHT)
+            if done or trunc:
+                break
+    return np.concatenate(states)
+
+
+@pytest.mark.parametrize("norm", ["left", "right"])
+@pytest.mark.parametrize("window", [None, 0.5])
+def test_r_norm_is_settled_as_zero_only_where_no_action_can_meet_a_set(norm, window, monkeypatch):
+    from crowdnav_gym.joint_state import BON, DG, EGO_DIM
+
+    cfg = CrowdNavConfig(num_agents=4, crowd="noncooperative", num_slots=3, norm=norm)
+    la = Lookahead(cfg, horizon=4.0, horizon_distance=2.0, norm_window=window)
+    js = _scene_states(cfg)
+    live = la.norm_possible(js)
+    fast, step = la.norm_penalty(js), la.step(js)[1]
+    # Without the test every state is computed in full: the same penalties, bit for bit.
+    monkeypatch.setattr(Lookahead, "_may_leave_goal_margin", lambda self, dg, *_: dg == dg)
+    full = la.norm_penalty(js)
+    assert np.array_equal(fast, full) and np.array_equal(step, la.step(js)[1])
+    assert (full[live] < 0).any() and not full[~live].any()
+    # Both reasons occur: the agent within 3 m of its goal whoever is near, and nobody real.
+    alone = (js[:, EGO_DIM + BON :: 8] <= 0.5).all(axis=1)
+    assert (~live & alone).any() and (~live & ~alone & (js[:, DG] <= 3.0)).any()
+    # Settled rows are a good share of these scenes, or the test would save nothing.
+    assert (~live).mean() > 0.2
+
+
+def test_r_norm_is_settled_by_the_farthest_any_action_takes_the_agent_from_its_goal():
+    # A walker coming head-on on the agent's right, 2 m ahead: in the right-handed
+    # passing set while the agent is farther than 3 m from its goal.
+    cfg = CrowdNavConfig(num_agents=2, norm="right", num_slots=1)
+    la = Lookahead(cfg, horizon=2.0, norm_window=0.5)
+
+    def state(dg, ovx=-1.0):
+        # [d_g, v_pref, v_x, v_y, psi, r] + [p~x, p~y, v~x, v~y, r~, d~a, phi~, b~on]
+        phi = math.pi if ovx < 0 else 0.0
+        return np.array([[dg, 1.0, 0.0, 0.0, 0.0, 0.3, 2.0, -0.5, ovx, 0.0, 0.3,
+                          math.hypot(2.0, 0.5), phi, 1.0]])  # fmt: skip
+
+    for dg, possible in [(3.2, True), (3.0 + 1e-6, True), (3.0 - 1e-6, False), (2.0, False)]:
+        assert bool(la.norm_possible(state(dg))[0]) is possible
+        assert bool((la.norm_penalty(state(dg)) < 0).any()) is possible
+    # Candidates that can head away from the goal (a fan of +-180 degrees) take the
+    # agent from 2.8 m past 3 m within the 0.5 s of samples: backing away from a walker
+    # who heads for the agent's goal ahead of it on its right puts the walker in the
+    # passing set, so nothing is settled; the default fan only nears the goal.
+    back = Lookahead(cfg.replace(action_heading_span=math.pi), horizon=2.0, norm_window=0.5)
+    assert back.norm_possible(state(2.8, 1.0))[0]
+    assert (back.norm_penalty(state(2.8, 1.0)) < 0).any()
+    assert not la.norm_possible(state(2.8, 1.0))[0]

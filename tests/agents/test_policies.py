@@ -170,12 +170,15 @@ def test_greedy_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(
     cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", norm=norm, area_size=5.0)
     policy = agents.load_policy(f"sa-cadrl-{norm}", cfg)
     rng = np.random.default_rng(0)
-    changed = 0
+    changed, mixed = 0, False
     for seed in range(4):
         env = CrowdNavEnv(config=cfg)
         env.reset(seed=seed)
         for _ in range(15):
             js = world_joint_states(env.unwrapped.world, np.arange(6), cfg)
+            # Batches in which R_norm is settled as zero for some rows and not others.
+            live = policy.lookahead.norm_possible(js)
+            mixed |= bool(live.any() and not live.all())
             full = policy.action_values(js)
             # The same choice, exact ties broken alike, as over every action's score.
             chosen = policy.act_batch(js)
@@ -192,7 +195,7 @@ def test_greedy_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(
             _, _, done, trunc, _ = env.step(40)
             if done or trunc:
                 break
-    assert changed > 0
+    assert changed > 0 and mixed
 
 
 class DistanceNet(torch.nn.Module):
