@@ -533,12 +533,15 @@ class Lookahead:
         if self.config.norm == "none":
             return np.zeros(js.shape[0], dtype=bool)
         k = (js.shape[1] - EGO_DIM) // OTHER_DIM
-        real = (js[:, EGO_DIM + BON :: OTHER_DIM][:, :k] > 0.5).any(axis=1)
-        terms = self._action_terms(self.actions_np)
-        vp = js[:, VPREF, None]
-        dg, dt = js[:, DG, None], self.horizons(vp)
-        far = self._may_leave_goal_margin(dg, terms.ax * vp, terms.ay * vp, dt)
-        return real & far[:, 0]
+        possible = (js[:, EGO_DIM + BON :: OTHER_DIM][:, :k] > 0.5).any(axis=1)
+        near = possible & (js[:, DG] < GOAL_MARGIN - 1e-9)
+        if bool(near.any()):
+            # Only agents already within the margin need their actions' reach.
+            terms = self._action_terms(self.actions_np)
+            vp, dg = js[near, VPREF, None], js[near, DG, None]
+            ux, uy = terms.ax * vp, terms.ay * vp
+            possible[near] = self._may_leave_goal_margin(dg, ux, uy, self.horizons(vp))[:, 0]
+        return possible
 
     def _may_leave_goal_margin(
         self, dg: np.ndarray, ux: np.ndarray, uy: np.ndarray, dt: Any
@@ -548,9 +551,12 @@ class Lookahead:
         norm sample time within horizons ``dt``. Its distance to the goal is convex in
         time along a held velocity, so over the samples it is at most the larger of d_g
         and the distance at the last sample time; the margin covers the rounding."""
+        far = dg >= GOAL_MARGIN - 1e-9
+        if bool(far.all()):
+            return far
         t = self._norm_times[self._sample_count(dt) - 1]
         last = np.hypot(dg - ux * t, uy * t).max(axis=1, keepdims=True)
-        return np.maximum(dg, last) >= GOAL_MARGIN - 1e-9
+        return far | (last >= GOAL_MARGIN - 1e-9)
 
     def norm_penalty(
         self, js: np.ndarray, rows: np.ndarray | None = None, acts: np.ndarray | None = None
