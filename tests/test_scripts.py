@@ -48,3 +48,38 @@ def test_table1_writes_its_json_and_markdown_beside_the_papers(tmp_path, monkeyp
         )
     table = (tmp_path / "table1.md").read_text()
     assert "| 2 | ORCA |" in table and "| 2 | SA-CADRL(rh) |" in table
+
+
+def _readme_python_blocks() -> list[str]:
+    import re
+
+    text = (ROOT / "README.md").read_text()
+    return re.findall(r"```python\n(.*?)```", text, re.S)
+
+
+@pytest.mark.slow
+def test_the_readmes_python_snippets_run_as_written(tmp_path, monkeypatch):
+    """Every Python block of the README, in order and in one namespace, as a user pastes
+    them; sized small only where a block trains (Algorithm 1 for 2 episodes, not 1000).
+    The weight file a block loads is put where it says, a copy of the shipped one."""
+    import shutil
+
+    import agents
+
+    blocks = _readme_python_blocks()
+    assert len(blocks) >= 4
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "runs").mkdir()
+    shutil.copy(agents.weights_path("sa-cadrl-right"), tmp_path / "runs" / "sa-cadrl-right.pt")
+    ns: dict = {}
+    for block in blocks:
+        if "batch_of_obs" in block:
+            ns["batch_of_obs"] = np.stack([ns["obs"]] * 3)
+        sized = block.replace("model.learn(1000,", "model.learn(2,")
+        exec(compile(sized, "README.md", "exec"), ns)
+    env = ns["env"]
+    assert ns["obs"].shape == env.observation_space.shape
+    assert env.action_space.contains(int(ns["action"]))
+    assert np.asarray(ns["actions"]).shape == (3,)
+    assert (tmp_path / "sa_cadrl.zip").stat().st_size > 1_000
+    assert ns["frame"].ndim == 3 and ns["frame"].dtype == np.uint8
