@@ -1,0 +1,150 @@
+"""Decision makers for crowdnav-gym: ORCA, CADRL and SA-CADRL, behind one interface.
+
+``load_policy(name)`` returns a :class:`agents.base.Policy`: ``act(observations)`` maps
+env observations to env actions, and the object can drive the env's crowd
+(``gymnasium.make("CrowdNav-v0", crowd=policy)``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from agents.base import Policy
+from crowdnav_gym.config import CrowdNavConfig
+
+__all__ = ["POLICY_NAMES", "Policy", "load_policy", "weights_path"]
+
+#: Every name ``load_policy`` accepts.
+POLICY_NAMES = ("orca", "cadrl", "sa-cadrl-none", "sa-cadrl-left", "sa-cadrl-right")
+WEIGHTS_DIR = Path(__file__).parent / "weights"
+
+
+def weights_path(name: str) -> Path:
+    """Where the shipped weights of policy ``name`` live."""
+    return WEIGHTS_DIR / f"{name}.pt"
+
+
+def load_policy(
+    name: str,
+    config: CrowdNavConfig | None = None,
+    weights: str | Path | None = None,
+    untrained: bool = False,
+    lookahead_reward: dict | None = None,
+    norm_window: float | None = None,
+) -> Policy:
+    """The policy called ``name`` (one of :data:`POLICY_NAMES`).
+
+    ``config`` describes the env the policy acts in (action set, time step, slots). A
+    policy scores its lookahead with the reward its network learnt: the norm of its name
+    and the reward magnitudes (:data:`crowdnav_gym.config.REWARD_FIELDS`) that its weight
+    file records; for a file that records none, and for an untrained network, those of
+    ``config``. ``weights`` overrides the shipped weight file; ``untrained=True`` builds
+    a fresh network instead (for training or tests). ``lookahead_reward`` overrides
+    reward fields of the lookahead last, e.g. ``{"norm_penalty": -0.1}`` to trade norm
+    compliance for time (the paper: the trade-off "can be controlled by tuning q_n").
+    ``norm_window`` (s) charges R_norm only over the first seconds of the lookahead
+    horizon (:attr:`agents.lookahead.Lookahead.norm_window`); None, the default, takes
+    the window the weight file records (its ``"lookahead"`` metadata, see
+    :func:`agents.training.train`), or the whole horizon where it records none. A window
+    of 10 s (the longest allowed, no shorter than any horizon) charges the whole horizon
+    whatever the file records.
+    """
+    if name not in POLICY_NAMES:
+        raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(POLICY_NAMES)}")
+    config = config or CrowdNavConfig()
+    if name == "orca":
+        for option, value in (("lookahead_reward", lookahead_reward), ("norm_window", norm_window)):
+            if value is not None:
+                raise ValueError(f"load_policy('orca'): ORCA has no lookahead to take {option}")
+        from agents.orca import ORCAPolicy
+
+        return ORCAPolicy(config)
+    from agents.networks import CADRLValueNet, SymmetricValueNet
+    from agents.value_policy import CADRLPolicy, SACADRLPolicy
+    from agents.weights_io import check_slots, load_network
+
+    norm = "none" if name == "cadrl" else name.rsplit("-", 1)[1]
+    config = config.replace(norm=norm)
+    overrides = _reward_fields(
+        {} if lookahead_reward is None else lookahead_reward, "lookahead_reward"
+    )
+    if untrained:
+        net = CADRLValueNet() if name == "cadrl" else SymmetricValueNet(config.num_slots)
+    else:
+        path = Path(weights) if weights is not None else weights_path(name)
+        if weights is None and not path.exists():
+            raise FileNotFoundError(
+                f"policy {name!r}: no shipped weights at {path}; train them "
+                f"(examples/train_sa_cadrl.py), pass weights=PATH, or untrained=True"
+            )
+        net, meta = load_network(path)
+        trained = meta.get("norm")
+        if trained is not None and trained != norm:
+            # Its values price the other norm's penalties: scored with this one, its
+            # lookahead would mix two conventions.
+            named = "cadrl or sa-cadrl-none" if trained == "none" else f"sa-cadrl-{trained}"
+            raise ValueError(
+                f"{path}: trained with norm {trained!r}; policy {name!r} acts with norm "
+                f"{norm!r}; load it as {named}"
+            )
+        check_slots(net, config.num_slots, path)
+        config = _with_trained_reward(config, meta, path)
+        if norm_window is None:
+            norm_window = _recorded_norm_window(meta, path)
+        want = CADRLValueNet if name == "cadrl" else SymmetricValueNet
+        if not isinstance(net, want):
+            raise ValueError(
+                f"{path}: holds a {type(net).__name__}; policy {name!r} needs a {want.__name__}"
+            )
+    if overrides:
+        try:
+            config = config.replace(**overrides)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"load_policy({name!r}): lookahead_reward is invalid: {err}") from err
+    cls = CADRLPolicy if name == "cadrl" else SACADRLPolicy
+    return cls(net, config, name=name, norm_window=norm_window)
+
+
+def _reward_fields(part: object, what: str) -> dict:
+    """``part`` as a dict of reward fields; a ``ValueError`` naming the allowed fields
+    otherwise."""
+    from crowdnav_gym.config import REWARD_FIELDS
+
+    if not isinstance(part, dict) or not set(part) <= set(REWARD_FIELDS):
+        raise ValueError(
+            f"{what} must map reward fields to values; allowed fields: "
+            f"{', '.join(REWARD_FIELDS)}; got {part!r}"
+        )
+    return dict(part)
+
+
+def _recorded_norm_window(meta: dict, path: Path) -> float | None:
+    """The R_norm window (s) a weight file's ``"lookahead"`` metadata records, or None;
+    a ``ValueError`` naming the file for a record that is not one."""
+    options = meta.get("lookahead", {})
+    if not isinstance(options, dict) or not set(options) <= {"norm_window"}:
+        raise ValueError(
+            f"{path}: metadata 'lookahead' must map 'norm_window' to seconds; got {options!r}"
+        )
+    window = options.get("norm_window")
+    from agents.lookahead import check_norm_window
+
+    try:  # the lookahead's own check, named after the file
+        check_norm_window(window)
+    except ValueError as err:
+        raise ValueError(f"{path}: metadata 'lookahead': {err}") from err
+    return window
+
+
+def _with_trained_reward(config: CrowdNavConfig, meta: dict, path: Path) -> CrowdNavConfig:
+    """``config`` with the reward a weight file's metadata records: ``"reward"``, the
+    reward the network learnt, then ``"lookahead_reward"``, fields its lookahead
+    deliberately scores otherwise (the shipped weights' lookahead charges the proximity
+    penalty within 0.3 m rather than the 0.2 m they learnt, which keeps wider gaps)."""
+    merged: dict = {}
+    for key in ("reward", "lookahead_reward"):
+        merged.update(_reward_fields(meta.get(key, {}), f"{path}: metadata {key!r}"))
+    try:
+        return config.replace(**merged)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{path}: recorded training reward is invalid: {err}") from err

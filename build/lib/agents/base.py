@@ -1,0 +1,98 @@
+"""The policy interface shared by ORCA, CADRL and SA-CADRL.
+
+A policy maps env observations (joint states) to env actions with ``act``, for one
+observation or a batch, and drives a crowd: it implements the env's
+:class:`crowdnav_gym.crowd.Crowd` protocol, so passing it as ``crowd=`` makes every
+agent of a scene run the same policy.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from typing import Any
+
+import numpy as np
+
+from crowdnav_gym.actions import to_world, unit_actions
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.joint_state import goal_frames, world_joint_states
+from crowdnav_gym.world import World
+
+
+class Policy(ABC):
+    """Chooses the env's actions from joint states (flattened, as the env observes)."""
+
+    name: str = "policy"
+    #: whether ``act_batch`` takes ``action_mask`` (value policies do)
+    supports_action_mask: bool = False
+
+    def __init__(self, config: CrowdNavConfig | None = None) -> None:
+        self.config = config or CrowdNavConfig()
+        self.unit_actions = unit_actions(self.config)
+
+    # -- the public API -----------------------------------------------------------
+    def act(self, observations: Any, action_mask: Any = None) -> int | np.ndarray:
+        """Env actions for one observation (returns an ``int``) or a batch (B, D)
+        (returns int64 (B,)). For a continuous env, goal-frame velocities in units of
+        v_pref ((2,) or (B, 2)).
+
+        ``action_mask``: bool (A,) or (B, A), the feasible candidate actions (the env's
+        ``info["action_mask"]`` among static obstacles); the policy picks the best
+        feasible one. Only policies with ``supports_action_mask`` take it."""
+        obs, single = self.check_observations(observations)
+        if action_mask is None:
+            a = self.act_batch(obs)
+        elif not self.supports_action_mask:
+            raise ValueError(f"{self.name}: action_mask given; allowed: None for this policy")
+        else:
+            a = self.act_batch(obs, action_mask=action_mask)
+        if self.config.action_type == "continuous":
+            vel = self.unit_actions[a] if a.ndim == 1 else a
+            return vel[0].astype(np.float32) if single else vel.astype(np.float32)
+        return int(a[0]) if single else a.astype(np.int64)
+
+    @abstractmethod
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        """Discrete action indices (B,) for joint states (B, D) (float64)."""
+
+    # -- the Crowd protocol -------------------------------------------------------
+    def reset(self, world: World, rng: np.random.Generator) -> None:  # noqa: B027
+        """Nothing to prepare by default (value policies keep no per-episode state)."""
+
+    def velocities(self, world: World, agents: np.ndarray) -> np.ndarray:
+        """World-frame velocities (m/s) of ``agents`` chosen by this policy."""
+        a = self.act_batch(self.joint_states(world, agents))
+        return self.world_velocities(world, agents, a)
+
+    def world_velocities(self, world: World, agents: np.ndarray, a: np.ndarray) -> np.ndarray:
+        """World-frame velocities (m/s) of ``agents`` for the outputs ``a`` of
+        ``act_batch``: action indices, or goal-frame velocities in units of v_pref."""
+        unit = self.unit_actions[a] if a.ndim == 1 else a
+        theta = goal_frames(world.pos[agents], world.goal[agents], world.heading[agents])
+        return to_world(unit, theta, world.v_pref[agents])
+
+    def joint_states(self, world: World, agents: np.ndarray) -> np.ndarray:
+        """Joint states of ``agents`` with this policy's slot count."""
+        return world_joint_states(world, agents, self.config)
+
+    # -- validation ---------------------------------------------------------------
+    def check_observations(self, observations: Any) -> tuple[np.ndarray, bool]:
+        """Observations as float64 (B, D); raises ``ValueError`` naming what is wrong."""
+        try:
+            obs = np.asarray(observations, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{self.name}: observations must be numeric arrays of joint states "
+                f"(length {self.config.obs_dim})"
+            ) from None
+        single = obs.ndim == 1
+        obs = obs[None] if single else obs
+        d = self.config.obs_dim
+        if obs.ndim != 2 or obs.shape[1] != d:
+            raise ValueError(
+                f"{self.name}: observation shape {np.shape(observations)}; allowed: ({d},) "
+                f"or (batch, {d}) (6 + 8 * {self.config.num_slots} neighbour slots)"
+            )
+        if not np.isfinite(obs).all():
+            raise ValueError(f"{self.name}: observation contains NaN or inf")
+        return obs, single

@@ -1,0 +1,117 @@
+"""Evaluation harness: every agent of a case driven by the same policy, as in the paper.
+
+``evaluate("sa-cadrl-right", cases)`` runs each case to its end, computes the Table 1
+metrics (:mod:`crowdnav_gym.metrics`) and returns them with per-case records; with
+``processes > 1`` the cases are shared among worker processes, with the same result
+bit for bit (each case has its own seeded generator).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents import load_policy
+from agents.base import Policy
+from agents.rollout import simulate
+from crowdnav_gym import metrics
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.scenarios import Case
+
+_WORKER: dict[str, Any] = {}
+
+
+def _init_worker(name: str, config: CrowdNavConfig, weights: str | None) -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    _WORKER["policy"] = load_policy(name, config, weights=weights)
+    _WORKER["config"] = config
+
+
+def _run(args: tuple[int, Case, int]) -> tuple[int, metrics.CaseMetrics]:
+    i, case, seed = args
+    policy, config = _WORKER["policy"], _WORKER["config"]
+    ro = simulate(case, policy, config, np.random.default_rng(seed))
+    return i, metrics.case_metrics(ro.trajectory)
+
+
+def evaluate(
+    policy: str | Policy,
+    cases: Sequence[Case],
+    config: CrowdNavConfig | None = None,
+    processes: int = 1,
+    seed: int = 0,
+    weights: str | None = None,
+) -> dict[str, Any]:
+    """Table 1 metrics of ``policy`` (a name of :data:`agents.POLICY_NAMES` or a
+    :class:`Policy`) over ``cases``; worker processes need a policy name."""
+    config = config or CrowdNavConfig(num_agents=max(c.num_agents for c in cases))
+    jobs = [(i, c, seed + i) for i, c in enumerate(cases)]
+    if processes > 1:
+        if not isinstance(policy, str):
+            raise ValueError("evaluate with processes > 1 takes a policy name, not an object")
+        with ProcessPoolExecutor(
+            processes, initializer=_init_worker, initargs=(policy, config, weights)
+        ) as pool:
+            results = dict(pool.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * processes))))
+    else:
+        _WORKER["policy"] = (
+            load_policy(policy, config, weights=weights) if isinstance(policy, str) else policy
+        )
+        _WORKER["config"] = config
+        results = dict(map(_run, jobs))
+    per_case = [results[i] for i in range(len(cases))]
+    name = policy if isinstance(policy, str) else policy.name
+    return {
+        "policy": name,
+        "summary": metrics.summarize(per_case),
+        "cases": [asdict(m) for m in per_case],
+    }
+
+
+def _fmt(x: float, digits: int = 2) -> str:
+    return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
+
+
+def markdown_row(label: str, agents: int, s: dict[str, Any]) -> str:
+    """One Table 1 row: extra time avg/75th/90th, min separation 10th/avg, norm
+    preference left/right per kind, and success / collision / time-out rates."""
+    pref = s["norm_preference"]
+
+    def lr(kind: str) -> str:
+        left, right = pref[kind]
+        return "-" if math.isnan(left) else f"{left:.0f} / {right:.0f}"
+
+    return (
+        f"| {agents} | {label} | {_fmt(s['extra_time_avg'])} / {_fmt(s['extra_time_p75'])} / "
+        f"{_fmt(s['extra_time_p90'])} | {_fmt(s['min_sep_p10'], 3)} / {_fmt(s['min_sep_avg'], 3)}"
+        f" | {lr('passing')} | {lr('crossing')} | {lr('overtaking')} | "
+        f"{s['success_rate']:.1f} / {s['collision_rate']:.1f} / {s['timeout_rate']:.1f} |"
+    )
+
+
+TABLE_HEADER = (
+    "| agents | method | extra time avg / 75th / 90th (s) | min sep 10th / avg (m) | "
+    "passing L / R (%) | crossing L / R (%) | overtaking L / R (%) | "
+    "success / collision / timeout (%) |\n|---|---|---|---|---|---|---|---|"
+)
+
+
+def write_json(result: Any, path: str | Path) -> None:
+    Path(path).write_text(json.dumps(result, indent=1, default=_json_default))
+
+
+def _json_default(x: Any) -> Any:
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    raise TypeError(f"not JSON-serialisable: {type(x).__name__}")

@@ -1,0 +1,89 @@
+"""ORCA (van den Berg et al., 2011) as a baseline policy.
+
+Driving a crowd (every agent of a scene, as in the paper's ORCA rows) it runs
+:class:`crowdnav_gym.orca.ORCACrowd` on the world itself. Acting from an observation, it
+rebuilds the local scene from the joint state (the agent at the origin of its goal
+frame, the real neighbours around it), takes ORCA's new velocity for the agent and
+returns the env action closest to it (or the velocity itself in a continuous env).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.base import Policy
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.crowd import Crowd
+from crowdnav_gym.joint_state import (
+    BON,
+    DG,
+    EGO_DIM,
+    OR,
+    OTHER_DIM,
+    OVX,
+    OVY,
+    PX,
+    PY,
+    VPREF,
+    VX,
+    VY,
+    R,
+)
+from crowdnav_gym.orca import ORCACrowd, ORCAParams, orca_velocities
+from crowdnav_gym.world import World
+
+#: The baseline's safety margin (m, added to each radius): ORCA then keeps the 0.2 m
+#: desired minimum separation the learned policies are rewarded for. The env's ORCA
+#: crowd keeps RVO2's plain behaviour (no margin).
+BASELINE_MARGIN = 0.1
+
+
+class ORCAPolicy(Policy):
+    """ORCA for one agent (from its joint state) or for a whole crowd (from the world).
+
+    Default parameters: RVO2's (:class:`ORCAParams`) with a ``BASELINE_MARGIN`` safety
+    margin."""
+
+    name = "orca"
+
+    def __init__(
+        self,
+        config: CrowdNavConfig | None = None,
+        params: ORCAParams | None = None,
+        perturb: float = 0.0,
+        backend: str = "numpy",
+    ) -> None:
+        super().__init__(config)
+        self.params = params or ORCAParams(safety_margin=BASELINE_MARGIN)
+        self.crowd: Crowd = ORCACrowd(self.params, perturb=perturb, backend=backend)
+
+    def reset(self, world: World, rng: np.random.Generator) -> None:
+        self.crowd.reset(world, rng)
+
+    def velocities(self, world: World, agents: np.ndarray) -> np.ndarray:
+        return self.crowd.velocities(world, agents)
+
+    def goal_frame_velocities(self, obs: np.ndarray) -> np.ndarray:
+        """ORCA's new velocity (B, 2) of each observing agent, in its goal frame (m/s)."""
+        k = self.config.num_slots
+        out = np.zeros((len(obs), 2))
+        for b, js in enumerate(obs):
+            nb = js[EGO_DIM:].reshape(k, OTHER_DIM)
+            real = nb[nb[:, BON] > 0.5]
+            pos = np.concatenate([[[0.0, 0.0]], real[:, [PX, PY]]])
+            vel = np.concatenate([[[js[VX], js[VY]]], real[:, [OVX, OVY]]])
+            radius = np.concatenate([[js[R]], real[:, OR]])
+            pref = np.zeros_like(pos)
+            pref[0, 0] = min(js[VPREF], js[DG] / self.config.dt)
+            vmax = np.concatenate([[js[VPREF]], np.maximum(np.hypot(*real[:, [OVX, OVY]].T), 1e-3)])
+            new, _ = orca_velocities(pos, vel, radius, pref, vmax, self.config.dt, self.params)
+            out[b] = new[0]
+        return out
+
+    def act_batch(self, obs: np.ndarray) -> np.ndarray:
+        vel = self.goal_frame_velocities(obs) / obs[:, VPREF : VPREF + 1]
+        if self.config.action_type == "continuous":
+            return vel
+        # The candidate velocity nearest to ORCA's choice.
+        d = np.linalg.norm(self.unit_actions[None, :, :] - vel[:, None, :], axis=-1)
+        return d.argmin(axis=1)

@@ -1,0 +1,180 @@
+"""A Stable-Baselines3 policy wrapping the value network and its one-step lookahead."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.utils import get_device
+
+from agents.networks import CADRLValueNet, SymmetricValueNet
+from agents.value_policy import (
+    DEFAULT_HORIZON,
+    DEFAULT_HORIZON_DISTANCE,
+    DEFAULT_SHORTEST_HORIZON,
+    DEFAULT_SPEED_COST,
+    DEFAULT_TURN_COST,
+    CADRLPolicy,
+    SACADRLPolicy,
+    ValuePolicy,
+)
+from crowdnav_gym.actions import num_actions
+from crowdnav_gym.config import CrowdNavConfig
+
+NETWORKS = ("symmetric", "cadrl")
+#: The lookahead's horizons a new policy gets unless told otherwise.
+LOOKAHEAD_DEFAULTS: dict[str, Any] = {
+    "horizon": DEFAULT_HORIZON,
+    "horizon_distance": DEFAULT_HORIZON_DISTANCE,
+    "shortest_horizon": DEFAULT_SHORTEST_HORIZON,
+}
+#: The horizons of policies and models saved before the per-agent horizons existed:
+#: one fixed horizon for every agent, 2 s unless they recorded their own.
+LEGACY_LOOKAHEAD: dict[str, Any] = {
+    "horizon": 2.0,
+    "horizon_distance": None,
+    "shortest_horizon": None,
+}
+
+
+class ValueNetPolicy(BasePolicy):
+    """SB3 policy whose action is the argmax of R(s, u) + gamma^(dt v_pref) V(s_next).
+
+    ``network="symmetric"`` is SA-CADRL's multiagent network (Fig. 4); ``"cadrl"`` the
+    two-agent CADRL network with minimax over neighbours. ``config`` (a
+    :class:`CrowdNavConfig` or its dict) gives the action set, time step and rewards the
+    lookahead uses; it must describe the same env the policy acts in. Holds the target
+    network V' beside V, as SB3's DQN holds ``q_net_target``.
+
+    ``predict`` scores the lookahead with that config's reward, the one Algorithm 1's
+    episodes are driven and trained with. The weight file the training script writes
+    records the deliberate margin of the shipped policies' lookahead as well
+    (``lookahead_reward``: the proximity penalty within 0.3 m); load it with
+    :func:`agents.load_policy` (``weights=PATH``) to act as they do.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Any = None,
+        network: str = "symmetric",
+        net_kwargs: dict[str, Any] | None = None,
+        config: CrowdNavConfig | dict[str, Any] | None = None,
+        optimizer_class: type[torch.optim.Optimizer] = torch.optim.RMSprop,
+        optimizer_kwargs: dict[str, Any] | None = None,
+        horizon: float = DEFAULT_HORIZON,
+        turn_cost: float = DEFAULT_TURN_COST,
+        speed_cost: float = DEFAULT_SPEED_COST,
+        horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
+        shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
+    ) -> None:
+        super().__init__(
+            observation_space,
+            action_space,
+            optimizer_class=optimizer_class,
+            optimizer_kwargs=optimizer_kwargs,
+        )
+        if network not in NETWORKS:
+            raise ValueError(f"network {network!r}; allowed: {' | '.join(NETWORKS)}")
+        if isinstance(config, dict):
+            config = CrowdNavConfig.from_kwargs(**config)
+        self.config = config or CrowdNavConfig()
+        if not isinstance(action_space, spaces.Discrete) or action_space.n != num_actions(
+            self.config
+        ):
+            raise ValueError(
+                f"ValueNetPolicy needs the env's Discrete candidate set; got {action_space}"
+            )
+        if observation_space.shape != (self.config.obs_dim,):
+            raise ValueError(
+                f"observation space {observation_space.shape} does not match the config's "
+                f"joint state ({self.config.obs_dim},)"
+            )
+        self.network = network
+        self.horizon = horizon
+        self.horizon_distance = horizon_distance
+        self.shortest_horizon = shortest_horizon
+        self.turn_cost = turn_cost
+        self.speed_cost = speed_cost
+        self.net_kwargs = dict(net_kwargs or {})
+        if network == "symmetric":
+            self.value_net = SymmetricValueNet(num_slots=self.config.num_slots, **self.net_kwargs)
+            self.agent_policy: ValuePolicy = SACADRLPolicy(
+                self.value_net,
+                self.config,
+                horizon=horizon,
+                turn_cost=turn_cost,
+                speed_cost=speed_cost,
+                horizon_distance=horizon_distance,
+                shortest_horizon=shortest_horizon,
+            )
+        else:
+            self.value_net = CADRLValueNet(**self.net_kwargs)
+            self.agent_policy = CADRLPolicy(
+                self.value_net,
+                self.config,
+                horizon=horizon,
+                turn_cost=turn_cost,
+                speed_cost=speed_cost,
+                horizon_distance=horizon_distance,
+                shortest_horizon=shortest_horizon,
+            )
+        self.value_net_target = copy.deepcopy(self.value_net)
+        self.value_net_target.requires_grad_(False)
+        lr = lr_schedule(1.0) if callable(lr_schedule) else 1e-3
+        self.optimizer = self.optimizer_class(
+            self.value_net.parameters(), lr=lr, **self.optimizer_kwargs
+        )
+
+    def forward(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        return self._predict(obs, deterministic)
+
+    def _predict(self, observation: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+        """Greedy actions (B,) of joint states (B, D); exploration is the algorithm's."""
+        obs = observation.detach().cpu().numpy().astype(np.float64)
+        return torch.as_tensor(self.agent_policy.greedy(obs), device=observation.device)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.pop("normalize_images", None)  # joint states are not images
+        data.update(
+            network=self.network,
+            net_kwargs=self.net_kwargs,
+            config=self.config.to_dict(),
+            horizon=self.horizon,
+            horizon_distance=self.horizon_distance,
+            shortest_horizon=self.shortest_horizon,
+            turn_cost=self.turn_cost,
+            speed_cost=self.speed_cost,
+            optimizer_class=self.optimizer_class,
+            optimizer_kwargs=self.optimizer_kwargs,
+        )
+        return data
+
+    @classmethod
+    def load(cls, path: str, device: torch.device | str = "auto") -> ValueNetPolicy:
+        """A policy saved with :meth:`save`; one saved before the per-agent horizons
+        keeps the fixed horizon it acted with (``LEGACY_LOOKAHEAD``). Raises
+        ``ValueError`` naming the file when it holds no saved policy."""
+        device = get_device(device)
+        try:
+            saved = torch.load(path, map_location=device, weights_only=False)
+            data, state = saved["data"], saved["state_dict"]
+        except FileNotFoundError:
+            raise
+        except Exception as e:  # truncated, corrupt or foreign files fail in many ways
+            raise ValueError(f"{path}: not a saved ValueNetPolicy ({e})") from e
+        if "horizon_distance" not in data:
+            data = {**LEGACY_LOOKAHEAD, **data}
+        model = cls(**data)
+        model.load_state_dict(state)
+        return model.to(device)
+
+    def sync_target(self) -> None:
+        """V' <- V."""
+        self.value_net_target.load_state_dict(self.value_net.state_dict())

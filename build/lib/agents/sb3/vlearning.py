@@ -1,0 +1,483 @@
+"""Deep V-learning for SA-CADRL (paper, Algorithm 1) as a Stable-Baselines3 algorithm.
+
+One ``learn`` step is one episode of Algorithm 1: ``cases_per_episode`` random test
+cases with p ~ U(2, n) agents, every agent driven by the current value network with
+epsilon-greedy exploration; each trajectory mirrored in the x-axis with probability
+``mirror_prob``; state-value pairs found with the target network V' and assimilated
+into the experience set E (or the bad experience set E_b for trajectories that ended in
+a collision); then RMSprop on random subsets of E and E_b. Every ``eval_interval``
+episodes the policy is evaluated on a fixed validation set and V' <- V. Before the first
+episode, V is initialised by regression on n-agent ORCA trajectories (line 1).
+
+``total_timesteps`` of ``learn`` counts Algorithm 1's episodes, the unit the paper
+reports (and the progress bar shows).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any
+
+import numpy as np
+import torch
+from gymnasium import spaces
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.type_aliases import MaybeCallback
+
+from agents.lookahead import GAMMA_PER_METRE
+from agents.rollout import Rollout, simulate, simulate_many
+from agents.sb3.experience import ExperienceSet, find_values
+from agents.sb3.policies import LEGACY_LOOKAHEAD, LOOKAHEAD_DEFAULTS, ValueNetPolicy
+from crowdnav_gym import metrics, scenarios
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.crowd import make_crowd
+from crowdnav_gym.scenarios import Case
+
+
+def validation_cases(config: CrowdNavConfig, num_random: int = 10, seed: int = 12345) -> list[Case]:
+    """The fixed validation set: the symmetric canonical cases (passing, crossing,
+    overtaking, a 4-agent swap) and ``num_random`` random cases with their reflections."""
+    cases = [scenarios.passing(), scenarios.crossing(), scenarios.overtaking()]
+    if config.num_agents >= 4:
+        cases.append(scenarios.swap(4))
+    cfg = config.replace(min_agents=None)
+    cases += scenarios.test_set(num_random, min(config.num_agents, 4), seed, cfg)
+    return cases
+
+
+class VLearning(BaseAlgorithm):
+    """Algorithm 1 of Chen et al. (IROS 2017); trains SA-CADRL and CADRL alike.
+
+    Args (beyond SB3's):
+        cases_per_episode: m, rollouts per episode.
+        max_agents: n of p ~ U(2, n); default: the env's ``num_agents``.
+        exploration_initial_eps / exploration_final_eps / exploration_fraction:
+            epsilon-greedy schedule over the share of ``total_timesteps``.
+        mirror_prob: epsilon_f, probability of mirroring a trajectory.
+        mirror_both: assimilate every trajectory and its mirror image instead: line 8's
+            reflection taken in full rather than sampled, so E holds each topology and
+            its reflection equally and no sampling imbalance reaches the value network.
+        batch_size, gradient_steps: RMSprop updates per episode on random subsets.
+        bad_fraction: share of each batch drawn from E_b (when it holds pairs).
+        experience_size, bad_experience_size: capacities of E and E_b.
+        eval_interval: C, episodes between evaluation and V' <- V.
+        init_cases, init_epochs: ORCA trajectories and regression epochs of line 1.
+        gamma: discount per metre travelled at preferred speed.
+        n_step: value targets from n-step returns bootstrapped with V' (default: whole
+            returns, bootstrapped only at a time-out).
+        interacting_fraction: share of training cases drawn as interacting cases
+            (every agent must avoid someone), the rest plain random cases.
+        symmetric_fraction: share of training cases drawn as random symmetric cases
+            (:func:`crowdnav_gym.scenarios.symmetric_case`: head-on swaps and circles,
+            where only the convention decides the side); the lab's own generator draws
+            30 % (``scenarios.LAB_SYMMETRIC_FRACTION``).
+    """
+
+    policy_aliases = {"ValueNetPolicy": ValueNetPolicy}
+
+    def __init__(
+        self,
+        policy: str | type[ValueNetPolicy],
+        env: Any,
+        learning_rate: float = 1e-3,
+        cases_per_episode: int = 5,
+        max_agents: int | None = None,
+        exploration_initial_eps: float = 0.5,
+        exploration_final_eps: float = 0.05,
+        exploration_fraction: float = 0.5,
+        mirror_prob: float = 0.5,
+        mirror_both: bool = False,
+        batch_size: int = 256,
+        gradient_steps: int = 10,
+        bad_fraction: float = 0.2,
+        experience_size: int = 200_000,
+        bad_experience_size: int = 50_000,
+        eval_interval: int = 25,
+        init_cases: int = 200,
+        init_epochs: int = 10,
+        num_validation_cases: int = 10,
+        gamma: float = GAMMA_PER_METRE,
+        n_step: int | None = None,
+        interacting_fraction: float = 0.0,
+        symmetric_fraction: float = 0.0,
+        policy_kwargs: dict[str, Any] | None = None,
+        tensorboard_log: str | None = None,
+        verbose: int = 0,
+        seed: int | None = None,
+        device: str = "cpu",
+        _init_setup_model: bool = True,
+    ) -> None:
+        if not callable(learning_rate):
+            check_learning_rate(learning_rate)
+        if seed is not None and not (
+            isinstance(seed, (int, np.integer)) and 0 <= seed < 2**32 and seed is not True
+        ):
+            raise ValueError(f"VLearning seed: got {seed!r}; allowed: None or [0, 2**32 - 1]")
+        # The lookahead's horizons are saved with the model, so that a checkpoint resumes
+        # with the horizons it was trained with, whatever the defaults later become.
+        policy_kwargs = {**LOOKAHEAD_DEFAULTS, **(policy_kwargs or {})}
+        space = getattr(env, "action_space", None)
+        if space is not None and not isinstance(space, spaces.Discrete):
+            raise ValueError(
+                f"VLearning needs the env's Discrete candidate set (action_type='discrete'); "
+                f"got action space {space}"
+            )
+        super().__init__(
+            policy,
+            env,
+            learning_rate,
+            policy_kwargs=policy_kwargs,
+            tensorboard_log=tensorboard_log,
+            verbose=verbose,
+            device=device,
+            seed=seed,
+            supported_action_spaces=(spaces.Discrete,),
+            support_multi_env=True,
+        )
+        _check("mirror_prob", mirror_prob, 0.0, 1.0)
+        _check("exploration_fraction", exploration_fraction, 0.0, 1.0)
+        _check("init_cases", init_cases, 0, 10**7)
+        _check("init_epochs", init_epochs, 0, 10**6)
+        self.update_settings(
+            cases_per_episode=cases_per_episode,
+            exploration_initial_eps=exploration_initial_eps,
+            exploration_final_eps=exploration_final_eps,
+            batch_size=batch_size,
+            gradient_steps=gradient_steps,
+            bad_fraction=bad_fraction,
+            eval_interval=eval_interval,
+            n_step=n_step,
+            interacting_fraction=interacting_fraction,
+            symmetric_fraction=symmetric_fraction,
+        )
+        self.max_agents = max_agents
+        self.exploration_fraction = exploration_fraction
+        self.mirror_prob = mirror_prob
+        self.mirror_both = bool(mirror_both)
+        self.experience_size = experience_size
+        self.bad_experience_size = bad_experience_size
+        self.init_cases = init_cases
+        self.init_epochs = init_epochs
+        self.num_validation_cases = num_validation_cases
+        self.gamma = gamma
+        self.initialised = False
+        self.exploration_rate = exploration_initial_eps
+        self.eval_history: list[dict[str, Any]] = []
+        self.init_validation_loss: list[float] = []
+        if _init_setup_model:
+            self._setup_model()
+
+    def update_settings(self, **settings: Any) -> None:
+        """Set any of ``SETTING_RANGES``' settings (``n_step`` may also be None: one-step
+        targets); a resumed run changes them this way. Raises ``ValueError`` naming the
+        setting and its range, before changing any."""
+        for name, value in settings.items():
+            if name not in SETTING_RANGES:
+                raise ValueError(
+                    f"VLearning setting {name!r}; allowed: {', '.join(SETTING_RANGES)}"
+                )
+            if not (name == "n_step" and value is None):
+                _check(name, value, *SETTING_RANGES[name])
+        for name, value in settings.items():
+            setattr(self, name, value)
+
+    # -- set-up ---------------------------------------------------------------------
+    def _setup_model(self) -> None:
+        if "horizon_distance" not in self.policy_kwargs:
+            # Saved before the per-agent horizons: one fixed horizon for every agent,
+            # 2 s unless it chose its own.
+            self.policy_kwargs = {**LEGACY_LOOKAHEAD, **self.policy_kwargs}
+        self._setup_lr_schedule()
+        self.set_random_seed(self.seed)
+        config = self._env_config()
+        # Saved with the model, so that a saved model loads without an env.
+        self.env_config = config.to_dict()
+        kwargs = {"config": self.env_config, **self.policy_kwargs}
+        self.policy = self.policy_class(
+            self.observation_space, self.action_space, self.lr_schedule, **kwargs
+        )
+        self.policy = self.policy.to(self.device)
+        self.config = self.policy.config
+        n = self.max_agents or self.config.num_agents
+        if n < 2:
+            raise ValueError(f"max_agents {n}; allowed: >= 2 (Algorithm 1 draws p ~ U(2, n))")
+        self.max_agents = n
+        self._make_buffers()
+
+    def _make_buffers(self) -> None:
+        dim = self.config.obs_dim
+        self.experience = ExperienceSet(self.experience_size, dim)
+        self.bad_experience = ExperienceSet(self.bad_experience_size, dim)
+        self.rng = np.random.default_rng(self.seed)
+        self.validation = validation_cases(self.config, self.num_validation_cases)
+        self._holdout: tuple[np.ndarray, np.ndarray] | None = None
+
+    def _env_config(self) -> CrowdNavConfig:
+        """The env's config; for a model loaded without an env, the config it was saved
+        with."""
+        if self.env is not None:
+            return self.env.get_attr("config")[0]
+        saved = getattr(self, "env_config", None)
+        if saved is None:
+            raise ValueError(
+                "VLearning needs an env (CrowdNav-v0) to read its config from (models saved "
+                "before the config was stored with them load only with env=...)"
+            )
+        return CrowdNavConfig.from_kwargs(**saved)
+
+    def _excluded_save_params(self) -> list[str]:
+        return [
+            *super()._excluded_save_params(),
+            "experience",
+            "bad_experience",
+            "rng",
+            "validation",
+            "_holdout",
+            "config",
+        ]
+
+    def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
+        return ["policy", "policy.optimizer"], []
+
+    def set_env(self, env: Any, force_reset: bool = True) -> None:
+        super().set_env(env, force_reset)
+        if not hasattr(self, "experience"):
+            self.config = self.policy.config
+            self._make_buffers()
+
+    # -- Algorithm 1 ----------------------------------------------------------------
+    @property
+    def value_policy(self):
+        """The agents-level policy (SA-CADRL or CADRL) sharing the trained network."""
+        return self.policy.agent_policy
+
+    def _rollouts(self, cases: list[Case], epsilon: float) -> list[Rollout]:
+        pol = self.value_policy
+        pol.epsilon, pol.rng = epsilon, self.rng
+        try:
+            return simulate_many(cases, pol, self.config, self.rng, record_states=True)
+        finally:
+            pol.epsilon = 0.0
+
+    def _bootstrap(self, states: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            x = torch.as_tensor(states, dtype=torch.float32)
+            return self.policy.value_net_target(x).numpy().astype(np.float64)
+
+    def _assimilate(self, rollouts: list[Rollout]) -> None:
+        for ro in rollouts:
+            if getattr(self, "mirror_both", False):
+                sides = (False, True)
+            else:
+                sides = (bool(self.rng.random() < self.mirror_prob),)
+            for mirror in sides:
+                s, v, bad = find_values(
+                    ro, self.config, self.gamma, self._bootstrap, mirror, self.n_step
+                )
+                self.experience.add(s[~bad], v[~bad])
+                self.bad_experience.add(s[bad], v[bad])
+
+    def _random_cases(self, k: int) -> list[Case]:
+        out = []
+        for _ in range(k):
+            p = int(self.rng.integers(2, self.max_agents + 1))
+            busy = bool(self.rng.random() < getattr(self, "interacting_fraction", 0.0))
+            # Models saved before the option existed load without the attribute.
+            share = getattr(self, "symmetric_fraction", 0.0)
+            out.append(scenarios.mixed_case(self.rng, p, self.config, busy, share))
+        return out
+
+    def _fit(self, states: np.ndarray, values: np.ndarray) -> float:
+        self.policy.set_training_mode(True)
+        pred = self.policy.value_net(torch.as_tensor(states))
+        loss = torch.nn.functional.mse_loss(pred, torch.as_tensor(values))
+        self.policy.optimizer.zero_grad()
+        loss.backward()
+        self.policy.optimizer.step()
+        return float(loss.item())
+
+    def _train_step(self) -> float:
+        losses = []
+        n_bad = int(round(self.batch_size * self.bad_fraction)) if len(self.bad_experience) else 0
+        for _ in range(self.gradient_steps):
+            s, v = self.experience.sample(self.batch_size - n_bad, self.rng)
+            if n_bad:
+                sb, vb = self.bad_experience.sample(n_bad, self.rng)
+                s, v = np.concatenate([s, sb]), np.concatenate([v, vb])
+            losses.append(self._fit(s, v))
+        return float(np.mean(losses)) if losses else float("nan")
+
+    def initialise(self) -> None:
+        """Line 1: regression of V on n-agent ORCA trajectories (10 % held out)."""
+        self.initialised = True
+        if self.init_cases == 0:
+            self.policy.sync_target()
+            return
+        orca = make_crowd("orca")
+        pairs = []
+        for case in self._random_cases(self.init_cases):
+            ro = simulate(case, orca, self.config, self.rng, record_states=True)
+            s, v, _ = find_values(ro, self.config, self.gamma, lambda x: np.zeros(len(x)))
+            pairs.append((s, v))
+        s = np.concatenate([p[0] for p in pairs])
+        v = np.concatenate([p[1] for p in pairs])
+        order = self.rng.permutation(len(s))
+        cut = max(1, len(s) // 10)
+        hold, train = order[:cut], order[cut:]
+        self._holdout = (s[hold], v[hold])
+        self.experience.add(s[train], v[train])
+        for _ in range(self.init_epochs):
+            perm = self.rng.permutation(train)
+            for start in range(0, len(perm), self.batch_size):
+                b = perm[start : start + self.batch_size]
+                self._fit(s[b], v[b])
+            self.init_validation_loss.append(self.validation_loss())
+        self.policy.sync_target()
+
+    def validation_loss(self) -> float:
+        """MSE of V on the held-out ORCA state-value pairs (NaN before initialisation)."""
+        if self._holdout is None:
+            return float("nan")
+        with torch.no_grad():
+            s, v = self._holdout
+            pred = self.policy.value_net(torch.as_tensor(s))
+            return float(torch.nn.functional.mse_loss(pred, torch.as_tensor(v)))
+
+    def evaluate(self) -> dict[str, Any]:
+        """Greedy rollouts on the validation set: Table 1 metrics and canonical sides."""
+        rollouts = self._rollouts(self.validation, epsilon=0.0)
+        summary = metrics.summarize([metrics.case_metrics(r.trajectory) for r in rollouts])
+        canonical = {
+            c.name: r
+            for c, r in zip(self.validation, rollouts, strict=True)
+            if c.name in ("passing", "overtaking")
+        }
+        summary["passing_side"] = metrics.passing_side(canonical["passing"].trajectory)
+        summary["overtaking_side"] = metrics.passing_side(canonical["overtaking"].trajectory)
+        summary["episode"] = self.num_timesteps
+        return summary
+
+    def _exploration(self) -> float:
+        frac = 1.0 - self._current_progress_remaining
+        if frac >= self.exploration_fraction or self.exploration_fraction == 0:
+            return self.exploration_final_eps
+        a = frac / self.exploration_fraction
+        return self.exploration_initial_eps + a * (
+            self.exploration_final_eps - self.exploration_initial_eps
+        )
+
+    def learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        log_interval: int = 1,
+        tb_log_name: str = "VLearning",
+        reset_num_timesteps: bool = True,
+        progress_bar: bool = False,
+    ) -> VLearning:
+        """Run ``total_timesteps`` episodes of Algorithm 1."""
+        total, callback = self._setup_learn(
+            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+        )
+        callback.on_training_start(locals(), globals())
+        if not self.initialised:
+            start = time.perf_counter()
+            self.initialise()
+            self.logger.record("init/validation_loss", self.validation_loss())
+            self.logger.record("init/seconds", time.perf_counter() - start)
+        while self.num_timesteps < total:
+            self.exploration_rate = self._exploration()
+            rollouts = self._rollouts(
+                self._random_cases(self.cases_per_episode), self.exploration_rate
+            )
+            self._assimilate(rollouts)
+            loss = self._train_step()
+            self.num_timesteps += 1
+            self._episode_num += 1
+            self._update_current_progress_remaining(self.num_timesteps, total)
+            self._record_rollouts(rollouts, loss)
+            callback.update_locals(locals())
+            if not callback.on_step():
+                break
+            if self.num_timesteps % self.eval_interval == 0:
+                self._evaluate_and_sync()
+            if log_interval and self.num_timesteps % log_interval == 0:
+                self.logger.dump(step=self.num_timesteps)
+        callback.on_training_end()
+        return self
+
+    def _record_rollouts(self, rollouts: list[Rollout], loss: float) -> None:
+        traj = [r.trajectory for r in rollouts]
+        self.logger.record("train/loss", loss)
+        self.logger.record("train/exploration_rate", self.exploration_rate)
+        self.logger.record("train/experience", len(self.experience))
+        self.logger.record("train/bad_experience", len(self.bad_experience))
+        self.logger.record("rollout/success_rate", np.mean([t.reached.all() for t in traj]))
+        self.logger.record("rollout/collision_rate", np.mean([t.collided.any() for t in traj]))
+        self.logger.record("time/episodes", self.num_timesteps)
+        if self._holdout is not None:
+            self.logger.record("train/orca_validation_loss", self.validation_loss())
+
+    def _evaluate_and_sync(self) -> None:
+        ev = self.evaluate()
+        self.eval_history.append(_jsonable(ev))
+        for key in (
+            "success_rate",
+            "collision_rate",
+            "timeout_rate",
+            "extra_time_avg",
+            "min_sep_p10",
+        ):
+            self.logger.record(f"eval/{key}", ev[key])
+        for kind, (left, right) in ev["norm_preference"].items():
+            self.logger.record(f"eval/{kind}_right_pct", right)
+            self.logger.record(f"eval/{kind}_left_pct", left)
+        self.logger.record("eval/passing_right", float(ev["passing_side"] == "right"))
+        self.logger.record("eval/overtaking_left", float(ev["overtaking_side"] == "left"))
+        self.policy.sync_target()
+
+
+#: The settings a resumed run may change (:meth:`VLearning.update_settings`): case
+#: sampling, exploration, value targets and the fitting schedule, with their ranges.
+SETTING_RANGES: dict[str, tuple[float, float]] = {
+    "cases_per_episode": (1, 10_000),
+    "exploration_initial_eps": (0.0, 1.0),
+    "exploration_final_eps": (0.0, 1.0),
+    "batch_size": (1, 10**7),
+    "gradient_steps": (0, 10**6),
+    "bad_fraction": (0.0, 1.0),
+    "eval_interval": (1, 10**7),
+    "n_step": (1, 10**6),
+    "interacting_fraction": (0.0, 1.0),
+    "symmetric_fraction": (0.0, 1.0),
+}
+
+
+def check_learning_rate(lr: Any) -> None:
+    """Raises ``ValueError`` unless ``lr`` is a number in (0, 1]."""
+    if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not 0.0 < lr <= 1.0:
+        raise ValueError(
+            f"VLearning learning_rate: got {lr!r}; allowed: (0, 1] or a schedule (a "
+            "callable of the remaining progress)"
+        )
+
+
+def _check(name: str, value: float, lo: float, hi: float) -> None:
+    """Integer bounds ask for an integer (a count), float bounds for any number."""
+    counts = isinstance(lo, int) and isinstance(hi, int)
+    kinds = (int, np.integer) if counts else (int, float, np.integer, np.floating)
+    if isinstance(value, bool) or not isinstance(value, kinds) or not lo <= value <= hi:
+        allowed = f"an integer in [{lo}, {hi}]" if counts else f"[{lo}, {hi}]"
+        raise ValueError(f"VLearning {name}: got {value!r}; allowed: {allowed}")
+
+
+def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out[k] = _jsonable(v)
+        elif isinstance(v, (np.floating, np.integer)):
+            out[k] = v.item()
+        else:
+            out[k] = v
+    return out

@@ -1,0 +1,286 @@
+"""Training runs of V-learning with checkpoints, resume and a record of how they went."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.save_util import load_from_zip_file
+
+from agents.lookahead import check_norm_window
+from agents.sb3.policies import NETWORKS
+from agents.sb3.vlearning import SETTING_RANGES, VLearning, check_learning_rate
+from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
+from agents.weights_io import save_network
+from crowdnav_gym.config import CrowdNavConfig
+
+
+class _Checkpoint(BaseCallback):
+    """Saves the whole model every ``every`` episodes so a killed run can resume."""
+
+    def __init__(self, path: Path, every: int) -> None:
+        super().__init__()
+        self.path, self.every = path, every
+
+    def _on_step(self) -> bool:
+        if self.every and self.model.num_timesteps % self.every == 0:
+            self.model.save(self.path)
+        return True
+
+
+class SettingsError(ValueError):
+    """A training run refused before it starts: a setting out of range, or a checkpoint
+    that cannot be resumed with the settings asked for. The message names what was wrong
+    and what is allowed."""
+
+
+#: What a resumed run must share with its checkpoint: the env its network was trained
+#: in and the reward it learnt (the rest of the config is the env's geometry and timing,
+#: which shape the joint states as well).
+_CHECKPOINT_FIXED = ("norm", "num_agents", "num_slots")
+
+
+def git_commit() -> str:
+    try:
+        out = subprocess.run(
+            ["git", "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            cwd=Path(__file__).parent,
+            timeout=5,
+        )
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def train(
+    out: str | Path,
+    norm: str = "right",
+    agents: int = 4,
+    episodes: int = 1000,
+    seed: int = 0,
+    network: str = "symmetric",
+    checkpoint_every: int = 25,
+    tensorboard_log: str | None = None,
+    progress_bar: bool = False,
+    threads: int = 1,
+    algo_kwargs: dict[str, Any] | None = None,
+    horizon: float | None = None,
+    horizon_distance: float | None = None,
+    env_kwargs: dict[str, Any] | None = None,
+    lookahead_norm_penalty: float | None = None,
+    lookahead_norm_window: float | None = None,
+) -> dict[str, Any]:
+    """Train (or resume) a value network and write ``out`` (weights), ``out`` with
+    ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint).
+
+    Raises :class:`SettingsError` before any training for a setting out of range (of
+    this function, the env's config or :class:`VLearning`) and for a checkpoint that
+    cannot be read or was trained with another norm, agent count, network, reward or
+    lookahead than asked for. A resumed run takes the fine-tuning settings it is given
+    (:meth:`VLearning.update_settings`, ``learning_rate``).
+
+    ``lookahead_norm_penalty`` is the q_n with which the written policy's lookahead
+    charges R_norm (the record's ``lookahead_reward``; :func:`agents.load_policy` applies
+    it), where it should differ from the q_n the network learns (the env's
+    ``norm_penalty``). ``lookahead_norm_window`` (s) is the window of the horizon over
+    which it charges R_norm (the record's ``lookahead``;
+    :attr:`agents.lookahead.Lookahead.norm_window`). The run's own episodes and
+    validations act with the env's q_n over the whole horizon."""
+    _check_int("episodes", episodes, 0, 10**9)
+    _check_int("agents", agents, 2, 200)
+    _check_int("seed", seed, 0, 2**32 - 1)
+    _check_int("checkpoint_every", checkpoint_every, 0, 10**9, "0 saves only at the end")
+    _check_int("threads", threads, 1, 1024)
+    if network not in NETWORKS:
+        raise SettingsError(f"train network {network!r}; allowed: {' | '.join(NETWORKS)}")
+    acting = {"comfort_distance": LOOKAHEAD_COMFORT_DISTANCE}
+    if lookahead_norm_penalty is not None:
+        if norm == "none":
+            raise SettingsError(
+                "train lookahead_norm_penalty: a policy without a norm charges no R_norm; "
+                "allowed only with norm 'left' or 'right'"
+            )
+        try:
+            CrowdNavConfig(norm_penalty=lookahead_norm_penalty)
+        except (ValueError, TypeError) as e:
+            raise SettingsError(f"train lookahead_norm_penalty: {e}") from e
+        acting["norm_penalty"] = float(lookahead_norm_penalty)
+    options = {}
+    if lookahead_norm_window is not None:
+        if norm == "none":
+            raise SettingsError(
+                "train lookahead_norm_window: a policy without a norm charges no R_norm; "
+                "allowed only with norm 'left' or 'right'"
+            )
+        try:
+            check_norm_window(lookahead_norm_window)
+        except ValueError as e:
+            raise SettingsError(f"train lookahead_norm_window: {e}") from e
+        options["norm_window"] = float(lookahead_norm_window)
+    algo_kwargs = dict(algo_kwargs or {})
+    policy_kwargs = {
+        "network": network,
+        **({"horizon": horizon} if horizon is not None else {}),
+        # 0 asks for the fixed horizon (no lookahead distance).
+        **({"horizon_distance": horizon_distance or None} if horizon_distance is not None else {}),
+    }
+    out = Path(out)
+    ckpt = out.with_suffix(".zip")
+    slots = 1 if network == "cadrl" else agents - 1
+    try:
+        env = gym.make(
+            "CrowdNav-v0",
+            num_agents=agents,
+            num_slots=max(slots, 1),
+            norm=norm,
+            **(env_kwargs or {}),
+        )
+        if ckpt.exists():
+            model = _resume(ckpt, env, policy_kwargs, algo_kwargs)
+        else:
+            model = VLearning(
+                "ValueNetPolicy",
+                env,
+                seed=seed,
+                tensorboard_log=tensorboard_log,
+                policy_kwargs=policy_kwargs,
+                **algo_kwargs,
+            )
+    except SettingsError:
+        raise
+    except (ValueError, TypeError) as e:
+        raise SettingsError(str(e)) from e
+    resumed_at = model.num_timesteps
+    torch.set_num_threads(threads)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    commit = git_commit()  # the code the run starts with
+    remaining = episodes - model.num_timesteps
+    if remaining > 0:
+        model.learn(
+            remaining,
+            callback=_Checkpoint(ckpt, checkpoint_every),
+            reset_num_timesteps=False,
+            progress_bar=progress_bar,
+            tb_log_name=out.stem,
+        )
+        model.save(ckpt)
+    seconds = time.perf_counter() - start
+    final = model.evaluate()
+    record = {
+        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "network": network,
+        "norm": norm,
+        "agents": agents,
+        "episodes": model.num_timesteps,
+        "seed": seed,
+        "commit": commit,
+        "seconds_this_run": round(seconds, 1),
+        "resumed_at_episode": resumed_at,
+        "episodes_per_minute": round(60 * (model.num_timesteps - resumed_at) / seconds, 2)
+        if seconds > 0
+        else None,
+        # The reward the network learnt, which its policy's lookahead then scores with,
+        # but for the deliberate lookahead margin (see LOOKAHEAD_COMFORT_DISTANCE) and
+        # the lookahead's q_n where one is asked for.
+        "reward": model.config.reward(),
+        "lookahead_reward": acting,
+        **({"lookahead": options} if options else {}),
+        "init_validation_loss": model.init_validation_loss,
+        "training_curve": model.eval_history,
+        "final_validation_metrics": final,
+    }
+    summary = {k: v for k, v in record.items() if k != "training_curve"}
+    save_network(model.policy.value_net, out, metadata=_without_nan(summary))
+    out.with_suffix(".json").write_text(json.dumps(record, indent=1, default=str))
+    return record
+
+
+def _check_int(name: str, value: Any, lo: int, hi: int, note: str = "") -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+        extra = f" ({note})" if note else ""
+        allowed = f"an integer in [{lo}, {hi}]{extra}"
+        raise SettingsError(f"train {name}: got {value!r}; allowed: {allowed}")
+
+
+def _resume(
+    ckpt: Path, env: Any, policy_kwargs: dict[str, Any], algo_kwargs: dict[str, Any]
+) -> VLearning:
+    """The checkpoint's model, refused unless it was trained as asked; then given the
+    fine-tuning settings of ``algo_kwargs``."""
+    restart = f"delete {ckpt} to start afresh, or write to another output path"
+    try:
+        # The config it was trained in, before loading it into the env's (which the
+        # model then takes).
+        data, _, _ = load_from_zip_file(ckpt, device="cpu")
+        saved = data.get("env_config")
+        saved = None if saved is None else CrowdNavConfig.from_kwargs(**saved)
+        model = VLearning.load(ckpt, env=env)
+    except Exception as e:  # a truncated or foreign zip fails in many ways deep inside
+        raise SettingsError(f"checkpoint {ckpt} cannot be resumed ({e}); {restart}") from e
+    asked = env.unwrapped.config
+    differ = []
+    if saved is not None:
+        differ += [
+            f"{field} {getattr(saved, field)!r} (asked: {getattr(asked, field)!r})"
+            for field in _CHECKPOINT_FIXED
+            if getattr(saved, field) != getattr(asked, field)
+        ]
+        differ += [
+            f"{field} {value!r} (asked: {asked.reward()[field]!r})"
+            for field, value in saved.reward().items()
+            if asked.reward()[field] != value
+        ]
+    differ += [
+        f"{key} {model.policy_kwargs.get(key)!r} (asked: {value!r})"
+        for key, value in policy_kwargs.items()
+        if model.policy_kwargs.get(key) != value
+    ]
+    if differ:
+        raise SettingsError(
+            f"checkpoint {ckpt} was trained with {', '.join(differ)}; resume it with its own "
+            f"settings, or {restart}"
+        )
+    lr = algo_kwargs.pop("learning_rate", None)
+    # The rest were used up at the start (e.g. init_cases) or shape the buffers: a
+    # resumed run may repeat them, not change them.
+    fixed = {k: v for k, v in algo_kwargs.items() if k not in SETTING_RANGES}
+    fixed.pop("mirror_both", None)
+    changed = sorted(k for k, v in fixed.items() if getattr(model, k, None) != v)
+    if changed:
+        raise SettingsError(
+            f"checkpoint {ckpt}: {', '.join(changed)} cannot change on resume; allowed: "
+            f"{', '.join((*SETTING_RANGES, 'mirror_both', 'learning_rate'))}"
+        )
+    algo_kwargs = {k: v for k, v in algo_kwargs.items() if k not in fixed}
+    if "mirror_both" in algo_kwargs:
+        model.mirror_both = bool(algo_kwargs.pop("mirror_both"))
+    model.update_settings(**algo_kwargs)
+    if lr is not None:
+        check_learning_rate(lr)
+        model.learning_rate = lr
+        model._setup_lr_schedule()
+        for group in model.policy.optimizer.param_groups:
+            group["lr"] = lr
+    return model
+
+
+def _without_nan(value: Any) -> Any:
+    """``value`` with NaN floats (undefined shares, e.g. no overtaking seen) as None,
+    so that it stays strict JSON."""
+    if isinstance(value, dict):
+        return {k: _without_nan(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_without_nan(v) for v in value]
+    if isinstance(value, float) and value != value:
+        return None
+    return value

@@ -1,0 +1,342 @@
+"""Validated configuration of the CrowdNav world and env.
+
+Every field carries its unit and default. A bad value raises ``ValueError`` naming the
+field, the value and what is allowed, at construction, never later inside a step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from functools import cached_property
+from typing import Any
+
+NORMS = ("none", "left", "right")
+PROXIMITY_PENALTIES = ("monotone", "literal")
+ACTION_TYPES = ("discrete", "continuous")
+VEHICLES = ("holonomic", "diff_drive")
+#: Scenarios with walls (their maps are in :mod:`crowdnav_gym.maps`).
+MAP_SCENARIOS = ("corridor", "doorway", "pillars")
+SCENARIOS = ("random", "passing", "crossing", "overtaking", "circle", "swap", *MAP_SCENARIOS)
+CROWDS = ("orca", "noncooperative", "static")
+#: The fields that define the reward a value network learns (R_col and R_norm's
+#: magnitudes; the norm itself is the policy's name). A weight file records them, so that
+#: its policy's lookahead scores actions with the reward it was trained on.
+REWARD_FIELDS = (
+    "goal_tolerance",
+    "comfort_distance",
+    "reward_goal",
+    "reward_collision",
+    "proximity_penalty",
+    "norm_penalty",
+    "penalty_interval",
+)
+
+
+def _fail(name: str, value: Any, allowed: str) -> None:
+    raise ValueError(f"config field {name!r}: got {value!r}; allowed: {allowed}")
+
+
+def _check_number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False) -> None:
+    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        ok = (value > lo if lo_open else value >= lo) and value <= hi
+    if not ok:
+        bracket = "(" if lo_open else "["
+        _fail(name, value, f"a finite number in {bracket}{lo}, {hi}]")
+
+
+def _check_int(name: str, value: Any, lo: int, hi: int) -> None:
+    if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
+        _fail(name, value, f"an integer in [{lo}, {hi}]")
+
+
+def _check_range(name: str, value: Any, lo: float, hi: float) -> None:
+    if (
+        not isinstance(value, (tuple, list))
+        or len(value) != 2
+        or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value)
+        or not lo <= value[0] <= value[1] <= hi
+    ):
+        _fail(name, value, f"a pair (low, high) with {lo} <= low <= high <= {hi}")
+
+
+def _as_obstacles(value: Any) -> tuple[tuple[tuple[float, float], ...], ...]:
+    """Obstacle polygons as nested tuples of floats (hashable, JSON-able as lists)."""
+    allowed = (
+        "a sequence of polygons, each a sequence of >= 2 (x, y) vertices in m, finite, "
+        "within +-1000 m, no repeated consecutive vertex"
+    )
+    out = []
+    try:
+        for poly in value:
+            verts = tuple((float(x), float(y)) for x, y in poly)
+            ok = len(verts) >= 2 and all(
+                math.isfinite(c) and abs(c) <= 1e3 for v in verts for c in v
+            )
+            ok = ok and all(verts[i] != verts[i - 1] for i in range(len(verts)))
+            if not ok:
+                _fail("obstacles", value, allowed)
+            out.append(verts)
+    except (TypeError, ValueError) as err:
+        if isinstance(err, ValueError) and str(err).startswith("config field"):
+            raise
+        _fail("obstacles", value, allowed)
+    return tuple(out)
+
+
+def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        _fail(name, value, " | ".join(repr(c) for c in choices))
+
+
+@dataclass(frozen=True)
+class CrowdNavConfig:
+    """Configuration of one CrowdNav world and its env.
+
+    Scene
+        num_agents: agents in a scene, the controlled agent 0 included (default 4, the
+            paper's four-agent system). 1..200.
+        min_agents: if set, each random scene draws its agent count uniformly from
+            [min_agents, num_agents] (Algorithm 1 draws p ~ U(2, n)); default None.
+        scenario: ``"random"`` (the paper's random test cases), or one of the canonical
+            cases ``"passing" | "crossing" | "overtaking" | "circle" | "swap"``.
+        area_size: side of the square in which random starts and goals are drawn (m,
+            default 10).
+        min_travel: least start-to-goal distance of a random agent (m, default 4).
+        circle_radius: radius of the ``"circle"`` scenario and half-length of the
+            canonical cases (m, default 4).
+        scenario_noise: std of the Gaussian jitter added to canonical starts (m,
+            default 0); ORCA deadlocks for good on exactly symmetric starts.
+        radius_range: agent radius range of random cases (m, default (0.2, 0.5), paper).
+        v_pref_range: preferred speed range of random cases (m/s, default (0.3, 1.8),
+            paper).
+
+    Time
+        dt: time step (s, default 0.1: the paper's vehicle runs at 10 Hz).
+        time_limit: episode length (s); None (default) means three times the slowest
+            agent's straight-line time to goal, plus 5 s.
+
+    Joint state
+        num_slots: neighbour slots of the joint state (default 3: the paper's
+            four-agent network, ego + 3 neighbours).
+        virtual_distance: where an agent that sees no neighbour at all places its
+            virtual agents, straight behind it (m, default 10).
+        velocity_window: the neighbours' velocities in the joint state are the mean of
+            their velocities over their last this many steps (default 2; 1 gives the
+            last step's): the lab's public SA-CADRL propagates the others at a filtered
+            velocity. Agents that each predict the others at their last velocity can
+            fall into period-2 cycles, swinging their headings or stopping and starting
+            on alternate steps; the mean over two steps reads such a cycle as its
+            average. An agent's own velocity is always its last.
+
+    Reward (R = R_col + R_norm)
+        goal_tolerance: an agent has arrived when its path over a step comes within this
+            distance of its goal (m, default 0.1).
+        comfort_distance: desired minimum separation (m, default 0.2, paper).
+        reward_goal: R_col on arrival (default 1, CADRL).
+        reward_collision: R_col on collision (default -0.25, CADRL).
+        proximity_penalty: R_col's penalty for a gap d below ``comfort_distance`` c:
+            ``"monotone"`` (default) -0.1 - (c - d) / 2, from -0.1 at the comfort distance
+            to -0.2 at contact, so that, as the paper says, R_col "penalizes an agent for
+            getting too close"; ``"literal"`` -0.1 - d / 2, the formula as CADRL prints it,
+            which within the comfort distance pays more the wider the gap (the shipped
+            SA-CADRL(lh) weights were trained with it; the others with the default).
+        norm: ``"none" | "left" | "right"`` (default ``"none"``).
+        norm_penalty: q_n of eq. 6, paid while the joint state with the closest
+            neighbour is inside S_norm (default -0.25; the paper gives no value; the
+            shipped SA-CADRL policies were trained with it). <= 0.
+        penalty_interval: the proximity penalty of R_col and R_norm are counted per this
+            many seconds (default 0.5 s, with which the shipped policies were trained):
+            a step of dt pays dt / penalty_interval of them, so that their weight against
+            the goal and collision rewards does not depend on the step rate.
+
+    Actions
+        action_type: ``"discrete"`` (the candidate velocity set, default) or
+            ``"continuous"`` (a velocity in the goal frame, in units of v_pref).
+        action_speeds: speed fractions of v_pref of the discrete set (default
+            0.2, 0.4, 0.6, 0.8, 1.0).
+        action_headings: headings of the discrete set, evenly spread over
+            [-action_heading_span, +action_heading_span] around the goal direction
+            (default 9: 5 x 9 + stop = 46 actions, near the lab's 47).
+        action_heading_span: half-width of that fan (rad, default pi/3, as the lab's
+            public CADRL).
+
+    Crowd and vehicle
+        crowd: behaviour of agents 1..n-1: ``"orca" | "noncooperative" | "static"`` or
+            an object implementing :class:`crowdnav_gym.crowd.Crowd` (default
+            ``"orca"``).
+        robot_visible: whether the crowd reacts to agent 0 (default True).
+        vehicle: agent 0's kinematics: ``"holonomic"`` (default; moves at the commanded
+            velocity) or ``"diff_drive"`` (a differential-drive vehicle simulated with
+            pymunk, :mod:`crowdnav_gym.vehicle`). The crowd is always holonomic.
+
+    Differential drive (``vehicle="diff_drive"`` only)
+        max_linear_speed: top forward speed (m/s, default 1.2, the paper's vehicle);
+            agent 0's preferred speed is the case's v_pref capped at it. (0, 20].
+        max_angular_speed: top turn rate (rad/s, default 2.0). (0, 20].
+        max_linear_accel: |dv/dt| limit (m/s^2, default 1.0). (0, 100].
+        max_angular_accel: |d(omega)/dt| limit (rad/s^2, default 4.0). (0, 1000].
+        wheel_base: distance between the two drive wheels (m, default 0.5). (0, 5].
+        max_wheel_speed: top rim speed of either wheel (m/s, default 1.6): the vehicle
+            keeps |v| + |omega| * wheel_base / 2 <= max_wheel_speed, so it turns at most
+            1.6 rad/s at full speed. >= max_linear_speed, <= 40.
+
+    Physics and static obstacles
+        physics_substeps: least pymunk substeps per env step (default 4); raised
+            automatically so that agent 0 moves at most half its radius per substep (a
+            wall cannot be crossed between two substeps). 1..1000.
+        obstacles: static polygons (m) added to every scene, each a tuple of (x, y)
+            vertices: counter-clockwise polygons are solid, clockwise ones enclosures,
+            two vertices a wall segment (the RVO2 convention, see
+            :mod:`crowdnav_gym.orca_obstacles`); default ``()``. Helpers to build them:
+            :func:`crowdnav_gym.maps.box`, :func:`crowdnav_gym.maps.segment`. Scenarios
+            ``"corridor" | "doorway" | "pillars"`` bring their own walls.
+        planning_horizon: range of the feasible-direction ray cast and the farthest a
+            subgoal lies (m, default 5, the paper's vehicle). (0, 100].
+        num_rays: rays of the feasible-direction scan over 360 deg (default 72). 4..3600.
+        obstacle_time_horizon: a candidate action is feasible when agent 0 could keep
+            it this long without touching a static obstacle (s, default 1.0). (0, 60].
+        use_subgoals: with obstacles, agents head for a subgoal on the shortest path
+            around them instead of straight for the goal (default True).
+    """
+
+    num_agents: int = 4
+    min_agents: int | None = None
+    scenario: str = "random"
+    area_size: float = 10.0
+    min_travel: float = 4.0
+    circle_radius: float = 4.0
+    scenario_noise: float = 0.0
+    radius_range: tuple[float, float] = (0.2, 0.5)
+    v_pref_range: tuple[float, float] = (0.3, 1.8)
+    dt: float = 0.1
+    time_limit: float | None = None
+    num_slots: int = 3
+    virtual_distance: float = 10.0
+    velocity_window: int = 2
+    goal_tolerance: float = 0.1
+    comfort_distance: float = 0.2
+    reward_goal: float = 1.0
+    reward_collision: float = -0.25
+    proximity_penalty: str = "monotone"
+    norm: str = "none"
+    norm_penalty: float = -0.25
+    penalty_interval: float = 0.5
+    action_type: str = "discrete"
+    action_speeds: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
+    action_headings: int = 9
+    action_heading_span: float = math.pi / 3
+    crowd: Any = "orca"
+    robot_visible: bool = True
+    vehicle: str = "holonomic"
+    max_linear_speed: float = 1.2
+    max_angular_speed: float = 2.0
+    max_linear_accel: float = 1.0
+    max_angular_accel: float = 4.0
+    wheel_base: float = 0.5
+    max_wheel_speed: float = 1.6
+    physics_substeps: int = 4
+    obstacles: tuple = ()
+    planning_horizon: float = 5.0
+    num_rays: int = 72
+    obstacle_time_horizon: float = 1.0
+    use_subgoals: bool = True
+
+    def __post_init__(self) -> None:
+        _check_int("num_agents", self.num_agents, 1, 200)
+        if self.min_agents is not None:
+            _check_int("min_agents", self.min_agents, 1, self.num_agents)
+        _check_choice("scenario", self.scenario, SCENARIOS)
+        if self.scenario in ("passing", "crossing", "overtaking") and self.num_agents != 2:
+            _fail("num_agents", self.num_agents, f"2 for scenario {self.scenario!r}")
+        _check_number("area_size", self.area_size, 1.0, 1e4)
+        _check_number("min_travel", self.min_travel, 0.0, self.area_size * math.sqrt(2))
+        _check_number("circle_radius", self.circle_radius, 0.5, 1e4)
+        _check_number("scenario_noise", self.scenario_noise, 0.0, 10.0)
+        _check_range("radius_range", self.radius_range, 0.01, 5.0)
+        _check_range("v_pref_range", self.v_pref_range, 0.01, 20.0)
+        _check_number("dt", self.dt, 0.0, 1.0, lo_open=True)
+        if self.time_limit is not None:
+            _check_number("time_limit", self.time_limit, 0.0, 1e5, lo_open=True)
+        _check_int("num_slots", self.num_slots, 1, 64)
+        _check_number("virtual_distance", self.virtual_distance, 1.0, 1e4)
+        _check_int("velocity_window", self.velocity_window, 1, 100)
+        _check_number("goal_tolerance", self.goal_tolerance, 0.0, 10.0, lo_open=True)
+        _check_number("comfort_distance", self.comfort_distance, 0.0, 10.0)
+        _check_number("reward_goal", self.reward_goal, -100.0, 100.0)
+        _check_number("reward_collision", self.reward_collision, -100.0, 100.0)
+        _check_choice("norm", self.norm, NORMS)
+        _check_choice("proximity_penalty", self.proximity_penalty, PROXIMITY_PENALTIES)
+        _check_number("norm_penalty", self.norm_penalty, -100.0, 0.0)
+        _check_number("penalty_interval", self.penalty_interval, 0.0, 100.0, lo_open=True)
+        _check_choice("action_type", self.action_type, ACTION_TYPES)
+        speeds = self.action_speeds
+        if (
+            not isinstance(speeds, (tuple, list))
+            or len(speeds) == 0
+            or not all(isinstance(s, (int, float)) and 0.0 < s <= 1.0 for s in speeds)
+        ):
+            _fail("action_speeds", speeds, "a non-empty tuple of speed fractions in (0, 1]")
+        _check_int("action_headings", self.action_headings, 1, 360)
+        _check_number("action_heading_span", self.action_heading_span, 0.0, math.pi)
+        if isinstance(self.crowd, str):
+            _check_choice("crowd", self.crowd, CROWDS)
+        elif not (callable(getattr(self.crowd, "velocities", None))):
+            _fail("crowd", self.crowd, " | ".join(CROWDS) + " or an object with velocities()")
+        if not isinstance(self.robot_visible, bool):
+            _fail("robot_visible", self.robot_visible, "True or False")
+        _check_choice("vehicle", self.vehicle, VEHICLES)
+        _check_number("max_linear_speed", self.max_linear_speed, 0.0, 20.0, lo_open=True)
+        _check_number("max_angular_speed", self.max_angular_speed, 0.0, 20.0, lo_open=True)
+        _check_number("max_linear_accel", self.max_linear_accel, 0.0, 100.0, lo_open=True)
+        _check_number("max_angular_accel", self.max_angular_accel, 0.0, 1000.0, lo_open=True)
+        _check_number("wheel_base", self.wheel_base, 0.0, 5.0, lo_open=True)
+        _check_number("max_wheel_speed", self.max_wheel_speed, self.max_linear_speed, 40.0)
+        _check_int("physics_substeps", self.physics_substeps, 1, 1000)
+        object.__setattr__(self, "obstacles", _as_obstacles(self.obstacles))
+        _check_number("planning_horizon", self.planning_horizon, 0.0, 100.0, lo_open=True)
+        _check_int("num_rays", self.num_rays, 4, 3600)
+        _check_number("obstacle_time_horizon", self.obstacle_time_horizon, 0.0, 60.0, lo_open=True)
+        if not isinstance(self.use_subgoals, bool):
+            _fail("use_subgoals", self.use_subgoals, "True or False")
+
+    @cached_property
+    def obs_dim(self) -> int:
+        """Length of the flattened joint state: 6 + 8 * num_slots."""
+        # Cached: policies check every observation's length against it.
+        from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM
+
+        return EGO_DIM + OTHER_DIM * self.num_slots
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain (JSON-able) fields; a crowd object is recorded as its default name."""
+        out = {f.name: getattr(self, f.name) for f in fields(self)}
+        if not isinstance(out["crowd"], str):
+            out["crowd"] = "orca"
+        for key in ("radius_range", "v_pref_range", "action_speeds"):
+            out[key] = list(out[key])
+        out["obstacles"] = [[list(v) for v in poly] for poly in out["obstacles"]]
+        return out
+
+    def reward(self) -> dict[str, Any]:
+        """The :data:`REWARD_FIELDS` and their values."""
+        return {name: getattr(self, name) for name in REWARD_FIELDS}
+
+    def replace(self, **changes: Any) -> CrowdNavConfig:
+        """A copy with ``changes`` applied (and validated)."""
+        return replace(self, **changes)
+
+    @classmethod
+    def from_kwargs(cls, **kwargs: Any) -> CrowdNavConfig:
+        """Build from keyword arguments, rejecting unknown names with the allowed list."""
+        names = {f.name for f in fields(cls)}
+        unknown = sorted(set(kwargs) - names)
+        if unknown:
+            raise ValueError(
+                f"unknown config field(s) {unknown}; allowed: {', '.join(sorted(names))}"
+            )
+        for key in ("radius_range", "v_pref_range", "action_speeds"):
+            if isinstance(kwargs.get(key), list):
+                kwargs[key] = tuple(kwargs[key])
+        return cls(**kwargs)

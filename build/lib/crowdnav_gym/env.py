@@ -1,0 +1,372 @@
+"""``CrowdNav-v0``: one controlled agent (agent 0) among a crowd.
+
+Observation: agent 0's flattened joint state (eq. 4-5), float32, length 6 + 8 * slots.
+Action: an index into the candidate velocity set (``Discrete(k)``, default) or a
+goal-frame velocity in units of v_pref (``Box([-1, 1]^2)``).
+Reward: R_col + R_norm for agent 0 (Python float), parts in ``info``.
+``terminated`` when agent 0 reaches its goal or collides (with an agent or a static
+obstacle); ``truncated`` at the time limit.
+
+Static obstacles and the vehicle (:mod:`crowdnav_gym.vehicle`) change what the env does
+only when a scene has obstacles or ``vehicle != "holonomic"``; the plain holonomic env
+runs exactly the code it always ran. With obstacles:
+
+- the ORCA crowd (``crowd="orca"``) avoids them (RVO2's obstacle lines);
+- with ``use_subgoals``, agent 0 observes and acts toward its subgoal
+  (:mod:`crowdnav_gym.navigation`) instead of its goal: the observation's goal frame
+  points at the subgoal, and its distance to goal is the remaining path length, i.e.
+  the joint state is that of a virtual goal straight through the subgoal at the path's
+  length. The action set fans around the subgoal direction. Arrival is still judged at
+  the real goal;
+- ``info`` adds ``"subgoal"`` (2,) m, ``"ray_angles"`` (num_rays,) rad (world frame)
+  and ``"free_range"`` (num_rays,) m: how far agent 0's disc can move along each
+  heading before touching a wall, capped at ``planning_horizon`` (the feasible
+  directions); and, for discrete actions, ``"action_mask"`` (A,) bool: the candidate
+  actions agent 0 could hold for ``obstacle_time_horizon`` without touching a wall
+  (stopping is always allowed). Value policies take it as ``act(obs, action_mask=...)``.
+  The default observation is unchanged, so checkpoints fit either env.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from crowdnav_gym import actions as act
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.crowd import Crowd, make_crowd
+from crowdnav_gym.joint_state import (
+    BON,
+    DG,
+    EGO_DIM,
+    OR,
+    OTHER_DIM,
+    PHI,
+    PSI,
+    VPREF,
+    R,
+    joint_states,
+    world_joint_states,
+)
+from crowdnav_gym.norms import violations
+from crowdnav_gym.rewards import collision_reward
+from crowdnav_gym.scenarios import Case, case_from_config
+from crowdnav_gym.world import Trajectory, World
+
+_AGENT0 = np.zeros(1, dtype=np.intp)
+#: Bound of every joint-state entry (m, m/s); cases keep coordinates within
+#: crowdnav_gym.scenarios.MAX_COORD and speeds within MAX_SPEED, far inside it.
+OBS_BOUND = 1e4
+
+
+def observation_space(config: CrowdNavConfig) -> spaces.Box:
+    """The Box of flattened joint states: angles in [-pi, pi], b_on in [0, 1],
+    distances, radii and speeds non-negative, everything within +-OBS_BOUND."""
+    low = np.full(config.obs_dim, -OBS_BOUND, dtype=np.float32)
+    high = np.full(config.obs_dim, OBS_BOUND, dtype=np.float32)
+    for i in (DG, VPREF, R):
+        low[i] = 0.0
+    low[PSI], high[PSI] = -math.pi, math.pi
+    for k in range(config.num_slots):
+        base = EGO_DIM + OTHER_DIM * k
+        low[base + OR] = 0.0
+        low[base + 5] = 0.0  # d~a
+        low[base + PHI], high[base + PHI] = -math.pi, math.pi
+        low[base + BON], high[base + BON] = 0.0, 1.0
+    return spaces.Box(low, high, dtype=np.float32)
+
+
+class CrowdNavEnv(gym.Env):
+    """Socially aware navigation among a crowd (Chen et al., IROS 2017).
+
+    Construct with a :class:`CrowdNavConfig` (``config=``) or its fields as keyword
+    arguments; ``case=`` fixes the scene (a :class:`crowdnav_gym.scenarios.Case`) for
+    every reset, and ``reset(options={"case": case})`` sets it for one episode.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        config: CrowdNavConfig | None = None,
+        render_mode: str | None = None,
+        case: Case | None = None,
+        **kwargs: Any,
+    ) -> None:
+        if config is not None and kwargs:
+            config = config.replace(**kwargs)
+        elif config is None:
+            config = CrowdNavConfig.from_kwargs(**kwargs)
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise ValueError(f"render_mode {render_mode!r}; allowed: None | 'rgb_array'")
+        if case is not None and not isinstance(case, Case):
+            raise ValueError(f"case: {type(case).__name__}; allowed: crowdnav_gym.Case")
+        self.config = config
+        self.render_mode = render_mode
+        self.fixed_case = case
+        self.metadata = {**self.metadata, "render_fps": round(1.0 / config.dt)}
+        self.crowd: Crowd = make_crowd(config.crowd)
+        self.observation_space = observation_space(config)
+        if config.action_type == "discrete":
+            self.action_space = spaces.Discrete(act.num_actions(config))
+        else:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self._unit_actions = act.unit_actions(config)
+        # Candidate actions: their heading offsets (rad) and speed fractions, for the mask.
+        self._action_offsets = np.arctan2(self._unit_actions[:, 1], self._unit_actions[:, 0])
+        self._action_speeds = np.hypot(self._unit_actions[:, 0], self._unit_actions[:, 1])
+        self._ray_angles = 2.0 * math.pi * np.arange(config.num_rays) / config.num_rays
+        # The built-in ORCA crowd, per obstacle map (its obstacles are fixed at creation).
+        builtin_orca = isinstance(config.crowd, str) and config.crowd == "orca"
+        self._orca_by_map: dict[tuple, Crowd] = {(): self.crowd} if builtin_orca else {}
+        self._edges_of: tuple[tuple, np.ndarray] | None = None
+        self.world: World | None = None
+        self._renderer = None
+
+    # -- Gymnasium API -------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        super().reset(seed=seed)
+        case = (options or {}).get("case", self.fixed_case)
+        if case is None:
+            case = case_from_config(self.np_random, self.config)
+        elif not isinstance(case, Case):
+            raise ValueError(f"options['case']: {type(case).__name__}; allowed: Case")
+        self.world = World(self.config, case)
+        self._use_map_crowd(self.world.polygons)
+        self.crowd.reset(self.world, self.np_random)
+        obs = self._observe()
+        return obs, self._info(obs, None, 0.0, 0.0, None)
+
+    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        w = self.world
+        if w is None:
+            raise RuntimeError("step() before reset(): call env.reset() first")
+        if not w.active[0]:
+            raise RuntimeError("step() after the episode ended: call env.reset()")
+        vel = np.zeros((w.n, 2))
+        vel[0] = self.action_velocity(action)
+        others = np.flatnonzero(w.active[1:]) + 1
+        if len(others):
+            vel[others] = self.crowd.velocities(w, others)
+        events = w.step(vel)
+        js = world_joint_states(w, _AGENT0)[0] if not w.polygons else self._joint_state()
+        obs = js.astype(np.float32)
+        r_col = float(
+            # Python scalars: the shared formula, without the cost of 1-element arrays
+            collision_reward(float(events.min_gap[0]), bool(events.reached[0]), self.config, w.dt)
+        )
+        if events.hit_obstacle:
+            r_col = float(self.config.reward_collision)
+        kind, r_norm = self._norm_term(js)
+        terminated = bool(w.reached[0] or w.collided[0])
+        truncated = (not terminated) and w.timed_out
+        event = (
+            "collision"
+            if w.collided[0]
+            else "goal"
+            if w.reached[0]
+            else ("timeout" if truncated else None)
+        )
+        info = self._info(obs, kind, r_col, r_norm, event)
+        info["min_gap"] = float(events.min_gap[0])
+        return obs, r_col + r_norm, terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array" or self.world is None:
+            return None
+        if self._renderer is None:
+            from crowdnav_gym.render import FrameRenderer
+
+            self._renderer = FrameRenderer()
+        return self._renderer.draw(self.world)
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    # -- helpers -------------------------------------------------------------------
+    def action_velocity(self, action: Any) -> np.ndarray:
+        """World-frame velocity (m/s) of agent 0 for ``action``; bad actions raise."""
+        w = self.world
+        if self.config.action_type == "discrete":
+            ux, uy = self._unit_actions[_discrete_index(action, self.action_space.n)]
+        else:
+            ux, uy = act.clip_continuous(_continuous_action(action))[0]
+        # One agent: scalar math is several times faster than (1, 2) array ops here.
+        if w.navigator is None:
+            gx, gy = w.goal[0, 0] - w.pos[0, 0], w.goal[0, 1] - w.pos[0, 1]
+        else:
+            goal = self._virtual_goal()
+            gx, gy = goal[0] - w.pos[0, 0], goal[1] - w.pos[0, 1]
+        theta = math.atan2(gy, gx) if gx * gx + gy * gy > 1e-18 else w.heading[0]
+        c, s, vp = math.cos(theta), math.sin(theta), w.v_pref[0]
+        return np.array([(c * ux - s * uy) * vp, (s * ux + c * uy) * vp])
+
+    def _observe(self) -> np.ndarray:
+        if self.world.polygons:
+            return self._joint_state().astype(np.float32)
+        return world_joint_states(self.world, _AGENT0)[0].astype(np.float32)
+
+    # -- static obstacles ----------------------------------------------------------
+    def _use_map_crowd(self, polygons: tuple) -> None:
+        """Give the built-in ORCA crowd this scene's obstacles (one crowd per map)."""
+        if not self._orca_by_map:
+            return
+        if polygons not in self._orca_by_map:
+            from crowdnav_gym.orca import ORCACrowd
+
+            self._orca_by_map[polygons] = ORCACrowd(obstacles=list(polygons))
+        self.crowd = self._orca_by_map[polygons]
+
+    def _virtual_goal(self) -> np.ndarray:
+        """Agent 0's goal as it observes it: along the subgoal direction, as far as the
+        remaining path (its real goal when the goal is in sight and near)."""
+        w = self.world
+        sub, length = w.subgoals(_AGENT0)
+        d = sub[0] - w.pos[0]
+        dist = math.hypot(d[0], d[1])
+        if dist < 1e-9:
+            return w.goal[0]
+        return w.pos[0] + d * (length[0] / dist)
+
+    def _joint_state(self) -> np.ndarray:
+        """Agent 0's float64 joint state, toward its virtual goal when navigating."""
+        w = self.world
+        goal = w.goal
+        if w.navigator is not None and w.active[0]:
+            goal = goal.copy()
+            goal[0] = self._virtual_goal()
+        return joint_states(
+            w.pos,
+            w.vel,
+            w.radius,
+            goal,
+            w.v_pref,
+            w.heading,
+            w.active,
+            _AGENT0,
+            self.config.num_slots,
+            self.config.virtual_distance,
+            w.seen_vel,
+        )[0]
+
+    def feasible_directions(self) -> tuple[np.ndarray, np.ndarray]:
+        """World-frame headings (num_rays,) rad and how far (m) agent 0's disc can move
+        along each before touching a static obstacle, capped at ``planning_horizon``."""
+        from crowdnav_gym.raycast import disc_free_range
+
+        w = self.world
+        free = disc_free_range(
+            w.pos[:1], w.radius[0], self._ray_angles, self._edges(), self.config.planning_horizon
+        )[0]
+        return self._ray_angles.copy(), free
+
+    def action_mask(self) -> np.ndarray:
+        """(A,) bool: discrete actions agent 0 could hold for ``obstacle_time_horizon``
+        seconds (or up to ``planning_horizon``) without touching a static obstacle.
+        Every action is allowed without obstacles; stopping always is."""
+        from crowdnav_gym.raycast import disc_free_range
+
+        w = self.world
+        n = len(self._unit_actions)
+        if not w.polygons:
+            return np.ones(n, dtype=bool)
+        goal = w.goal[0] if w.navigator is None else self._virtual_goal()
+        g = goal - w.pos[0]
+        theta = math.atan2(g[1], g[0]) if g @ g > 1e-18 else w.heading[0]
+        heads, inverse = np.unique(self._action_offsets, return_inverse=True)
+        free = disc_free_range(
+            w.pos[:1], w.radius[0], theta + heads, self._edges(), self.config.planning_horizon
+        )[0][inverse]
+        need = np.minimum(
+            self._action_speeds * w.v_pref[0] * self.config.obstacle_time_horizon,
+            self.config.planning_horizon,
+        )
+        mask = free >= need - 1e-9
+        mask[self._action_speeds < 1e-12] = True
+        return mask
+
+    def _edges(self) -> np.ndarray:
+        w = self.world
+        if self._edges_of is None or self._edges_of[0] is not w.polygons:
+            from crowdnav_gym.maps import edges
+
+            self._edges_of = (w.polygons, edges(w.polygons))
+        return self._edges_of[1]
+
+    def _norm_term(self, js: np.ndarray) -> tuple[str | None, float]:
+        """Which penalty set (if any) agent 0's float64 joint state is in, and R_norm."""
+        if self.config.norm == "none" or js[EGO_DIM + BON] < 0.5:
+            return None, 0.0
+        ego, closest = js[:EGO_DIM], js[EGO_DIM : EGO_DIM + OTHER_DIM]
+        for kind, hit in violations(ego, closest, self.config.norm).items():
+            if hit:
+                return kind, float(
+                    self.config.norm_penalty * self.world.dt / self.config.penalty_interval
+                )
+        return None, 0.0
+
+    def _info(self, obs, kind, r_col, r_norm, event) -> dict[str, Any]:
+        w = self.world
+        info = {
+            "positions": w.pos.copy(),
+            "velocities": w.vel.copy(),
+            "active": w.active.copy(),
+            "time": w.t,
+            "reward_col": r_col,
+            "reward_norm": r_norm,
+            "norm_violation": kind,
+            "event": event,
+        }
+        if w.vehicle is not None:  # a vehicle model runs iff obstacles or diff drive
+            info["heading"] = float(w.heading[0])
+            if w.polygons:
+                info["subgoal"] = w.subgoals(_AGENT0)[0][0].copy()
+                info["ray_angles"], info["free_range"] = self.feasible_directions()
+                if self.config.action_type == "discrete":
+                    info["action_mask"] = self.action_mask()
+        return info
+
+    def trajectory(self) -> Trajectory:
+        """The current episode's record (positions, velocities, ... of every agent)."""
+        if self.world is None:
+            raise RuntimeError("trajectory() before reset()")
+        return self.world.trajectory()
+
+
+def _discrete_index(action: Any, n: int) -> int:
+    if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
+        if 0 <= action < n:  # the common case, without building an array
+            return int(action)
+        raise ValueError(f"action {action}: out of range; allowed: integers in [0, {n})")
+    a = np.asarray(action)
+    if a.size != 1 or a.dtype.kind not in "iuf":
+        raise ValueError(f"action {action!r}: allowed: one integer in [0, {n})")
+    value = a.reshape(()).item()
+    if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
+        raise ValueError(f"action {action!r}: allowed: one integer in [0, {n})")
+    value = int(value)
+    if not 0 <= value < n:
+        raise ValueError(f"action {value}: out of range; allowed: integers in [0, {n})")
+    return value
+
+
+def _continuous_action(action: Any) -> np.ndarray:
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action {action!r}: allowed: 2 numbers in [-1, 1]") from None
+    if a.shape != (2,):
+        raise ValueError(f"action shape {a.shape}: allowed: (2,) in [-1, 1]")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action {a}: contains NaN or inf; allowed: finite, in [-1, 1]")
+    if np.any(np.abs(a) > 1.0 + 1e-6):
+        raise ValueError(f"action {a}: out of range; allowed: each component in [-1, 1]")
+    return a[None, :]

@@ -1,0 +1,159 @@
+"""The paper's Table 1 metrics, computed from finished trajectories.
+
+- Extra time to goal of a case: t_e = mean over agents of t_g - |p0 - p_g| / v_pref
+  (paper, footnote 2), in s. Only cases in which every agent reached its goal have an
+  extra time: a case with a collision or a time-out counts in the collision or time-out
+  rate instead, and is left out of the extra-time percentiles.
+- Minimum separation of a case: the least surface gap (m) between any two agents at
+  any recorded time while both were in the scene. Cases with a collision are left out
+  (their separation is negative by definition and is counted as a collision).
+- Norm preference: an agent's trajectory violates a kind (passing, crossing,
+  overtaking) of the left- or right-handed norm when its joint state with the closest
+  neighbour lies in that penalty set (eq. 6-8, the same code as the reward) for more
+  than 0.5 s in total. Violating the right-handed set means behaving left-handed, and
+  the other way round; the preference [left / right] of a kind is the share of
+  left-handed and right-handed trajectories among those that violate either (%).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM, joint_states
+from crowdnav_gym.norms import NORM_KINDS, violations
+from crowdnav_gym.world import Trajectory
+
+#: A trajectory counts as following a norm kind after this long in its penalty set (s).
+VIOLATION_TIME = 0.5
+
+
+@dataclass(frozen=True)
+class CaseMetrics:
+    """Metrics of one finished case."""
+
+    success: bool  # every agent reached its goal
+    collision: bool  # some agent collided
+    timeout: bool  # no collision, but some agent had not arrived at the time limit
+    extra_time: float  # s; NaN unless success
+    min_separation: float  # m; NaN if collision
+    # per kind: number of agent trajectories that violate the left / right-handed set
+    left_violations: dict[str, int]
+    right_violations: dict[str, int]
+
+
+def extra_time(traj: Trajectory) -> float:
+    """Mean over agents of t_g - |p0 - p_g| / v_pref (s); NaN if any agent did not
+    arrive."""
+    if not traj.reached.all():
+        return float("nan")
+    straight = np.hypot(*(traj.case.goal - traj.case.start).T) / traj.case.v_pref
+    return float(np.mean(traj.time_to_goal - straight))
+
+
+def min_separation(traj: Trajectory) -> float:
+    """Least surface gap (m) between two agents present at the same recorded time."""
+    n = traj.position.shape[1]
+    if n < 2:
+        return float("inf")
+    p = traj.position
+    d = np.hypot(p[:, :, None, 0] - p[:, None, :, 0], p[:, :, None, 1] - p[:, None, :, 1])
+    gap = d - traj.case.radius[:, None] - traj.case.radius[None, :]
+    # An agent counts at its last step too (where it arrived or collided).
+    present = traj.active.copy()
+    present[1:] |= traj.active[:-1]
+    pair = present[:, :, None] & present[:, None, :] & ~np.eye(n, dtype=bool)
+    return float(np.where(pair, gap, np.inf).min())
+
+
+def norm_violation_times(traj: Trajectory, norm: str) -> dict[str, np.ndarray]:
+    """Time (s) each agent spends in each penalty set of ``norm`` ("left" | "right"),
+    judged on the joint state with the closest neighbour at every recorded time, built
+    from the recorded (true) velocities: the evaluator's view, not the agents' windowed
+    one (:attr:`crowdnav_gym.config.CrowdNavConfig.velocity_window`)."""
+    steps, n = traj.active.shape
+    case = traj.case
+    totals = {kind: np.zeros(n) for kind in NORM_KINDS}
+    agents = np.arange(n)
+    for t in range(steps):
+        active = traj.active[t]
+        if not active.any():
+            break
+        js = joint_states(
+            traj.position[t],
+            traj.velocity[t],
+            case.radius,
+            case.goal,
+            case.v_pref,
+            traj.heading[t],
+            active,
+            agents,
+            1,
+        )
+        hits = violations(js[:, :EGO_DIM], js[:, EGO_DIM : EGO_DIM + OTHER_DIM], norm)
+        for kind in NORM_KINDS:
+            totals[kind] += (hits[kind] & active) * traj.dt
+    return totals
+
+
+def passing_side(traj: Trajectory) -> str:
+    """Side on which agent 0 passed agent 1: ``"right"`` when agent 1 was on agent 0's
+    left (in agent 0's goal frame) at their closest approach while both were in the
+    scene, else ``"left"``. (An agent that has arrived stays where it stopped; the other
+    may later walk over that point.)"""
+    p = traj.position
+    rel = p[:, 1] - p[:, 0]
+    both = traj.active[:, 0] & traj.active[:, 1]
+    t = int(np.argmin(np.where(both, np.hypot(rel[:, 0], rel[:, 1]), np.inf)))
+    g = traj.case.goal[0] - traj.case.start[0]
+    lateral = g[0] * rel[t, 1] - g[1] * rel[t, 0]  # cross product: > 0 means left
+    return "right" if lateral > 0 else "left"
+
+
+def case_metrics(traj: Trajectory) -> CaseMetrics:
+    """All metrics of one finished case."""
+    collision = bool(traj.collided.any())
+    success = bool(traj.reached.all())
+    left, right = norm_violation_times(traj, "left"), norm_violation_times(traj, "right")
+    return CaseMetrics(
+        success=success,
+        collision=collision,
+        timeout=not success and not collision,
+        extra_time=extra_time(traj),
+        min_separation=float("nan") if collision else min_separation(traj),
+        left_violations={k: int((v > VIOLATION_TIME).sum()) for k, v in left.items()},
+        right_violations={k: int((v > VIOLATION_TIME).sum()) for k, v in right.items()},
+    )
+
+
+def summarize(cases: Sequence[CaseMetrics]) -> dict[str, float | dict[str, list[float]]]:
+    """Table 1 figures over a test set: extra time avg / 75th / 90th percentile (s),
+    minimum separation 10th percentile / average (m), norm preference [left, right] (%)
+    per kind, and success / collision / time-out rates (%)."""
+    n = len(cases)
+    te = np.array([c.extra_time for c in cases if c.success])
+    sep = np.array([c.min_separation for c in cases if not c.collision])
+    out: dict = {
+        "cases": n,
+        "success_rate": 100.0 * sum(c.success for c in cases) / max(n, 1),
+        "collision_rate": 100.0 * sum(c.collision for c in cases) / max(n, 1),
+        "timeout_rate": 100.0 * sum(c.timeout for c in cases) / max(n, 1),
+        "extra_time_avg": float(te.mean()) if te.size else float("nan"),
+        "extra_time_p75": float(np.percentile(te, 75)) if te.size else float("nan"),
+        "extra_time_p90": float(np.percentile(te, 90)) if te.size else float("nan"),
+        "min_sep_p10": float(np.percentile(sep, 10)) if sep.size else float("nan"),
+        "min_sep_avg": float(sep.mean()) if sep.size else float("nan"),
+        "norm_preference": {},
+    }
+    for kind in NORM_KINDS:
+        # Violating the right-handed set is left-handed behaviour and vice versa.
+        lefty = sum(c.right_violations[kind] for c in cases)
+        righty = sum(c.left_violations[kind] for c in cases)
+        total = lefty + righty
+        out["norm_preference"][kind] = (
+            [100.0 * lefty / total, 100.0 * righty / total] if total else [float("nan")] * 2
+        )
+        out[f"{kind}_trajectories"] = total
+    return out

@@ -1,0 +1,195 @@
+"""Subgoals around static obstacles: shortest paths on a visibility graph.
+
+The paper's vehicle takes a subgoal within its 5 m planning horizon from a global
+planner (a diffusion map) that knows the static obstacles, and lets SA-CADRL avoid the
+people. Here the global planner is a visibility graph, which gives exact shortest paths
+among polygons for a disc:
+
+- nodes: around every convex corner of every obstacle (and both ends of every wall
+  segment), points on an arc at ``radius + NODE_MARGIN`` from the corner, at most
+  45 deg apart, pushed out by 1 / cos(22.5 deg) so that the straight chords between
+  neighbouring nodes keep the full offset from the corner; nodes too close to another
+  wall are dropped. Concave corners are never on a shortest path and get no nodes.
+- edges: node pairs the disc can slide between with at least ``radius + NODE_MARGIN/2``
+  clearance (:func:`crowdnav_gym.raycast.visible`), weighted by length.
+- per episode and agent, Dijkstra from the goal gives every node's cost-to-go.
+- each step, the subgoal is the visible candidate (node or the goal itself) that
+  minimises ``|p - c| + cost(c)``: the first corner of the shortest path from the
+  agent's position. When the path bends out of sight, the subgoal is the last point
+  of the path in view, the "farthest visible point". A subgoal beyond the planning
+  horizon is pulled in to it along the same direction.
+
+The graph depends only on the map and the radius, so it is cached per map and radius
+rounded up to 5 cm (conservative: a larger disc). Agents that see no candidate (rare:
+squeezed against a wall) fall back to their goal.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from crowdnav_gym.maps import Polygons, edges, inside_solid
+from crowdnav_gym.raycast import point_edge_distance, visible
+
+#: Offset of graph nodes beyond an agent's radius (m): paths keep this from corners.
+NODE_MARGIN = 0.15
+RADIUS_STEP = 0.05  # m
+_CHUNK = 16
+_ARC_STEP = math.pi / 4
+_PUSH = 1.0 / math.cos(_ARC_STEP / 2)
+
+
+def _corner_arcs(polygons: Polygons) -> list[tuple[np.ndarray, float, float]]:
+    """(corner, start angle, sweep) of the free-space arc around each convex corner."""
+    out = []
+    for poly in polygons:
+        v = np.asarray(poly, dtype=np.float64)
+        if len(v) == 2:
+            u = v[1] - v[0]
+            a = math.atan2(u[1], u[0])
+            out.append((v[1], a - math.pi / 2, math.pi))  # the tip beyond v[1]
+            out.append((v[0], a + math.pi / 2, math.pi))  # the tip beyond v[0]
+            continue
+        m = len(v)
+        for i in range(m):
+            prev, cur, nxt = v[i - 1], v[i], v[(i + 1) % m]
+            e1, e2 = cur - prev, nxt - cur
+            turn = math.atan2(e1[0] * e2[1] - e1[1] * e2[0], e1 @ e2)
+            if turn <= 0.0:  # concave (or flat) for a counter-clockwise polygon
+                continue
+            # Outward normals of the incoming and outgoing edges (right of travel).
+            a1 = math.atan2(e1[1], e1[0]) - math.pi / 2
+            out.append((cur, a1, turn))
+    return out
+
+
+@lru_cache(maxsize=64)
+def _graph(polygons: Polygons, radius_bin: int) -> tuple[np.ndarray, np.ndarray]:
+    """Nodes (V, 2) and pairwise path lengths (V, V), inf where not visible."""
+    r = radius_bin * RADIUS_STEP
+    e = edges(polygons)
+    off = (r + NODE_MARGIN) * _PUSH
+    pts = []
+    for corner, start, sweep in _corner_arcs(polygons):
+        k = max(1, math.ceil(sweep / _ARC_STEP - 1e-9))
+        for ang in start + sweep * np.arange(k + 1) / k:
+            pts.append(corner + off * np.array([math.cos(ang), math.sin(ang)]))
+    nodes = np.array(pts).reshape(-1, 2)
+    if len(nodes):
+        keep = point_edge_distance(nodes, e).min(axis=1) >= r + NODE_MARGIN - 1e-9
+        keep &= ~inside_solid(nodes, polygons)
+        nodes = nodes[keep]
+    v = len(nodes)
+    dist = np.full((v, v), np.inf)
+    if v:
+        i, j = np.triu_indices(v, k=1)
+        ok = visible(nodes[i], nodes[j], e, r + NODE_MARGIN / 2)
+        length = np.hypot(*(nodes[i] - nodes[j]).T)
+        dist[i[ok], j[ok]] = length[ok]
+        dist[j[ok], i[ok]] = length[ok]
+    nodes.setflags(write=False)
+    return nodes, dist
+
+
+def _dijkstra(dist: np.ndarray, source_cost: np.ndarray) -> np.ndarray:
+    """Least cost-to-go of every node, given each node's direct cost to the goal
+    (inf where the goal is not visible); dense O(V^2), V is small."""
+    cost = source_cost.copy()
+    done = np.zeros(len(cost), dtype=bool)
+    for _ in range(len(cost)):
+        open_cost = np.where(done, np.inf, cost)
+        u = int(np.argmin(open_cost))
+        if not np.isfinite(open_cost[u]):
+            break
+        done[u] = True
+        cost = np.minimum(cost, cost[u] + dist[u])
+    return cost
+
+
+class Navigator:
+    """Subgoals of every agent of a scene toward its goal around ``polygons``.
+
+    radius, goal: (n,) m and (n, 2) m of the agents; horizon: farthest subgoal (m).
+    """
+
+    def __init__(
+        self, polygons: Polygons, radius: np.ndarray, goal: np.ndarray, horizon: float
+    ) -> None:
+        self.polygons = polygons
+        self.edges = edges(polygons)
+        self.horizon = float(horizon)
+        self.radius = np.asarray(radius, dtype=np.float64)
+        self.goal = np.asarray(goal, dtype=np.float64)
+        self._cand: list[np.ndarray] = []  # per agent: candidates (V+1, 2), goal last
+        self._cost: list[np.ndarray] = []  # their cost-to-go (m)
+        for i in range(len(self.radius)):
+            nodes, dist = _graph(polygons, math.ceil(self.radius[i] / RADIUS_STEP - 1e-9))
+            g = self.goal[i]
+            clear = self.radius[i] + NODE_MARGIN / 2
+            direct = np.full(len(nodes), np.inf)
+            if len(nodes):
+                seen = visible(nodes, np.broadcast_to(g, nodes.shape), self.edges, clear)
+                direct[seen] = np.hypot(*(nodes[seen] - g).T)
+            cost = _dijkstra(dist, direct)
+            self._cand.append(np.concatenate([nodes, g[None]]))
+            self._cost.append(np.append(cost, 0.0))
+
+    def subgoals(self, pos: np.ndarray, agents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Subgoals (m, 2) (m, within ``horizon``) and remaining path lengths (m,) (m)
+        of ``agents`` at positions ``pos`` ((n, 2), the whole scene)."""
+        agents = np.asarray(agents, dtype=np.intp)
+        m = len(agents)
+        p = pos[agents]
+        here = point_edge_distance(p, self.edges).min(axis=1)
+        clear = np.minimum(self.radius[agents] + NODE_MARGIN / 2, 0.999 * here)
+        # Per agent, candidates by score |p - c| + cost(c), best first.
+        cands, orders, scores, dists = [], [], [], []
+        for row, i in enumerate(agents):
+            cand, cost = self._cand[i], self._cost[i]
+            d = np.hypot(cand[:, 0] - p[row, 0], cand[:, 1] - p[row, 1])
+            score = d + cost
+            order = np.argsort(score, kind="stable")
+            cands.append(cand)
+            orders.append(order[np.isfinite(score[order])])
+            scores.append(score)
+            dists.append(d)
+        # Nothing in sight: straight for the goal (the last candidate).
+        pick = np.array([len(c) - 1 for c in cands], dtype=np.intp)
+        best = np.array([d[-1] for d in dists])
+        # Visibility a chunk of candidates at a time, for all unresolved agents in one
+        # call: the goal or a near corner is usually in sight, so one chunk suffices.
+        todo = np.arange(m)
+        lo = 0
+        while todo.size:
+            rows, idx = [], []
+            for row in todo:
+                chunk = orders[row][lo : lo + _CHUNK]
+                rows.append(np.full(len(chunk), row))
+                idx.append(chunk)
+            rows_a = np.concatenate(rows)
+            if rows_a.size == 0:
+                break
+            ends = np.concatenate([cands[r][c] for r, c in zip(todo, idx, strict=True)])
+            seen = visible(p[rows_a], ends, self.edges, clear[rows_a])
+            still = []
+            start = 0
+            for row, chunk in zip(todo, idx, strict=True):
+                hit = seen[start : start + len(chunk)]
+                start += len(chunk)
+                if hit.any():
+                    k = int(chunk[np.argmax(hit)])
+                    pick[row], best[row] = k, scores[row][k]
+                elif len(orders[row]) > lo + _CHUNK:
+                    still.append(row)
+            todo = np.array(still, dtype=np.intp)
+            lo += _CHUNK
+        sub = np.empty((m, 2))
+        for row in range(m):
+            target, dk = cands[row][pick[row]], dists[row][pick[row]]
+            if dk > self.horizon:
+                target = p[row] + (target - p[row]) * (self.horizon / dk)
+            sub[row] = target
+        return sub, best

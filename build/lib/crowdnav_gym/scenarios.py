@@ -1,0 +1,428 @@
+"""Test cases: the paper's random cases, its canonical symmetric cases, reflections.
+
+A :class:`Case` is the whole specification of a scene: starts and goals (m), radii (m)
+and preferred speeds (m/s) of every agent, agent 0 first. Generators take an explicit
+``numpy.random.Generator`` so the same seed gives the same case.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from crowdnav_gym.config import MAP_SCENARIOS, CrowdNavConfig
+
+#: Least surface gap between any two starts, and any two goals, of a generated case (m):
+#: the paper's desired minimum separation, so no case starts in collision or in contact.
+MIN_SPACING = 0.2
+#: Largest coordinate (m) and preferred speed (m/s) a case may hold: keeps every
+#: joint-state entry inside the env's declared observation space.
+MAX_COORD = 1e3
+MAX_SPEED = 100.0
+
+
+@dataclass(frozen=True)
+class Case:
+    """One scene: ``start`` and ``goal`` (n, 2) in m, ``radius`` (n,) in m,
+    ``v_pref`` (n,) in m/s. Agent 0 is the controlled agent. ``obstacles``: static
+    polygons of the scene (m; see :mod:`crowdnav_gym.maps`), default none."""
+
+    start: np.ndarray
+    goal: np.ndarray
+    radius: np.ndarray
+    v_pref: np.ndarray
+    name: str = "case"
+    obstacles: tuple = ()
+
+    def __post_init__(self) -> None:
+        arrays = {}
+        for key, shape in (("start", 2), ("goal", 2), ("radius", 1), ("v_pref", 1)):
+            try:
+                a = np.array(getattr(self, key), dtype=np.float64)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"case field {key!r}: not numeric ({err})") from None
+            if shape == 2 and (a.ndim != 2 or a.shape[1] != 2):
+                raise ValueError(f"case field {key!r}: shape {a.shape}; allowed: (n, 2)")
+            if shape == 1 and a.ndim != 1:
+                raise ValueError(f"case field {key!r}: shape {a.shape}; allowed: (n,)")
+            if not np.all(np.isfinite(a)):
+                raise ValueError(f"case field {key!r}: contains NaN or inf; allowed: finite")
+            a.setflags(write=False)
+            arrays[key] = a
+        n = arrays["start"].shape[0]
+        if n < 1:
+            raise ValueError("case: no agents; allowed: at least 1")
+        for key, a in arrays.items():
+            if a.shape[0] != n:
+                raise ValueError(f"case field {key!r}: {a.shape[0]} agents, start has {n}")
+        for key in ("start", "goal"):
+            if np.any(np.abs(arrays[key]) > MAX_COORD):
+                raise ValueError(
+                    f"case field {key!r}: beyond +-{MAX_COORD} m; allowed: "
+                    f"coordinates within +-{MAX_COORD} m"
+                )
+        if np.any(arrays["radius"] <= 0) or np.any(arrays["radius"] > 10):
+            raise ValueError(f"case field 'radius': {arrays['radius']}; allowed: (0, 10] m")
+        if np.any(arrays["v_pref"] <= 0) or np.any(arrays["v_pref"] > MAX_SPEED):
+            raise ValueError(
+                f"case field 'v_pref': {arrays['v_pref']}; allowed: (0, {MAX_SPEED}] m/s"
+            )
+        for key, a in arrays.items():
+            object.__setattr__(self, key, a)
+        if self.obstacles:
+            from crowdnav_gym.config import _as_obstacles
+
+            try:
+                polys = _as_obstacles(self.obstacles)
+            except ValueError:
+                raise ValueError(
+                    "case field 'obstacles': allowed: polygons of >= 2 finite (x, y) "
+                    "vertices (m) within +-1000 m"
+                ) from None
+            object.__setattr__(self, "obstacles", polys)
+
+    @property
+    def num_agents(self) -> int:
+        return int(self.start.shape[0])
+
+    def reflected(self) -> Case:
+        """The mirror image in the x-axis (y -> -y): swaps left- and right-handed paths."""
+        flip = np.array([1.0, -1.0])
+        # Reversed vertex order keeps solid polygons counter-clockwise in the mirror.
+        obstacles = tuple(tuple((x, -y) for x, y in reversed(p)) for p in self.obstacles)
+        return Case(
+            self.start * flip,
+            self.goal * flip,
+            self.radius,
+            self.v_pref,
+            name=self.name + "-reflected",
+            obstacles=obstacles,
+        )
+
+
+def straight_line_conflicts(case: Case, margin: float = MIN_SPACING) -> np.ndarray:
+    """(n, n) bool: pairs whose straight runs to their goals at v_pref (each stopping on
+    arrival) would bring them within ``margin`` m of contact, sampled every 0.05 s."""
+    span = np.hypot(*(case.goal - case.start).T) / case.v_pref  # s, straight-line times
+    t = np.arange(0.0, span.max() + 0.05, 0.05)[:, None]
+    frac = np.clip(t / span[None, :], 0.0, 1.0)[..., None]  # (T, n, 1)
+    path = case.start[None] + frac * (case.goal - case.start)[None]  # (T, n, 2)
+    gap = np.hypot(*(path[:, :, None] - path[:, None, :]).transpose(3, 0, 1, 2)).min(0)
+    gap = gap - case.radius[:, None] - case.radius[None, :]
+    conflict = gap < margin
+    np.fill_diagonal(conflict, False)
+    return conflict
+
+
+def random_case(
+    rng: np.random.Generator, num_agents: int, config: CrowdNavConfig, interacting: bool = False
+) -> Case:
+    """The paper's random test case (its generator is not published; this one is ours).
+
+    Radii ~ U(radius_range), preferred speeds ~ U(v_pref_range). Starts and goals are
+    drawn uniformly in a square of side ``area_size`` centred on the origin, by
+    rejection: every pair of starts and every pair of goals keeps a surface gap of at
+    least ``MIN_SPACING``, and every start lies at least ``min_travel`` from its goal.
+
+    With ``interacting``, cases are drawn until every agent's straight run would come
+    within ``MIN_SPACING`` of contact with some other agent's
+    (:func:`straight_line_conflicts`): every agent has to avoid someone. The paper's
+    Table 1 reports an average minimum separation of 0.13 m for ORCA on its test set,
+    which only interacting cases produce; plain random cases in a 10 m square often do
+    not interact at all.
+    """
+    if not interacting:
+        return _random_case(rng, num_agents, config)
+    for _ in range(10_000):
+        case = _random_case(rng, num_agents, config)
+        if num_agents < 2 or straight_line_conflicts(case).any(axis=1).all():
+            return case
+    raise ValueError(f"no interacting case of {num_agents} agents found in 10,000 draws")
+
+
+#: Share of symmetric cases (half swaps, half circles) in the lab's public test-case
+#: generator (gym-collision-avoidance, ``gen_rand_testcases.py``: 15 % swap, 15 % circle,
+#: 70 % random cases whose straight runs conflict), which draws its training cases too.
+LAB_SYMMETRIC_FRACTION = 0.3
+#: Uniform jitter (m) of the starts and goals of a symmetric case: an exactly symmetric
+#: head-on case deadlocks ORCA, and a few centimetres decide its side without changing
+#: the encounter for the learned policies (robust to offsets of +-0.2 m by test).
+SYMMETRIC_JITTER = 0.05
+
+
+def symmetric_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConfig) -> Case:
+    """A random symmetric case, where only the policy's convention decides the side.
+
+    With equal odds (the lab's generator's 15 % / 15 %):
+
+    * **swap**: agents 0 and 1 swap places head-on, 3-7 m apart; the other agents swap
+      antipodal points of a circle of radius U(n/2, n/2 + 2) m whose centre lies
+      1 + n/2 + U(0, 2) m to one side of the pair's line;
+    * **circle**: every agent bound for the antipode of a random point of a circle of
+      radius U(n/2, n/2 + 2) m.
+
+    Radii and speeds are drawn as in :func:`random_case`; starts and goals jitter by
+    ``SYMMETRIC_JITTER`` and keep ``MIN_SPACING`` (the circle grows 1 % after every ten
+    refusals); the whole case is turned by a random angle.
+    """
+    n = num_agents
+    radius = rng.uniform(*config.radius_range, size=n)
+    v_pref = rng.uniform(*config.v_pref_range, size=n)
+    swap_pair = bool(rng.random() < 0.5) and n >= 2
+    circle_r = rng.uniform(n / 2.0, n / 2.0 + 2.0)
+    centre = np.zeros(2)
+    starts, goals = np.zeros((n, 2)), np.zeros((n, 2))
+    first = 0
+    if swap_pair:
+        half = rng.uniform(1.5, 3.5)
+        starts[:2] = [[-half, 0.0], [half, 0.0]]
+        goals[:2] = -starts[:2]
+        centre[1] = (1.0 + n / 2.0 + rng.uniform(0.0, 2.0)) * rng.choice([-1.0, 1.0])
+        first = 2
+    jitter = rng.uniform(-SYMMETRIC_JITTER, SYMMETRIC_JITTER, size=(2, n, 2))
+    starts[:first] += jitter[0, :first]
+    goals[:first] += jitter[1, :first]
+    for i in range(first, n):
+        for attempt in range(1, 10_001):
+            a = rng.uniform(-math.pi, math.pi)
+            s = centre + circle_r * np.array([math.cos(a), math.sin(a)])
+            g = 2.0 * centre - s
+            s, g = s + jitter[0, i], g + jitter[1, i]
+            if _keeps_spacing(starts[:i], goals[:i], radius[:i], s, g, radius[i]):
+                break
+            if attempt % 10 == 0:
+                circle_r *= 1.01
+        else:
+            raise ValueError(f"cannot place {n} agents on a circle of {circle_r:.1f} m")
+        starts[i], goals[i] = s, g
+    turn = rng.uniform(-math.pi, math.pi)
+    rot = np.array([[math.cos(turn), math.sin(turn)], [-math.sin(turn), math.cos(turn)]])
+    name = "random-swap" if swap_pair else "random-circle"
+    return Case(starts @ rot, goals @ rot, radius, v_pref, name=name)
+
+
+def _keeps_spacing(
+    starts: np.ndarray, goals: np.ndarray, radii: np.ndarray, s: np.ndarray, g: np.ndarray, r: float
+) -> bool:
+    """Whether start ``s`` and goal ``g`` of an agent of radius ``r`` keep a surface gap of
+    ``MIN_SPACING`` to every start and every goal already placed."""
+    need = radii + r + MIN_SPACING
+    return bool(
+        np.all(np.hypot(*(starts - s).T) >= need) and np.all(np.hypot(*(goals - g).T) >= need)
+    )
+
+
+def _random_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConfig) -> Case:
+    half = config.area_size / 2.0
+
+    def draw(r: float) -> tuple[np.ndarray, np.ndarray]:
+        return rng.uniform(-half, half, size=2), rng.uniform(-half, half, size=2)
+
+    def far_enough(s: np.ndarray, g: np.ndarray, r: float) -> bool:
+        return bool(np.hypot(*(g - s)) >= config.min_travel)
+
+    where = f"in area_size={config.area_size} m with min_travel={config.min_travel} m"
+    starts, goals, radius, v_pref = place_agents(rng, num_agents, config, draw, far_enough, where)
+    return Case(starts, goals, radius, v_pref, name="random")
+
+
+def place_agents(
+    rng: np.random.Generator,
+    num_agents: int,
+    config: CrowdNavConfig,
+    draw: Callable[[float], tuple[np.ndarray, np.ndarray]],
+    accept: Callable[[np.ndarray, np.ndarray, float], bool],
+    where: str,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Radii and preferred speeds drawn from the config's ranges, then each agent's start
+    and goal by rejection: ``draw(radius)`` proposes a pair, ``accept(start, goal,
+    radius)`` may refuse it, and every pair of starts and every pair of goals keeps a
+    surface gap of at least ``MIN_SPACING``. Returns starts, goals (n, 2), radii and
+    preferred speeds (n,); raises ``ValueError`` naming ``where`` when it cannot."""
+    radius = rng.uniform(*config.radius_range, size=num_agents)
+    v_pref = rng.uniform(*config.v_pref_range, size=num_agents)
+    starts = np.zeros((num_agents, 2))
+    goals = np.zeros((num_agents, 2))
+    for i in range(num_agents):
+        for _ in range(10_000):
+            s, g = draw(radius[i])
+            if not accept(s, g, radius[i]):
+                continue
+            if _keeps_spacing(starts[:i], goals[:i], radius[:i], s, g, radius[i]):
+                break
+        else:
+            raise ValueError(
+                f"cannot place {num_agents} agents {where}; enlarge area_size or lower num_agents"
+            )
+        starts[i], goals[i] = s, g
+    return starts, goals, radius, v_pref
+
+
+def passing(
+    distance: float = 8.0,
+    offset: float = 0.0,
+    radius: tuple[float, float] = (0.3, 0.3),
+    v_pref: tuple[float, float] = (1.0, 1.0),
+) -> Case:
+    """Head-on swap along the x-axis; ``offset`` (m) shifts agent 1 laterally (+y)."""
+    h = distance / 2.0
+    start = [[-h, 0.0], [h, offset]]
+    goal = [[h, 0.0], [-h, offset]]
+    return Case(np.array(start), np.array(goal), np.array(radius), np.array(v_pref), "passing")
+
+
+def crossing(
+    distance: float = 8.0,
+    offset: float = 0.0,
+    radius: tuple[float, float] = (0.3, 0.3),
+    v_pref: tuple[float, float] = (1.0, 1.0),
+    from_right: bool = True,
+) -> Case:
+    """Perpendicular paths crossing at the origin; agent 1 comes from agent 0's right
+    (-y, moving +y) when ``from_right``, else from its left. ``offset`` (m) shifts agent 1
+    along x."""
+    h = distance / 2.0
+    sign = -1.0 if from_right else 1.0
+    start = [[-h, 0.0], [offset, sign * h]]
+    goal = [[h, 0.0], [offset, -sign * h]]
+    return Case(np.array(start), np.array(goal), np.array(radius), np.array(v_pref), "crossing")
+
+
+def overtaking(
+    distance: float = 8.0,
+    offset: float = 0.0,
+    radius: tuple[float, float] = (0.3, 0.3),
+    v_pref: tuple[float, float] = (1.0, 0.4),
+    lead: float = 1.5,
+) -> Case:
+    """Same direction, agent 0 faster and ``lead`` (m) behind agent 1; ``offset`` (m)
+    shifts agent 1 laterally."""
+    if v_pref[0] <= v_pref[1]:
+        raise ValueError(f"overtaking: v_pref {v_pref}; allowed: agent 0 faster than agent 1")
+    h = distance / 2.0
+    start = [[-h, 0.0], [-h + lead, offset]]
+    goal = [[h, 0.0], [h + lead, offset]]
+    return Case(np.array(start), np.array(goal), np.array(radius), np.array(v_pref), "overtaking")
+
+
+def circle(
+    num_agents: int,
+    radius_m: float = 4.0,
+    agent_radius: float = 0.3,
+    v_pref: float = 1.0,
+    noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> Case:
+    """Agents evenly spaced on a circle of ``radius_m`` (m), each bound for the
+    antipodal point. ``noise`` (m) jitters the starts (needs ``rng``)."""
+    angles = 2.0 * math.pi * np.arange(num_agents) / num_agents + math.pi
+    start = radius_m * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+    goal = -start
+    start = start + _jitter(noise, rng, start.shape)
+    r = np.full(num_agents, agent_radius)
+    return Case(start, goal, r, np.full(num_agents, v_pref), name="circle")
+
+
+def swap(
+    num_agents: int,
+    distance: float = 8.0,
+    spacing: float = 1.2,
+    agent_radius: float = 0.3,
+    v_pref: float = 1.0,
+    noise: float = 0.0,
+    rng: np.random.Generator | None = None,
+) -> Case:
+    """Two columns facing each other ``distance`` (m) apart swap sides; agents of a
+    column are ``spacing`` (m) apart along y. Even agents start on the left."""
+    h = distance / 2.0
+    left = np.arange(num_agents) % 2 == 0
+    rows = np.arange(num_agents) // 2
+    n_rows = (num_agents + 1) // 2
+    y = (rows - (n_rows - 1) / 2.0) * spacing
+    x = np.where(left, -h, h)
+    start = np.stack([x, y], axis=1)
+    goal = np.stack([-x, y], axis=1)
+    start = start + _jitter(noise, rng, start.shape)
+    r = np.full(num_agents, agent_radius)
+    return Case(start, goal, r, np.full(num_agents, v_pref), name="swap")
+
+
+def _jitter(noise: float, rng: np.random.Generator | None, shape: tuple[int, ...]) -> np.ndarray:
+    if noise <= 0.0:
+        return np.zeros(shape)
+    if rng is None:
+        raise ValueError("noise > 0 needs an rng (numpy.random.Generator)")
+    return rng.normal(0.0, noise, size=shape)
+
+
+def case_from_config(rng: np.random.Generator, config: CrowdNavConfig) -> Case:
+    """Draw the configured scenario (random cases use ``rng``)."""
+    n = config.num_agents
+    if config.min_agents is not None and config.scenario == "random":
+        n = int(rng.integers(config.min_agents, config.num_agents + 1))
+    name = config.scenario
+    if name in MAP_SCENARIOS:
+        from crowdnav_gym.maps import map_case
+
+        n = config.num_agents
+        if config.min_agents is not None:
+            n = int(rng.integers(config.min_agents, config.num_agents + 1))
+        return map_case(rng, name, n, config)
+    if name == "random":
+        return random_case(rng, n, config)
+    if name == "circle":
+        return circle(n, config.circle_radius, noise=config.scenario_noise, rng=rng)
+    if name == "swap":
+        return swap(n, 2 * config.circle_radius, noise=config.scenario_noise, rng=rng)
+    base = {"passing": passing, "crossing": crossing, "overtaking": overtaking}[name](
+        distance=2 * config.circle_radius
+    )
+    if config.scenario_noise > 0:
+        start = base.start + _jitter(config.scenario_noise, rng, base.start.shape)
+        base = Case(start, base.goal, base.radius, base.v_pref, base.name)
+    return base
+
+
+def test_set(
+    num_cases: int,
+    num_agents: int,
+    seed: int,
+    config: CrowdNavConfig | None = None,
+    interacting: bool = False,
+    symmetric_fraction: float = 0.0,
+) -> list[Case]:
+    """``num_cases`` random cases followed by their reflections in the x-axis: the
+    paper's left-right balanced test set (2 * num_cases cases); ``interacting`` as in
+    :func:`random_case`. Each case is a :func:`symmetric_case` with probability
+    ``symmetric_fraction`` (the lab's generator: ``LAB_SYMMETRIC_FRACTION``)."""
+    if not 0.0 <= symmetric_fraction <= 1.0:
+        raise ValueError(f"symmetric_fraction {symmetric_fraction!r}; allowed: [0, 1]")
+    config = config or CrowdNavConfig(num_agents=max(num_agents, 1))
+    rng = np.random.default_rng(seed)
+    cases = [
+        mixed_case(rng, num_agents, config, interacting, symmetric_fraction)
+        for _ in range(num_cases)
+    ]
+    return cases + [c.reflected() for c in cases]
+
+
+def mixed_case(
+    rng: np.random.Generator,
+    num_agents: int,
+    config: CrowdNavConfig,
+    interacting: bool = False,
+    symmetric_fraction: float = 0.0,
+) -> Case:
+    """A :func:`symmetric_case` with probability ``symmetric_fraction``, else a
+    :func:`random_case` (``interacting`` as there). With a zero fraction no extra number
+    is drawn, so the sequence of random cases of a seed is unchanged."""
+    if symmetric_fraction > 0.0 and num_agents >= 2 and rng.random() < symmetric_fraction:
+        return symmetric_case(rng, num_agents, config)
+    return random_case(rng, num_agents, config, interacting)
+
+
+# pytest would otherwise collect ``test_set`` when a test module imports it by name.
+test_set.__test__ = False  # type: ignore[attr-defined]

@@ -1,0 +1,243 @@
+"""Agent 0's vehicle: holonomic or differential drive, simulated with pymunk.
+
+Both are used by :class:`crowdnav_gym.world.World` only when the scene has static
+obstacles or the vehicle is a differential drive; the plain holonomic world without
+obstacles moves agent 0 with the crowd, in numpy, as before.
+
+Differential drive
+    State: position (m), heading theta (rad), forward speed v (m/s) and turn rate
+    omega (rad/s). Commands (v, omega) are kept within the box |v| <= max_linear_speed,
+    |omega| <= max_angular_speed and the wheel-speed diamond
+    |v| + |omega| * wheel_base / 2 <= max_wheel_speed (the rim speed of each wheel is
+    v +- omega * b / 2). Each substep of length h the state moves toward the command
+    with |dv| <= max_linear_accel h and |d omega| <= max_angular_accel h, and stays in
+    the diamond (:func:`accelerate`). The body then moves at v along its heading and
+    turns at omega for h.
+
+Velocity controller (:func:`track_velocity`)
+    The env's actions and the value policies speak in velocity vectors u (m/s). The
+    controller turns one into a command, every substep:
+
+    - omega = sign(e) * min(max_angular_speed, |e| / dt, sqrt(2 max_angular_accel |e|))
+      for the heading error e = wrap(angle(u) - theta): as fast as allowed, reaching
+      the heading within one env step, and no faster than what the angular acceleration
+      limit can still brake to zero at the target heading (no overshoot; the square
+      root is corrected for braking in substeps);
+    - v = |u| max(cos e, 0): the projection of u on the heading, which is the forward
+      velocity closest to u (least squares) and is 0 for errors beyond 90 deg, where the
+      vehicle turns on the spot rather than drive away from where it was sent;
+    - v is lowered to fit the wheel-speed diamond (turning has priority, so a large
+      heading error is corrected first, after which speed comes back).
+
+    The stop action (u = 0) commands (0, 0): brake to a halt.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.maps import Polygons
+from crowdnav_gym.physics import ObstacleSpace, substeps_for
+
+_TWO_PI = 2.0 * math.pi
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % _TWO_PI - math.pi
+
+
+@dataclass(frozen=True)
+class DiffDriveLimits:
+    """Limits of a differential-drive vehicle (see the config fields of the same
+    meaning): speeds in m/s and rad/s, accelerations in m/s^2 and rad/s^2, wheel base
+    in m."""
+
+    max_speed: float = 1.2
+    max_angular_speed: float = 2.0
+    max_accel: float = 1.0
+    max_angular_accel: float = 4.0
+    wheel_base: float = 0.5
+    max_wheel_speed: float = 1.6
+
+    @classmethod
+    def from_config(cls, config: CrowdNavConfig) -> DiffDriveLimits:
+        return cls(
+            config.max_linear_speed,
+            config.max_angular_speed,
+            config.max_linear_accel,
+            config.max_angular_accel,
+            config.wheel_base,
+            config.max_wheel_speed,
+        )
+
+    def clip_command(self, v: float, omega: float) -> tuple[float, float]:
+        """The command (m/s, rad/s) within the speed box and the wheel diamond; speed
+        gives way to turning."""
+        omega = min(max(omega, -self.max_angular_speed), self.max_angular_speed)
+        spin = 2.0 * self.max_wheel_speed / self.wheel_base  # both wheels at full rim speed
+        omega = min(max(omega, -spin), spin)
+        room = self.max_wheel_speed - abs(omega) * self.wheel_base / 2.0
+        top = min(self.max_speed, room)
+        return min(max(v, -top), top), omega
+
+
+def track_velocity(
+    ux: float, uy: float, theta: float, limits: DiffDriveLimits, dt: float, h: float = 0.0
+) -> tuple[float, float]:
+    """The controller's command (v m/s, omega rad/s) that steers toward the world
+    velocity (ux, uy) (m/s) from heading ``theta`` (rad); ``dt`` (s) is the env step
+    within which the heading is to be reached, ``h`` (s) the substep the command is
+    held for. See the module docstring."""
+    speed = math.hypot(ux, uy)
+    if speed < 1e-9:
+        return 0.0, 0.0
+    e = _wrap(math.atan2(uy, ux) - theta)
+    # Braking in substeps of h turns omega^2 / (2 alpha) + omega h / 2 before stopping:
+    # the largest omega that still stops at the target heading.
+    alpha = limits.max_angular_accel
+    brake = alpha * (math.sqrt(0.25 * h * h + 2.0 * abs(e) / alpha) - 0.5 * h)
+    rate = min(limits.max_angular_speed, abs(e) / dt, brake)
+    omega = math.copysign(rate, e)
+    return limits.clip_command(speed * max(math.cos(e), 0.0), omega)
+
+
+def accelerate(
+    v: float, omega: float, v_cmd: float, omega_cmd: float, h: float, limits: DiffDriveLimits
+) -> tuple[float, float]:
+    """State (v, omega) after ``h`` s of moving toward the command (v m/s, omega rad/s)
+    within both acceleration limits, staying inside the wheel-speed diamond.
+
+    Each component moves toward its command by at most its acceleration limit times h;
+    independently, so that braking a turn is never slowed by a speed change. If the
+    result leaves the diamond, the speed gives way (within its own limit), and if that
+    is not enough, the turn rate's change is cut short at the diamond's edge (never
+    beyond the current rate, which is inside it)."""
+    step_w = limits.max_angular_accel * h
+    step_v = limits.max_accel * h
+    omega_new = omega + min(max(omega_cmd - omega, -step_w), step_w)
+    v_new = v + min(max(v_cmd - v, -step_v), step_v)
+    half_b = limits.wheel_base / 2.0
+    if abs(v_new) + abs(omega_new) * half_b > limits.max_wheel_speed:
+        allowed = limits.max_wheel_speed - abs(omega_new) * half_b
+        lowest = max(abs(v) - step_v, 0.0)
+        sign = 1.0 if v_new >= 0.0 else -1.0
+        if allowed >= lowest:
+            v_new = sign * allowed
+        else:
+            v_new = sign * lowest
+            top = (limits.max_wheel_speed - lowest) / half_b
+            omega_new = min(max(omega_new, -top), top)
+    return v_new, omega_new
+
+
+class Vehicle:
+    """Agent 0 in a pymunk :class:`ObstacleSpace`: ``advance`` moves it for one env step.
+
+    ``pos`` (2,) m and ``heading`` rad are its state after the last call.
+    """
+
+    def __init__(
+        self,
+        polygons: Polygons,
+        pos: np.ndarray,
+        heading: float,
+        radius: float,
+        max_speed: float,
+        dt: float,
+        least_substeps: int,
+    ) -> None:
+        self.space = ObstacleSpace(polygons, pos, heading, radius)
+        self.dt = float(dt)
+        self.substeps = substeps_for(max_speed, radius, dt, least_substeps)
+        self.h = self.dt / self.substeps
+        self.pos = np.array(pos, dtype=np.float64)
+        self.heading = float(heading)
+
+    def advance(self, ux: float, uy: float) -> bool:
+        """One env step toward the world velocity (ux, uy) (m/s); True if agent 0
+        touched a wall (it stops where the contact began)."""
+        raise NotImplementedError
+
+    def _sync(self) -> None:
+        self.pos[:] = self.space.position
+        self.heading = _wrap(self.space.angle)
+
+
+class HolonomicVehicle(Vehicle):
+    """Moves at the commanded velocity, held over the step (the holonomic agent among
+    walls)."""
+
+    def advance(self, ux: float, uy: float) -> bool:
+        hit = False
+        for _ in range(self.substeps):
+            if self.space.step(ux, uy, 0.0, self.h):
+                hit = True
+                break
+        self._sync()
+        if math.hypot(ux, uy) > 1e-9:
+            self.heading = math.atan2(uy, ux)
+        return hit
+
+
+class DiffDriveVehicle(Vehicle):
+    """A differential drive with :class:`DiffDriveLimits`, steered by
+    :func:`track_velocity` every substep. ``v`` (m/s) and ``omega`` (rad/s) are its
+    current forward speed and turn rate."""
+
+    def __init__(self, *args, limits: DiffDriveLimits, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.limits = limits
+        self.v = 0.0
+        self.omega = 0.0
+
+    def advance(self, ux: float, uy: float) -> bool:
+        lim, h, space = self.limits, self.h, self.space
+        theta = space.angle
+        for _ in range(self.substeps):
+            v_cmd, w_cmd = track_velocity(ux, uy, theta, lim, self.dt, h)
+            self.command(v_cmd, w_cmd, theta)
+            if space.hit:
+                break
+            theta = space.angle
+        self._sync()
+        return space.hit
+
+    def command(self, v_cmd: float, omega_cmd: float, theta: float | None = None) -> bool:
+        """One substep under the command (v m/s, omega rad/s), clipped to the limits;
+        True once the vehicle has touched a wall."""
+        lim = self.limits
+        v_cmd, omega_cmd = lim.clip_command(v_cmd, omega_cmd)
+        self.v, self.omega = accelerate(self.v, self.omega, v_cmd, omega_cmd, self.h, lim)
+        theta = self.space.angle if theta is None else theta
+        # Velocity along the heading at the start of the substep, turning meanwhile:
+        # the first-order unicycle step, exact as the substep shrinks.
+        hit = self.space.step(
+            self.v * math.cos(theta), self.v * math.sin(theta), self.omega, self.h
+        )
+        if hit:
+            self.v = self.omega = 0.0
+        return hit
+
+
+def make_vehicle(
+    config: CrowdNavConfig,
+    polygons: Polygons,
+    pos: np.ndarray,
+    heading: float,
+    radius: float,
+    v_pref: float,
+) -> Vehicle:
+    """The vehicle of ``config.vehicle`` for agent 0 (m, rad, m, m/s)."""
+    if config.vehicle == "diff_drive":
+        limits = DiffDriveLimits.from_config(config)
+        top = min(v_pref, limits.max_speed)
+        return DiffDriveVehicle(
+            polygons, pos, heading, radius, top, config.dt, config.physics_substeps, limits=limits
+        )
+    return HolonomicVehicle(
+        polygons, pos, heading, radius, v_pref, config.dt, config.physics_substeps
+    )
