@@ -53,6 +53,7 @@ from agents.fast_inference import fold
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
+    TWO_PI,
     clip,
     disc_entry_fraction,
     min_distance_over_step,
@@ -80,8 +81,20 @@ from crowdnav_gym.joint_state import (
     VY,
     R,
 )
-from crowdnav_gym.norms import GOAL_MARGIN, SIDES, straight_run_meets_sets, violations_of
+from crowdnav_gym.norms import (
+    CROSSING_DPHI,
+    GOAL_MARGIN,
+    PY_BOUNDS,
+    SIDES,
+    straight_run_meets_sets,
+    violations_of,
+)
 from crowdnav_gym.rewards import collision_reward, norm_charge, norm_reward
+
+try:  # the compiled R_norm (setup.py); without it the numpy path, with the same results
+    from agents import _norm_kernel
+except ImportError:  # pragma: no cover - depends on the install
+    _norm_kernel = None
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
 #: SA-CADRL labels its values (gamma^(t * v_pref / 0.5) with gamma = 0.97).
@@ -93,6 +106,16 @@ NORM_REACH = math.hypot(4.0, 2.0)
 _FEW_SLOTS = 3
 #: The neighbour fields that stay as observed over the horizon and that eq. 6-8 read.
 _HELD_FIELDS = [OVX, OVY, PHI, BON]
+#: The compiled kernel's arguments that never change: its horizons where every agent has
+#: the same one (unread), the joint state's fields it reads, and per side the bounds of
+#: eq. 6-8 as :func:`crowdnav_gym.norms.violations_of` tests them, with its constants.
+_NO_DT = np.empty(0)
+_KERNEL_FIELDS = (PX, PY, OVX, OVY, DA, PHI, BON, DG)
+_KERNEL_CONSTANTS = {
+    side: (*PY_BOUNDS[side][0], *PY_BOUNDS[side][1], *CROSSING_DPHI[side])
+    + (3 * math.pi / 4, math.pi / 4, math.pi, TWO_PI, GOAL_MARGIN, NORM_REACH)
+    for side in SIDES.values()
+}
 #: Surface gap (m) that an agent's straight run to its goal must keep from every real
 #: neighbour, held at its observed velocity, for the run's own value to stand in for the
 #: network's (:meth:`Lookahead.free_run_values`): above the 0.3 m within which the
@@ -225,11 +248,19 @@ class Lookahead:
         self._window_samples = None if window is None else max(1, math.floor(window / step + 1e-9))
         short = self.shortest_horizon
         self._fewest_steps = 1.0 if short is None else float(max(1, math.ceil(short / step - 1e-9)))
-        self._norm_t = np.array(self._norm_times)[:, None, None]  # (T, 1, 1)
+        self._norm_times_np = np.array(self._norm_times)
+        self._norm_t = self._norm_times_np[:, None, None]  # (T, 1, 1)
         # A horizon longer than one env step times arrival, contact and near misses within
         # it (see the module docstring); per-agent horizons are always taken as long.
         self._long = self.horizon_distance is not None or self.horizon > self.config.dt
         self._terms: _ActionTerms | None = None
+
+    @property
+    def compiled_norm(self) -> bool:
+        """Whether R_norm is computed by the compiled kernel (``agents/_norm_kernel.c``,
+        built by the install where a C compiler is found) rather than by numpy: the same
+        values bit for bit, in a few microseconds instead of a few hundred."""
+        return _norm_kernel is not None
 
     def horizons(self, vp: Array) -> Array:
         """Each agent's lookahead time (s) from its preferred speed ``vp`` (B, 1), numpy or
@@ -448,7 +479,7 @@ class Lookahead:
         reward, terminal = self._step_reward(qx, qy, dg, vp, r, old, ux, uy, terms.max_speed, dt)
         if norm and cfg.norm != "none":
             heading = np.where(terms.moving, terms.heading, js[:, PSI, None])
-            penalty = self._norm_over_horizon(heading, ux, uy, dg, old, dt)
+            penalty = self._norm_over_horizon(heading, ux, uy, dg, old, dt, js)
             if penalty is not None:
                 reward = reward + penalty
         discount = np.empty((b, na))
@@ -574,13 +605,16 @@ class Lookahead:
             js = js[rows]
             ax, ay = terms.ax[acts][:, None], terms.ay[acts][:, None]
             heading, moving = terms.heading[acts][:, None], terms.moving[acts][:, None]
-        b, k = js.shape[0], (js.shape[1] - EGO_DIM) // OTHER_DIM
         vp = js[:, VPREF, None]
         ux, uy = ax * vp, ay * vp
-        old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
         heading = np.where(moving, heading, js[:, PSI, None])
         dt = self.horizons(vp)
-        penalty = self._norm_over_horizon(heading, ux, uy, js[:, DG, None], old, dt)
+        if self.compiled_norm:
+            penalty = self._compiled_norm_penalty(heading, ux, uy, dt, js)
+        else:
+            b, k = js.shape[0], (js.shape[1] - EGO_DIM) // OTHER_DIM
+            old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
+            penalty = self._norm_over_horizon(heading, ux, uy, js[:, DG, None], old, dt, js)
         if penalty is None:
             penalty = np.zeros(ux.shape)
         return penalty if rows is None else penalty[:, 0]
@@ -593,10 +627,12 @@ class Lookahead:
         dg: np.ndarray,
         old: np.ndarray,
         dt: Any,
+        js: np.ndarray,
     ) -> np.ndarray | None:
         """R_norm of every action (B, A) over the horizons ``dt`` (a number or (B, 1)),
         from each action's heading (standing still keeps the agent's) and velocity
-        (B, A), d_g (B, 1) and the neighbours' blocks ``old`` (8, K, B, 1), fields first:
+        (B, A), d_g (B, 1) and the neighbours' blocks ``old`` (8, K, B, 1), fields first,
+        of the joint states ``js`` (B, D):
         at each sample time t within the agent's horizon the
         joint state with the closest neighbour is predicted (action held, neighbours at
         their observed velocity, the goal frame of time t) and tested against the
@@ -607,7 +643,10 @@ class Lookahead:
         within the horizon would cost nothing, and one that is just beginning would
         cost the whole horizon's penalty. All sample times go through each array
         operation at once (a leading axis), and only the closest neighbour's block is
-        rotated into the new frame."""
+        rotated into the new frame. Where the compiled kernel is built, it does the same
+        arithmetic element by element (:meth:`_norm_counts`)."""
+        if _norm_kernel is not None:
+            return self._compiled_norm_penalty(heading, ux, uy, dt, js)
         cfg, t = self.config, self._norm_t[: self._sample_count(dt)]  # (T, 1, 1)
         live = self._may_leave_goal_margin(dg, ux, uy, dt) & (old[BON] > 0.5).any(axis=0)
         if not bool(live.any()):
@@ -669,6 +708,36 @@ class Lookahead:
         if self.horizon_distance is not None:
             inside &= t <= dt  # each agent's samples up to its own horizon
         return inside.sum(axis=0) * norm_charge(cfg, self._norm_share)
+
+    def _compiled_norm_penalty(
+        self, heading: np.ndarray, ux: np.ndarray, uy: np.ndarray, dt: Any, js: np.ndarray
+    ) -> np.ndarray | None:
+        """:meth:`_norm_over_horizon` by the compiled kernel (``agents/_norm_kernel.c``),
+        which counts each action's norm samples in a penalty set as the numpy path
+        does, bit for bit; None where there are none."""
+        b, na = ux.shape
+        k = (js.shape[1] - EGO_DIM) // OTHER_DIM
+        per_agent = self.horizon_distance is not None
+        samples = self._sample_count(dt)
+        out = np.empty((b, na))
+        side = SIDES[self.config.norm]
+        total = _norm_kernel.counts(
+            np.ascontiguousarray(js, dtype=np.float64),
+            np.ascontiguousarray(heading, dtype=np.float64),
+            np.ascontiguousarray(ux, dtype=np.float64),
+            np.ascontiguousarray(uy, dtype=np.float64),
+            self._norm_times_np[:samples],
+            np.ascontiguousarray(dt, dtype=np.float64).ravel() if per_agent else _NO_DT,
+            out,
+            (b, na, k, samples, js.shape[1], EGO_DIM, OTHER_DIM),
+            _KERNEL_FIELDS,
+            side,
+            per_agent,
+            k > _FEW_SLOTS,
+            float(self.horizon),
+            _KERNEL_CONSTANTS[side],
+        )
+        return out * norm_charge(self.config, self._norm_share) if total else None
 
     def _range(self, n: int) -> np.ndarray:
         """np.arange(n), cached."""

@@ -9,8 +9,11 @@ policies compute R_norm only for the candidates that can still win), one batched
 for all agents of a 10-agent scene, and the same 10 agents one call each, with the
 ratio of the two (the gain of batching), and as the same-run baseline the one query
 through the generic torch path (geometry and network in torch, as in training), with
-its ratio to the numpy path. Targets: one query <= 0.25 ms, 10-agent scene <= 1 ms; the
-paper reports 8.7 ms per query (Python, i7-5820K).
+its ratio to the numpy path. Where the compiled R_norm (agents/_norm_kernel.c) is built,
+the norm policies are timed again with R_norm by numpy (the "numpy" rows), and their
+rollout means are printed as ratios to SA-CADRL(none)'s of the same run. Targets: one
+query <= 0.25 ms, 10-agent scene <= 1 ms; the paper reports 8.7 ms per query (Python,
+i7-5820K).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ import numpy as np
 import torch
 
 import agents
+import agents.lookahead
 from agents.cli import integer
 from agents.rollout import simulate
 from crowdnav_gym import CrowdNavEnv, scenarios
@@ -31,6 +35,8 @@ from crowdnav_gym.joint_state import world_joint_states
 #: ``--clock thread`` counts only this thread's CPU time: on a machine shared with other
 #: jobs, wall-clock medians move by up to 2x from run to run, thread time far less.
 CLOCKS = {"wall": time.perf_counter, "thread": time.thread_time}
+#: Timed again with R_norm by numpy ("NAME numpy" rows), where the compiled kernel is built.
+NORM_POLICIES = ("sa-cadrl-left", "sa-cadrl-right")
 
 
 def median_ms(fn, repeats: int, clock=time.perf_counter) -> float:
@@ -90,25 +96,30 @@ def main() -> None:
     scene = world_joint_states(env10.unwrapped.world, np.arange(10))
     visited = rollout_states(cfg4)
     print(
-        f"{'policy':>15} {'weights':>8} {'1 query ms':>11} {'mean ms':>8} {'10 agents ms':>13} "
+        f"{'policy':>20} {'weights':>8} {'1 query ms':>11} {'mean ms':>8} {'10 agents ms':>13} "
         f"{'10 x 1 ms':>10} {'batch gain':>10} {'torch 1 ms':>10} {'speed-up':>8}"
     )
-    for name in agents.POLICY_NAMES:
-        shipped = name == "orca" or agents.weights_path(name).exists()
-        policy = agents.load_policy(name, cfg4, untrained=not shipped)
+    compiled = agents.lookahead._norm_kernel
+    means = {}
+    for name in [*agents.POLICY_NAMES, *(f"{n} numpy" for n in NORM_POLICIES if compiled)]:
+        base_name, _, numpy_norm = name.partition(" ")
+        shipped = base_name == "orca" or agents.weights_path(base_name).exists()
+        policy = agents.load_policy(base_name, cfg4, untrained=not shipped)
+        # The same-run baseline of the compiled R_norm: the numpy path it replaces.
+        agents.lookahead._norm_kernel = None if numpy_norm else compiled
         reps = args.repeats if name != "orca" else args.repeats // 10
         one = median_ms(lambda p=policy: p.act(obs), reps, clock=clock)
-        mean = mean_ms(policy, visited, clock)
+        means[name] = mean = mean_ms(policy, visited, clock)
         many = median_ms(lambda p=policy: p.act(scene), reps // 2, clock=clock)
         loop = median_ms(
             lambda p=policy: [p.act(s) for s in scene], max(reps // 10, 20), clock=clock
         )
         label = "shipped" if shipped and name != "orca" else "-" if name == "orca" else "fresh"
         row = (
-            f"{name:>15} {label:>8} {one:>11.3f} {mean:>8.3f} {many:>13.3f} {loop:>10.3f} "
+            f"{name:>20} {label:>8} {one:>11.3f} {mean:>8.3f} {many:>13.3f} {loop:>10.3f} "
             f"{loop / many:>10.1f}"
         )
-        if hasattr(policy, "action_values"):
+        if hasattr(policy, "action_values") and not numpy_norm:
             x = torch.as_tensor(obs[None], dtype=torch.float32)
 
             def torch_query(p=policy, x=x):
@@ -118,7 +129,19 @@ def main() -> None:
             base = median_ms(torch_query, reps // 4, clock=clock)
             row += f" {base:>10.3f} {base / one:>7.1f}x"
         print(row)
+    agents.lookahead._norm_kernel = compiled
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, clock {args.clock}")
+    if not compiled:
+        print("R_norm by numpy: agents._norm_kernel is not built (no C compiler at install)")
+        return
+    # Ratios within this run, where the machine's speed cancels out.
+    none = means["sa-cadrl-none"]
+    for n in NORM_POLICIES:
+        print(
+            f"{n}, rollout mean: compiled R_norm {means[n] / none:.2f}x SA-CADRL(none), "
+            f"numpy R_norm {means[n + ' numpy'] / none:.2f}x; "
+            f"compiled / numpy {means[n] / means[n + ' numpy']:.2f}"
+        )
 
 
 if __name__ == "__main__":

@@ -36,9 +36,9 @@ def mirror(ego: Array, other: Array) -> tuple[Array, Array]:
 #: Strict bounds on p~y of the passing (eq. 7) and overtaking (eq. 8) sets, per side. The
 #: left sets test -p~y against the right sets' bounds, which is the test of p~y against
 #: those bounds negated and swapped, exactly.
-_PY_BOUNDS = {1.0: ((-2.0, 0.0), (0.0, 1.0)), -1.0: ((0.0, 2.0), (-1.0, 0.0))}
+PY_BOUNDS = {1.0: ((-2.0, 0.0), (0.0, 1.0)), -1.0: ((0.0, 2.0), (-1.0, 0.0))}
 #: Eq. 8's -3 pi / 4 < phi~ - psi < -pi / 4, per side (the left side reflects phi~ - psi).
-_CROSSING_DPHI = {1.0: (-3 * math.pi / 4, -math.pi / 4), -1.0: (math.pi / 4, 3 * math.pi / 4)}
+CROSSING_DPHI = {1.0: (-3 * math.pi / 4, -math.pi / 4), -1.0: (math.pi / 4, 3 * math.pi / 4)}
 
 
 def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
@@ -92,7 +92,7 @@ def violations_of(
     ahead = far & (px > 0) & (px < 4)
     passing = overtaking = ahead
     if bool(ahead.any()):
-        (pass_lo, pass_hi), (ovtk_lo, ovtk_hi) = _PY_BOUNDS[side]
+        (pass_lo, pass_hi), (ovtk_lo, ovtk_hi) = PY_BOUNDS[side]
         adphi = abs(dphi)
         passing = ahead & (px > 1) & (py > pass_lo) & (py < pass_hi) & (adphi > 3 * math.pi / 4)
         # |v| > |v~| compared as squares: the square root is monotone.
@@ -105,7 +105,7 @@ def violations_of(
             & (adphi < math.pi / 4)
             & (speed2 > other_speed2)
         )
-    lo_phi, hi_phi = _CROSSING_DPHI[side]
+    lo_phi, hi_phi = CROSSING_DPHI[side]
     crossing = far & (da < 2) & (dphi > lo_phi) & (dphi < hi_phi)
     if bool(crossing.any()):
         # phi~_rot = atan((v~x - v_x) / (v~y - v_y)) > 0 exactly when the ratio is > 0
@@ -147,8 +147,8 @@ def straight_run_meets_sets(
     run = clip(dg - GOAL_MARGIN, 0.0, None) / vp
     wx, dphi = ovx - vp, wrap_angle(phi)
     adphi = abs(dphi)
-    (pass_lo, pass_hi), (ovtk_lo, ovtk_hi) = _PY_BOUNDS[side]
-    lo_phi, hi_phi = _CROSSING_DPHI[side]
+    (pass_lo, pass_hi), (ovtk_lo, ovtk_hi) = PY_BOUNDS[side]
+    lo_phi, hi_phi = CROSSING_DPHI[side]
     # The heading conditions pick at most one kind per neighbour, so one box test serves
     # passing and overtaking, each neighbour with its kind's box; the geometry of a kind
     # no neighbour has is skipped.

@@ -21,3 +21,16 @@ def run_script(capsys, monkeypatch):
         return exit_info.value.code, capsys.readouterr().err
 
     return run
+
+
+@pytest.fixture(params=["numpy", "compiled"])
+def r_norm_path(request, monkeypatch):
+    """Runs a test with R_norm computed by numpy and by the compiled kernel
+    (``agents/_norm_kernel.c``); the compiled run is skipped where it is not built."""
+    from agents import lookahead
+
+    if request.param == "numpy":
+        monkeypatch.setattr(lookahead, "_norm_kernel", None)
+    elif lookahead._norm_kernel is None:
+        pytest.skip("the compiled R_norm (agents._norm_kernel) is not built here")
+    return request.param

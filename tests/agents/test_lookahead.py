@@ -577,7 +577,11 @@ def _scene_states(cfg, seeds=range(4), steps=60):
 @pytest.mark.parametrize("norm", ["left", "right"])
 @pytest.mark.parametrize("window", [None, 0.5])
 def test_r_norm_is_settled_as_zero_only_where_no_action_can_meet_a_set(norm, window, monkeypatch):
+    from agents import lookahead
     from crowdnav_gym.joint_state import BON, DG, EGO_DIM
+
+    # The settling test is the numpy path's; the compiled one computes every row.
+    monkeypatch.setattr(lookahead, "_norm_kernel", None)
 
     cfg = CrowdNavConfig(num_agents=4, crowd="noncooperative", num_slots=3, norm=norm)
     la = Lookahead(cfg, horizon=4.0, horizon_distance=2.0, norm_window=window)
@@ -596,7 +600,7 @@ def test_r_norm_is_settled_as_zero_only_where_no_action_can_meet_a_set(norm, win
     assert (~live).mean() > 0.2
 
 
-def test_r_norm_is_settled_by_the_farthest_any_action_takes_the_agent_from_its_goal():
+def test_r_norm_is_settled_by_the_farthest_any_action_takes_the_agent_from_its_goal(r_norm_path):
     # A walker coming head-on on the agent's right, 2 m ahead: in the right-handed
     # passing set while the agent is farther than 3 m from its goal.
     cfg = CrowdNavConfig(num_agents=2, norm="right", num_slots=1)

@@ -161,11 +161,13 @@ def test_one_call_for_all_agents_equals_one_call_per_agent():
 @pytest.mark.parametrize("first_round", [1, 8])
 @pytest.mark.parametrize("norm", ["left", "right"])
 def test_greedy_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(
-    norm, first_round, monkeypatch
+    norm, first_round, monkeypatch, r_norm_path
 ):
     # Dense scenes, where R_norm changes many rows' best action; with and without a
     # mask of feasible actions. With a first round of one action, most of those rows
-    # take the second round.
+    # take the second round (numpy path; the compiled one scores every action).
+    if r_norm_path == "compiled" and first_round == 1:
+        pytest.skip("the compiled path has no rounds")
     monkeypatch.setattr(value_policy, "FIRST_ROUND", first_round)
     cfg = CrowdNavConfig(num_agents=6, crowd="noncooperative", norm=norm, area_size=5.0)
     policy = agents.load_policy(f"sa-cadrl-{norm}", cfg)

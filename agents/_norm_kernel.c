@@ -1,0 +1,259 @@
+/*
+ * R_norm's sample counts for the lookahead, compiled: the same arithmetic as the numpy
+ * path of agents.lookahead.Lookahead._norm_over_horizon (the penalty sets of eq. 6-8,
+ * crowdnav_gym.norms.violations_of), element by element instead of array by array.
+ *
+ * Why compiled: a query's R_norm is a few hundred elements, and numpy's cost per array
+ * operation (about 1-3 us, some fifty operations) is most of the norm policies' time
+ * above SA-CADRL(none)'s. The loops below do the same IEEE operations in the same order
+ * on each element (built with -ffp-contract=off, so no fused multiply-adds), so every
+ * set test, and hence every count, is the numpy path's bit for bit; the tests hold the
+ * two paths to that. Where this module is not built, the numpy path runs instead.
+ *
+ * Only the Python C API is used (buffers of float64), so building needs no numpy
+ * headers.
+ */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+/* numpy's float remainder (np.remainder, the % of wrap_angle): the sign of the divisor,
+ * +-0 for an exact multiple. */
+static double np_remainder(double a, double b)
+{
+    double mod = fmod(a, b);
+    if (!b) {
+        return mod;
+    }
+    if (mod) {
+        if ((b < 0) != (mod < 0)) {
+            mod += b;
+        }
+    }
+    else {
+        mod = copysign(0.0, b);
+    }
+    return mod;
+}
+
+typedef struct {
+    double pass_lo, pass_hi, ovtk_lo, ovtk_hi; /* strict bounds on p~y, per side */
+    double cross_lo, cross_hi;                 /* strict bounds on phi~ - psi (eq. 8) */
+    double three_quarter_pi, quarter_pi, pi, two_pi;
+    double goal_margin, norm_reach;
+} Consts;
+
+static int check_len(const char *name, Py_buffer *buf, Py_ssize_t n)
+{
+    if (buf->len != n * (Py_ssize_t)sizeof(double)) {
+        PyErr_Format(PyExc_ValueError, "_norm_kernel: %s holds %zd bytes; expected %zd float64",
+                     name, buf->len, n);
+        return 0;
+    }
+    return 1;
+}
+
+/*
+ * counts(js, heading, ux, uy, times, dt, out, shape, fields, side, per_agent,
+ *        filter_slots, horizon, consts) -> number of (state, action, sample) triples in
+ * a penalty set.
+ *
+ * js (B, D) joint states; heading, ux, uy (B, A) each action's heading and velocity;
+ * times (T,) the sample times; dt (B,) each agent's horizon, read only with per_agent
+ * (else any buffer); out (B, A) receives the counts. shape = (B, A, K, T, D, ego_dim, other_dim); fields = the offsets of p~x,
+ * p~y, v~x, v~y, d~a, phi~, b~on within a neighbour block and of d_g in the ego block.
+ */
+static PyObject *counts(PyObject *self, PyObject *args)
+{
+    Py_buffer js_b, head_b, ux_b, uy_b, t_b, dt_b, out_b;
+    Py_ssize_t B, A, K, T, D, ego, other;
+    Py_ssize_t fpx, fpy, fovx, fovy, fda, fphi, fbon, fdg;
+    double side, horizon;
+    int per_agent, filter_slots;
+    Consts c;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*(nnnnnnn)(nnnnnnnn)dppd(dddddddddddd)", &js_b,
+                          &head_b, &ux_b, &uy_b, &t_b, &dt_b, &out_b, &B, &A, &K, &T, &D,
+                          &ego, &other, &fpx, &fpy, &fovx, &fovy, &fda, &fphi, &fbon, &fdg,
+                          &side, &per_agent, &filter_slots, &horizon, &c.pass_lo, &c.pass_hi,
+                          &c.ovtk_lo, &c.ovtk_hi, &c.cross_lo, &c.cross_hi,
+                          &c.three_quarter_pi, &c.quarter_pi, &c.pi, &c.two_pi,
+                          &c.goal_margin, &c.norm_reach)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    unsigned char *keep = NULL;
+    if (B < 0 || A < 0 || K < 1 || T < 0 || K > 1000 || D != ego + K * other ||
+        !check_len("js", &js_b, B * D) || !check_len("heading", &head_b, B * A) ||
+        !check_len("ux", &ux_b, B * A) || !check_len("uy", &uy_b, B * A) ||
+        !check_len("times", &t_b, T) || (per_agent && !check_len("dt", &dt_b, B)) ||
+        !check_len("out", &out_b, B * A)) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
+        }
+        goto done;
+    }
+    const double *js = js_b.buf, *heading = head_b.buf, *ux = ux_b.buf, *uy = uy_b.buf;
+    const double *times = t_b.buf, *dt = dt_b.buf;
+    double *out = out_b.buf;
+    keep = PyMem_Malloc((size_t)K);
+    if (!keep) {
+        PyErr_NoMemory();
+        goto done;
+    }
+#define NB(b, k, f) js[(b) * D + ego + (k) * other + (f)]
+    for (Py_ssize_t k = 0; k < K; k++) {
+        keep[k] = 1;
+    }
+    if (filter_slots) {
+        /* Only slots that can come within reach of a set over the horizon matter. */
+        double top = -INFINITY, ovtop = -INFINITY;
+        for (Py_ssize_t i = 0; i < B * A; i++) {
+            double s2 = ux[i] * ux[i] + uy[i] * uy[i];
+            if (s2 > top || isnan(s2)) {
+                top = s2;
+            }
+        }
+        for (Py_ssize_t k = 0; k < K; k++) {
+            for (Py_ssize_t b = 0; b < B; b++) {
+                double h = hypot(NB(b, k, fovx), NB(b, k, fovy));
+                if (h > ovtop || isnan(h)) {
+                    ovtop = h;
+                }
+            }
+        }
+        double reach = c.norm_reach + horizon * (sqrt(top) + ovtop);
+        int any = 0;
+        for (Py_ssize_t k = 0; k < K; k++) {
+            keep[k] = 0;
+            for (Py_ssize_t b = 0; b < B; b++) {
+                if (NB(b, k, fda) < reach) {
+                    keep[k] = 1;
+                }
+            }
+            any |= keep[k];
+        }
+        if (!any) {
+            for (Py_ssize_t i = 0; i < B * A; i++) {
+                out[i] = 0.0;
+            }
+            result = PyLong_FromLong(0);
+            goto done;
+        }
+    }
+    const double reach2 = c.norm_reach * c.norm_reach;
+    int within = 0; /* some slot within reach of a set at some sample */
+    long total = 0;
+    for (Py_ssize_t b = 0; b < B; b++) {
+        const double dg = js[b * D + fdg];
+        for (Py_ssize_t a = 0; a < A; a++) {
+            const Py_ssize_t i = b * A + a;
+            const double u = ux[i], v = uy[i], speed2 = u * u + v * v;
+            long count = 0;
+            for (Py_ssize_t j = 0; j < T; j++) {
+                const double t = times[j];
+                const double qx = u * t, qy = v * t;
+                /* The closest kept slot: numpy's argmin, the first least (or NaN). */
+                Py_ssize_t pick = -1;
+                double rxc = 0.0, ryc = 0.0, da2 = 0.0;
+                for (Py_ssize_t k = 0; k < K; k++) {
+                    if (!keep[k]) {
+                        continue;
+                    }
+                    const double rx = (NB(b, k, fpx) + NB(b, k, fovx) * t) - qx;
+                    const double ry = (NB(b, k, fpy) + NB(b, k, fovy) * t) - qy;
+                    const double d2 = rx * rx + ry * ry;
+                    if (d2 < reach2) {
+                        within = 1;
+                    }
+                    if (pick < 0 || (!isnan(da2) && (d2 < da2 || isnan(d2)))) {
+                        pick = k, rxc = rx, ryc = ry, da2 = d2;
+                    }
+                }
+                if (per_agent && !(t <= dt[b])) {
+                    continue;
+                }
+                /* Each set needs a real closest neighbour with the agent beyond the goal
+                 * margin; the tests run in an order that skips what cannot matter, each
+                 * one as violations_of computes it. */
+                const double cbon = NB(b, pick, fbon);
+                if (!(cbon > 0.5)) {
+                    continue;
+                }
+                const double gx = dg - qx;
+                const double dgt = hypot(gx, qy); /* the goal frame of time t */
+                if (!(dgt > c.goal_margin)) {
+                    continue;
+                }
+                double cs = 1.0, sn = 0.0;
+                if (!(dgt == 0.0)) {
+                    cs = gx / dgt;
+                    sn = -qy / dgt;
+                }
+                const double px = cs * rxc + sn * ryc;
+                const int ahead = (px > 0) & (px < 4);
+                /* sqrt(d2) < 2 needs d2 < 4: sqrt is monotone and sqrt(4) = 2. */
+                if (!ahead && !(da2 < 4)) {
+                    continue;
+                }
+                const double cvx = NB(b, pick, fovx), cvy = NB(b, pick, fovy);
+                const double cphi = NB(b, pick, fphi);
+                const double wx = cvx - u, wy = cvy - v;
+                const double py = cs * ryc - sn * rxc;
+                const double dphi = np_remainder((cphi - heading[i]) + c.pi, c.two_pi) - c.pi;
+                const double adphi = fabs(dphi);
+                const int passing = ahead & (px > 1) & (py > c.pass_lo) & (py < c.pass_hi) &
+                                    (adphi > c.three_quarter_pi);
+                const int overtaking = ahead & (px < 3) & (py > c.ovtk_lo) &
+                                       (py < c.ovtk_hi) & (adphi < c.quarter_pi) &
+                                       (speed2 > cvx * cvx + cvy * cvy);
+                int crossing = (da2 < 4) && (sqrt(da2) < 2) && (dphi > c.cross_lo) &&
+                               (dphi < c.cross_hi);
+                if (crossing) {
+                    /* phi~_rot > 0 (the neighbour's velocity relative to the agent's, as
+                     * violations_of forms it with v = 0, signed zeros included). */
+                    const double ovx = cs * wx + sn * wy, ovy = cs * wy - sn * wx;
+                    const double dvy = side > 0 ? ovy - 0.0 : 0.0 - ovy;
+                    crossing = (ovx - 0.0) / dvy > 0;
+                }
+                count += passing | overtaking | crossing;
+            }
+            out[i] = (double)count;
+            total += count;
+        }
+    }
+#undef NB
+    if (!within && total) {
+        /* The numpy path returns no penalty when nobody comes within reach. */
+        for (Py_ssize_t i = 0; i < B * A; i++) {
+            out[i] = 0.0;
+        }
+        total = 0;
+    }
+    result = PyLong_FromLong(total);
+done:
+    PyMem_Free(keep);
+    PyBuffer_Release(&js_b);
+    PyBuffer_Release(&head_b);
+    PyBuffer_Release(&ux_b);
+    PyBuffer_Release(&uy_b);
+    PyBuffer_Release(&t_b);
+    PyBuffer_Release(&dt_b);
+    PyBuffer_Release(&out_b);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"counts", counts, METH_VARARGS,
+     "R_norm's sample counts per (state, action); see agents.lookahead."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_norm_kernel",
+    "R_norm's sample counts for agents.lookahead, compiled (optional).", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__norm_kernel(void)
+{
+    return PyModule_Create(&module);
+}

@@ -1,0 +1,120 @@
+"""The compiled R_norm (agents/_norm_kernel.c) against the numpy path it replaces."""
+
+import math
+import shutil
+import sysconfig
+
+import numpy as np
+import pytest
+
+import agents
+from agents import lookahead
+from agents.lookahead import Lookahead
+from agents.rollout import simulate
+from crowdnav_gym import scenarios
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.joint_state import BON, DA, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PHI, PSI, PX, PY
+
+kernel = lookahead._norm_kernel
+needs_kernel = pytest.mark.skipif(kernel is None, reason="agents._norm_kernel is not built")
+
+
+def test_the_install_builds_the_kernel_where_a_c_compiler_is_found():
+    compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    if shutil.which(compiler) is None:
+        pytest.skip(f"no C compiler ({compiler}); the numpy path runs instead")
+    assert kernel is not None, "pip install -e . should have built agents._norm_kernel"
+
+
+def dense_states(rng, n, k):
+    """Joint states with neighbours all around, some virtual, many in the sets."""
+    js = np.zeros((n, EGO_DIM + OTHER_DIM * k))
+    js[:, DG] = rng.uniform(0.0, 10.0, n)
+    js[:, 1] = rng.uniform(0.3, 1.8, n)  # v_pref
+    js[:, 2:4] = rng.normal(0.0, 0.7, (n, 2))
+    js[:, PSI] = rng.uniform(-math.pi, math.pi, n)
+    js[:, 5] = rng.uniform(0.2, 0.5, n)
+    nb = js[:, EGO_DIM:].reshape(n, k, OTHER_DIM)
+    nb[..., PX : PY + 1] = rng.normal(0.0, 3.0, (n, k, 2))
+    nb[..., OVX : OVY + 1] = rng.normal(0.0, 1.0, (n, k, 2))
+    nb[..., 4] = rng.uniform(0.2, 0.5, (n, k))
+    nb[..., DA] = np.hypot(nb[..., PX], nb[..., PY])
+    nb[..., PHI] = rng.uniform(-math.pi, math.pi, (n, k))
+    nb[..., BON] = rng.random((n, k)) < 0.8
+    # Exact ties of the closest neighbour (a virtual slot replicating a real one) and
+    # headings on the sets' bounds.
+    if k > 1:
+        nb[::7, 1] = nb[::7, 0]
+        nb[::7, 1, BON] = 0.0
+    nb[::11, 0, PHI] = js[::11, PSI, None][:, 0] + 3 * math.pi / 4
+    return js
+
+
+def both_paths(monkeypatch, fn):
+    compiled = fn()
+    with monkeypatch.context() as m:
+        m.setattr(lookahead, "_norm_kernel", None)
+        numpy = fn()
+    return compiled, numpy
+
+
+@needs_kernel
+@pytest.mark.parametrize("norm", ["left", "right"])
+@pytest.mark.parametrize("slots", [1, 3, 6])  # six slots: the slots beyond reach are dropped
+@pytest.mark.parametrize(
+    "horizons",
+    [{"horizon": 2.0}, {"horizon": 4.0, "horizon_distance": 2.0, "norm_window": 0.5}],
+)
+def test_the_kernel_computes_r_norm_bit_for_bit_as_numpy(norm, slots, horizons, monkeypatch):
+    cfg = CrowdNavConfig(num_agents=slots + 1, num_slots=slots, norm=norm)
+    la = Lookahead(cfg, **horizons)
+    js = dense_states(np.random.default_rng(slots), 400, slots)
+    rows = np.repeat(np.arange(0, 400, 3), 4)
+    acts = np.tile([0, 17, 40, 45], len(rows) // 4)
+
+    def run():
+        return la.norm_penalty(js), la.norm_penalty(js, rows, acts), la.step(js)
+
+    (grid, pairs, step), (grid_np, pairs_np, step_np) = both_paths(monkeypatch, run)
+    assert (grid < 0).mean() > 0.02  # many states in a set, so the test can fail
+    assert np.array_equal(grid, grid_np) and np.array_equal(pairs, pairs_np)
+    assert np.array_equal(pairs, grid[rows, acts])
+    for a, b in zip(step, step_np, strict=True):
+        assert np.array_equal(a, b)
+
+
+@needs_kernel
+@pytest.mark.parametrize("name", ["sa-cadrl-right", "sa-cadrl-left"])
+def test_the_kernel_leaves_the_shipped_norm_policies_trajectories_as_they_are(name, monkeypatch):
+    cfg = CrowdNavConfig(num_agents=4)
+    policy = agents.load_policy(name, cfg)
+    cases = scenarios.test_set(3, 4, 5, cfg, True, 0.3)
+
+    def run():
+        return [
+            simulate(c, policy, cfg, np.random.default_rng(i)).trajectory.position
+            for i, c in enumerate(cases)
+        ]
+
+    compiled, numpy = both_paths(monkeypatch, run)
+    for a, b in zip(compiled, numpy, strict=True):
+        assert np.array_equal(a, b)
+
+
+@needs_kernel
+def test_the_kernel_refuses_buffers_of_the_wrong_size():
+    b, na, k, t, d = 2, 3, 1, 2, EGO_DIM + OTHER_DIM
+    args = [np.zeros(b * d), np.zeros(b * na), np.zeros(b * na), np.zeros(b * na)]
+    args += [np.zeros(t), np.zeros(0), np.zeros(b * na), (b, na, k, t, d, EGO_DIM, OTHER_DIM)]
+    args += [(PX, PY, OVX, OVY, DA, PHI, BON, DG), 1.0, False, False, 2.0, (0.0,) * 12]
+    assert kernel.counts(*args) == 0
+    short = list(args)
+    short[1] = np.zeros(b * na - 1)
+    with pytest.raises(ValueError, match="heading holds 40 bytes; expected 6 float64"):
+        kernel.counts(*short)
+    wrong = list(args)
+    wrong[7] = (b, na, k, t, d + 1, EGO_DIM, OTHER_DIM)
+    with pytest.raises(ValueError, match="_norm_kernel"):
+        kernel.counts(*wrong)
+    with pytest.raises(TypeError):
+        kernel.counts(*args[:-1])
