@@ -242,15 +242,143 @@ done:
     return result;
 }
 
+/* numpy's minimum and maximum: NaN wins. */
+static double np_min(double a, double b)
+{
+    return (a < b || isnan(a)) ? a : b;
+}
+
+static double np_max(double a, double b)
+{
+    return (a > b || isnan(a)) ? a : b;
+}
+
+/* crowdnav_gym.geometry._band_times: when p + rate t enters and leaves [lo, hi]. */
+static void band_times(double p, double rate, double lo, double hi, double rest,
+                       double *enter, double *leave)
+{
+    const double inv = 1.0 / (rate + copysign(rest, rate));
+    const double a = (lo - p) * inv, b = (hi - p) * inv;
+    *enter = np_min(a, b);
+    *leave = np_max(a, b);
+}
+
+/* crowdnav_gym.norms.straight_run_meets_sets for one neighbour. */
+static int run_meets_sets(double dg, double vp, double px, double py, double ovx, double ovy,
+                          double phi, double bon, double side, double rest, const Consts *c)
+{
+    const int far = (dg > c->goal_margin) & (bon > 0.5);
+    const double run = np_max(dg - c->goal_margin, 0.0) / vp;
+    const double wx = ovx - vp;
+    const double dphi = np_remainder(phi + c->pi, c->two_pi) - c->pi;
+    const double adphi = fabs(dphi);
+    const int passing = adphi >= c->three_quarter_pi;
+    int boxed = far & (passing | ((adphi <= c->quarter_pi) & (vp * vp >= ovx * ovx + ovy * ovy)));
+    if (boxed) {
+        const double pf = passing ? 1.0 : 0.0;
+        const double x_lo = pf * 1.0, x_hi = 3.0 + pf * 1.0;
+        const double y_lo = c->ovtk_lo + pf * (c->pass_lo - c->ovtk_lo);
+        const double y_hi = c->ovtk_hi + pf * (c->pass_hi - c->ovtk_hi);
+        double enter_x, leave_x, enter_y, leave_y;
+        band_times(px, wx, x_lo, x_hi, rest, &enter_x, &leave_x);
+        band_times(py, ovy, y_lo, y_hi, rest, &enter_y, &leave_y);
+        const double enter = np_max(np_max(enter_x, enter_y), 0.0);
+        boxed = enter <= np_min(np_min(leave_x, leave_y), run);
+    }
+    int crossing = far & (dphi >= c->cross_lo) & (dphi <= c->cross_hi) & (wx * ovy * side >= 0.0);
+    if (crossing) {
+        /* crowdnav_gym.geometry.min_distance_over_step over the run. */
+        const double a = wx * wx + ovy * ovy, b = px * wx + py * ovy;
+        const double t = np_min(np_max(-b / np_max(a, rest), 0.0), run);
+        const double x = px + wx * t, y = py + ovy * t;
+        crossing = sqrt(x * x + y * y) <= 2.0;
+    }
+    return boxed | crossing;
+}
+
+/*
+ * free_runs_meet_sets(nxt, dist, clear, shape, fields, side, rest, consts) -> how many
+ * free runs it struck off.
+ *
+ * The norm's part of agents.lookahead.Lookahead.free_run_values: a run still clear
+ * (clear (N,) bool, updated in place) is not free where it may meet a real neighbour in
+ * a penalty set while the agent is beyond the goal margin, tested only for neighbours
+ * whose least centre distance to the run, dist (N, K), is within NORM_REACH. nxt (N, D)
+ * joint states; shape = (N, K, D, ego_dim, other_dim); fields = the offsets of p~x, p~y,
+ * v~x, v~y, phi~, b~on in a neighbour block and of d_g, v_pref in the ego block.
+ */
+static PyObject *free_runs_meet_sets(PyObject *self, PyObject *args)
+{
+    Py_buffer nxt_b, dist_b, clear_b;
+    Py_ssize_t N, K, D, ego, other;
+    Py_ssize_t fpx, fpy, fovx, fovy, fphi, fbon, fdg, fvp;
+    double side, rest;
+    Consts c;
+    if (!PyArg_ParseTuple(args, "y*y*w*(nnnnn)(nnnnnnnn)dd(dddddddddddd)", &nxt_b, &dist_b,
+                          &clear_b, &N, &K, &D, &ego, &other, &fpx, &fpy, &fovx, &fovy, &fphi,
+                          &fbon, &fdg, &fvp, &side, &rest, &c.pass_lo, &c.pass_hi, &c.ovtk_lo,
+                          &c.ovtk_hi, &c.cross_lo, &c.cross_hi, &c.three_quarter_pi,
+                          &c.quarter_pi, &c.pi, &c.two_pi, &c.goal_margin, &c.norm_reach)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (N < 0 || K < 1 || D != ego + K * other || !check_len("nxt", &nxt_b, N * D) ||
+        !check_len("dist", &dist_b, N * K)) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
+        }
+        goto done;
+    }
+    if (clear_b.len != N) {
+        PyErr_Format(PyExc_ValueError, "_norm_kernel: clear holds %zd bytes; expected %zd bool",
+                     clear_b.len, N);
+        goto done;
+    }
+    const double *nxt = nxt_b.buf, *dist = dist_b.buf;
+    unsigned char *clear = clear_b.buf;
+    long struck = 0;
+    for (Py_ssize_t i = 0; i < N; i++) {
+        if (!clear[i]) {
+            continue;
+        }
+        const double *row = nxt + i * D;
+        const double dg = row[fdg], vp = row[fvp];
+        if (!(dg > c.goal_margin)) {
+            continue;
+        }
+        for (Py_ssize_t k = 0; k < K; k++) {
+            const double *o = row + ego + k * other;
+            /* Within NORM_REACH of the run, and not virtual (b~on <= 0.5). */
+            if (!(dist[i * K + k] < c.norm_reach) || o[fbon] <= 0.5) {
+                continue;
+            }
+            if (run_meets_sets(dg + 0.0, vp + 0.0, o[fpx], o[fpy], o[fovx], o[fovy], o[fphi],
+                               o[fbon], side, rest, &c)) {
+                clear[i] = 0;
+                struck++;
+                break;
+            }
+        }
+    }
+    result = PyLong_FromLong(struck);
+done:
+    PyBuffer_Release(&nxt_b);
+    PyBuffer_Release(&dist_b);
+    PyBuffer_Release(&clear_b);
+    return result;
+}
+
 static PyMethodDef methods[] = {
     {"counts", counts, METH_VARARGS,
      "R_norm's sample counts per (state, action); see agents.lookahead."},
+    {"free_runs_meet_sets", free_runs_meet_sets, METH_VARARGS,
+     "Strike off the free runs that may meet a neighbour in a penalty set."},
     {NULL, NULL, 0, NULL},
 };
 
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_norm_kernel",
-    "R_norm's sample counts for agents.lookahead, compiled (optional).", -1, methods,
+    "The norm's tests of agents.lookahead, compiled (optional).", -1, methods,
 };
 
 PyMODINIT_FUNC PyInit__norm_kernel(void)

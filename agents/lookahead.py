@@ -53,6 +53,7 @@ from agents.fast_inference import fold
 from crowdnav_gym.actions import unit_actions
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import (
+    REST_SPEED_SQ,
     TWO_PI,
     clip,
     disc_entry_fraction,
@@ -140,6 +141,15 @@ def _check_optional(name: str, value: Any, hi: float, unit: str) -> None:
 def check_norm_window(value: Any) -> None:
     """A ``ValueError`` unless ``value`` is a valid :attr:`Lookahead.norm_window`."""
     _check_optional("norm_window", value, 10.0, "s")
+
+
+def _kernel_ready(*arrays: Any) -> bool:
+    """Whether the compiled kernel can read (and write) these arrays as they are: C-ordered
+    numpy arrays, float64 or bool."""
+    return all(
+        isinstance(a, np.ndarray) and a.flags.c_contiguous and a.dtype in (np.float64, np.bool_)
+        for a in arrays
+    )
 
 
 @dataclass(frozen=True)
@@ -831,6 +841,20 @@ class Lookahead:
         dist = (x * x + y * y) ** 0.5
         clear = ((dist >= reach) | virtual).all(-1)
         if self.config.norm == "none":
+            return clear, values
+        if _norm_kernel is not None and _kernel_ready(nxt, dist, clear):
+            # The same test in C, row by row (agents/_norm_kernel.c).
+            side = SIDES[self.config.norm]
+            _norm_kernel.free_runs_meet_sets(
+                nxt,
+                dist,
+                clear,
+                (clear.size, dist.shape[-1], nxt.shape[-1], EGO_DIM, OTHER_DIM),
+                (PX, PY, OVX, OVY, PHI, BON, DG, VPREF),
+                side,
+                REST_SPEED_SQ,
+                _KERNEL_CONSTANTS[side],
+            )
             return clear, values
         # Nor may R_norm fire on the way. Only a neighbour that comes within NORM_REACH
         # of a clear run can be in a set, and only a real one while the agent is farther

@@ -84,6 +84,26 @@ def test_the_kernel_computes_r_norm_bit_for_bit_as_numpy(norm, slots, horizons, 
 
 
 @needs_kernel
+@pytest.mark.parametrize("norm", ["left", "right"])
+@pytest.mark.parametrize("slots", [1, 3])
+def test_the_kernel_strikes_off_the_same_free_runs_as_numpy(norm, slots, monkeypatch):
+    cfg = CrowdNavConfig(num_agents=slots + 1, num_slots=slots, norm=norm)
+    la = Lookahead(cfg, horizon=4.0, horizon_distance=2.0)
+    rng = np.random.default_rng(10 + slots)
+    nxt = la.step(dense_states(rng, 300, slots))[0]
+
+    def run():
+        return la.free_run_values(nxt)
+
+    (free, values), (free_np, values_np) = both_paths(monkeypatch, run)
+    plain = Lookahead(cfg.replace(norm="none"), horizon=4.0, horizon_distance=2.0)
+    clear = plain.free_run_values(nxt)[0]
+    # Many runs clear of contact, and the norm's test strikes off some of them.
+    assert free.sum() > 1000 and (clear & ~free).sum() > 100
+    assert np.array_equal(free, free_np) and np.array_equal(values, values_np)
+
+
+@needs_kernel
 @pytest.mark.parametrize("name", ["sa-cadrl-right", "sa-cadrl-left"])
 def test_the_kernel_leaves_the_shipped_norm_policies_trajectories_as_they_are(name, monkeypatch):
     cfg = CrowdNavConfig(num_agents=4)
