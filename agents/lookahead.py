@@ -143,11 +143,12 @@ def check_norm_window(value: Any) -> None:
     _check_optional("norm_window", value, 10.0, "s")
 
 
-def _kernel_ready(*arrays: Any) -> bool:
+def _kernel_ready(floats: tuple[Any, ...], flags: tuple[Any, ...] = ()) -> bool:
     """Whether the compiled kernel can read (and write) these arrays as they are: C-ordered
-    numpy arrays, float64 or bool."""
+    numpy arrays, of float64 (``floats``) and bool (``flags``)."""
     return all(
-        isinstance(a, np.ndarray) and a.flags.c_contiguous and a.dtype in (np.float64, np.bool_)
+        isinstance(a, np.ndarray) and a.flags.c_contiguous and a.dtype == dtype
+        for arrays, dtype in ((floats, np.float64), (flags, np.bool_))
         for a in arrays
     )
 
@@ -842,7 +843,7 @@ class Lookahead:
         clear = ((dist >= reach) | virtual).all(-1)
         if self.config.norm == "none":
             return clear, values
-        if _norm_kernel is not None and _kernel_ready(nxt, dist, clear):
+        if _norm_kernel is not None and _kernel_ready((nxt, dist), (clear,)):
             # The same test in C, row by row (agents/_norm_kernel.c).
             side = SIDES[self.config.norm]
             _norm_kernel.free_runs_meet_sets(

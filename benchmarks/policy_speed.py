@@ -1,11 +1,13 @@
 """Time to choose an action: one agent with three neighbours, and a whole 10-agent scene.
 
-    python benchmarks/policy_speed.py [--repeats 2000] [--clock wall|thread]
+    python benchmarks/policy_speed.py [--repeats 2000] [--clock wall|thread] [--rounds 5]
 
-Single thread, median over many calls, after warm-up. For each value policy it prints
+Single thread, median over many calls, after warm-up; every cell is timed in
+``--rounds`` rounds that visit all rows in turn, and keeps its best round, so that the
+rows of a run meet the same drift of the machine's speed. For each value policy it prints
 one query (one agent, 3 neighbours, all candidate actions), the mean single query over
-the states agent 0 meets in a few 4-agent rollouts (where the cost varies: the norm
-policies compute R_norm only for the candidates that can still win), one batched call
+the states agent 0 meets in a few 4-agent rollouts (where the cost varies with the
+scene), one batched call
 for all agents of a 10-agent scene, and the same 10 agents one call each, with the
 ratio of the two (the gain of batching), and as the same-run baseline the one query
 through the generic torch path (geometry and network in torch, as in training), with
@@ -63,12 +65,12 @@ def rollout_states(config: CrowdNavConfig, cases: int = 10) -> np.ndarray:
     return np.concatenate(states)
 
 
-def mean_ms(policy, states: np.ndarray, clock) -> float:
-    """Mean time of one query over ``states``, one call each (best of three passes)."""
+def mean_ms(policy, states: np.ndarray, clock, passes: int = 3) -> float:
+    """Mean time of one query over ``states``, one call each (best of ``passes``)."""
     for s in states[:50]:
         policy.act(s)
     best = float("inf")
-    for _ in range(3):
+    for _ in range(passes):
         t0 = clock()
         for s in states:
             policy.act(s)
@@ -80,6 +82,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=integer(10, 10**7), default=2000)
     ap.add_argument("--clock", choices=sorted(CLOCKS), default="wall")
+    ap.add_argument(
+        "--rounds", type=integer(1, 1000), default=5, help="interleaved rounds per cell (best)"
+    )
     args = ap.parse_args()
     clock = CLOCKS[args.clock]
     torch.set_num_threads(1)
@@ -100,34 +105,49 @@ def main() -> None:
         f"{'10 x 1 ms':>10} {'batch gain':>10} {'torch 1 ms':>10} {'speed-up':>8}"
     )
     compiled = agents.lookahead._norm_kernel
-    means = {}
-    for name in [*agents.POLICY_NAMES, *(f"{n} numpy" for n in NORM_POLICIES if compiled)]:
-        base_name, _, numpy_norm = name.partition(" ")
+    rows = [*agents.POLICY_NAMES, *(f"{n} numpy" for n in NORM_POLICIES if compiled)]
+    policies, labels = {}, {}
+    for name in rows:
+        base_name = name.partition(" ")[0]
         shipped = base_name == "orca" or agents.weights_path(base_name).exists()
-        policy = agents.load_policy(base_name, cfg4, untrained=not shipped)
-        # The same-run baseline of the compiled R_norm: the numpy path it replaces.
-        agents.lookahead._norm_kernel = None if numpy_norm else compiled
-        reps = args.repeats if name != "orca" else args.repeats // 10
-        one = median_ms(lambda p=policy: p.act(obs), reps, clock=clock)
-        means[name] = mean = mean_ms(policy, visited, clock)
-        many = median_ms(lambda p=policy: p.act(scene), reps // 2, clock=clock)
-        loop = median_ms(
-            lambda p=policy: [p.act(s) for s in scene], max(reps // 10, 20), clock=clock
-        )
-        label = "shipped" if shipped and name != "orca" else "-" if name == "orca" else "fresh"
+        policies[name] = agents.load_policy(base_name, cfg4, untrained=not shipped)
+        labels[name] = "-" if base_name == "orca" else "shipped" if shipped else "fresh"
+    # Every cell is timed in each of ``rounds`` rounds that visit every row in turn, and
+    # keeps its best round: the machine's speed drifts over a run, and so each row meets
+    # the same drift.
+    cells: dict[str, dict[str, float]] = {name: {} for name in rows}
+    for _ in range(args.rounds):
+        for name in rows:
+            policy, cell = policies[name], cells[name]
+            # The same-run baseline of the compiled R_norm: the numpy path it replaces.
+            agents.lookahead._norm_kernel = None if name.endswith(" numpy") else compiled
+            reps = max((args.repeats if name != "orca" else args.repeats // 10) // args.rounds, 5)
+            times = {
+                "one": median_ms(lambda p=policy: p.act(obs), reps, clock=clock),
+                "mean": mean_ms(policy, visited, clock, passes=1),
+                "many": median_ms(lambda p=policy: p.act(scene), max(reps // 2, 5), clock=clock),
+                "loop": median_ms(
+                    lambda p=policy: [p.act(s) for s in scene], max(reps // 10, 5), clock=clock
+                ),
+            }
+            if hasattr(policy, "action_values") and not name.endswith(" numpy"):
+                x = torch.as_tensor(obs[None], dtype=torch.float32)
+
+                def torch_query(p=policy, x=x):
+                    with torch.inference_mode():
+                        return int(p.action_values(x).argmax())
+
+                times["torch"] = median_ms(torch_query, max(reps // 4, 5), clock=clock)
+            for key, value in times.items():
+                cell[key] = min(cell.get(key, float("inf")), value)
+    for name in rows:
+        c = cells[name]
         row = (
-            f"{name:>20} {label:>8} {one:>11.3f} {mean:>8.3f} {many:>13.3f} {loop:>10.3f} "
-            f"{loop / many:>10.1f}"
+            f"{name:>20} {labels[name]:>8} {c['one']:>11.3f} {c['mean']:>8.3f} "
+            f"{c['many']:>13.3f} {c['loop']:>10.3f} {c['loop'] / c['many']:>10.1f}"
         )
-        if hasattr(policy, "action_values") and not numpy_norm:
-            x = torch.as_tensor(obs[None], dtype=torch.float32)
-
-            def torch_query(p=policy, x=x):
-                with torch.inference_mode():
-                    return int(p.action_values(x).argmax())
-
-            base = median_ms(torch_query, reps // 4, clock=clock)
-            row += f" {base:>10.3f} {base / one:>7.1f}x"
+        if "torch" in c:
+            row += f" {c['torch']:>10.3f} {c['torch'] / c['one']:>7.1f}x"
         print(row)
     agents.lookahead._norm_kernel = compiled
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, clock {args.clock}")
@@ -135,13 +155,14 @@ def main() -> None:
         print("R_norm by numpy: agents._norm_kernel is not built (no C compiler at install)")
         return
     # Ratios within this run, where the machine's speed cancels out.
-    none = means["sa-cadrl-none"]
+    none = cells["sa-cadrl-none"]
     for n in NORM_POLICIES:
-        print(
-            f"{n}, rollout mean: compiled R_norm {means[n] / none:.2f}x SA-CADRL(none), "
-            f"numpy R_norm {means[n + ' numpy'] / none:.2f}x; "
-            f"compiled / numpy {means[n] / means[n + ' numpy']:.2f}"
-        )
+        for key, what in (("one", "1 query"), ("mean", "rollout mean"), ("many", "10 agents")):
+            fast, slow = cells[n][key], cells[f"{n} numpy"][key]
+            print(
+                f"{n}, {what}: compiled R_norm {fast / none[key]:.2f}x SA-CADRL(none), "
+                f"numpy R_norm {slow / none[key]:.2f}x; compiled / numpy {fast / slow:.2f}"
+            )
 
 
 if __name__ == "__main__":

@@ -31,6 +31,7 @@ def test_number_takes_its_range_and_refuses_nan_and_the_open_end():
         ("benchmarks/table1.py", "--symmetric-fraction", "2"),
         ("benchmarks/table1.py", "--agents", "1"),
         ("benchmarks/policy_speed.py", "--repeats", "0"),
+        ("benchmarks/policy_speed.py", "--rounds", "0"),
         ("benchmarks/orca_speed.py", "--sizes", "0"),
         ("benchmarks/training_speed.py", "--agents", "1"),
         ("examples/compare_policies.py", "--random", "-1"),

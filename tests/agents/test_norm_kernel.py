@@ -138,3 +138,28 @@ def test_the_kernel_refuses_buffers_of_the_wrong_size():
         kernel.counts(*wrong)
     with pytest.raises(TypeError):
         kernel.counts(*args[:-1])
+
+
+def test_without_the_kernel_the_policies_act_by_numpy_with_the_same_choice():
+    import subprocess
+    import sys
+
+    # As after an install that found no C compiler: the module cannot be imported.
+    script = (
+        "import sys; sys.modules['agents._norm_kernel'] = None\n"
+        "import numpy as np, agents\n"
+        "p = agents.load_policy('sa-cadrl-right')\n"
+        "from crowdnav_gym import CrowdNavEnv\n"
+        "env = CrowdNavEnv(config=p.config); obs, _ = env.reset(seed=3)\n"
+        "print(p.lookahead.compiled_norm, [int(p.act(env.step(40)[0])) for _ in range(20)])\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, check=True
+    ).stdout.split(maxsplit=1)
+    assert out[0] == "False"
+    policy = agents.load_policy("sa-cadrl-right")
+    from crowdnav_gym import CrowdNavEnv
+
+    env = CrowdNavEnv(config=policy.config)
+    env.reset(seed=3)
+    assert out[1].strip() == str([int(policy.act(env.step(40)[0])) for _ in range(20)])
