@@ -60,8 +60,10 @@ static int check_len(const char *name, Py_buffer *buf, Py_ssize_t n)
  *
  * js (B, D) joint states; heading, ux, uy (B, A) each action's heading and velocity;
  * times (T,) the sample times; dt (B,) each agent's horizon, read only with per_agent
- * (else any buffer); out (B, A) receives the counts. shape = (B, A, K, T, D, ego_dim, other_dim); fields = the offsets of p~x,
- * p~y, v~x, v~y, d~a, phi~, b~on within a neighbour block and of d_g in the ego block.
+ * (else any buffer); out (B, A) receives the counts. shape = (B, A, K, T, D, ego_dim,
+ * other_dim); fields = the offsets of p~x, p~y, v~x, v~y, d~a, phi~, b~on within a
+ * neighbour block and of d_g in the ego block. filter_slots: drop the slots that cannot
+ * come within reach of a set over ``horizon``, as the numpy path does for many slots.
  */
 static PyObject *counts(PyObject *self, PyObject *args)
 {
@@ -82,7 +84,7 @@ static PyObject *counts(PyObject *self, PyObject *args)
     }
     PyObject *result = NULL;
     unsigned char *keep = NULL;
-    if (B < 0 || A < 0 || K < 1 || T < 0 || K > 1000 || D != ego + K * other ||
+    if (B < 0 || A < 0 || K < 1 || T < 0 || D != ego + K * other ||
         !check_len("js", &js_b, B * D) || !check_len("heading", &head_b, B * A) ||
         !check_len("ux", &ux_b, B * A) || !check_len("uy", &uy_b, B * A) ||
         !check_len("times", &t_b, T) || (per_agent && !check_len("dt", &dt_b, B)) ||
