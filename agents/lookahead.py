@@ -144,9 +144,11 @@ def check_norm_window(value: Any) -> None:
 
 
 def _kernel_ready(floats: tuple[Any, ...], flags: tuple[Any, ...] = ()) -> bool:
-    """Whether the compiled kernel can read (and write) these arrays as they are: C-ordered
-    numpy arrays, of float64 (``floats``) and bool (``flags``)."""
-    return all(
+    """Whether the compiled kernel is built and can read (and write) these arrays as they
+    are: C-ordered numpy arrays of float64 (``floats``) and bool (``flags``). Other input
+    (float32 joint states, whose numpy arithmetic rounds in float32 in places) takes the
+    numpy path."""
+    return _norm_kernel is not None and all(
         isinstance(a, np.ndarray) and a.flags.c_contiguous and a.dtype == dtype
         for arrays, dtype in ((floats, np.float64), (flags, np.bool_))
         for a in arrays
@@ -620,7 +622,7 @@ class Lookahead:
         ux, uy = ax * vp, ay * vp
         heading = np.where(moving, heading, js[:, PSI, None])
         dt = self.horizons(vp)
-        if self.compiled_norm:
+        if _kernel_ready((js,)):
             penalty = self._compiled_norm_penalty(heading, ux, uy, dt, js)
         else:
             b, k = js.shape[0], (js.shape[1] - EGO_DIM) // OTHER_DIM
@@ -655,8 +657,8 @@ class Lookahead:
         cost the whole horizon's penalty. All sample times go through each array
         operation at once (a leading axis), and only the closest neighbour's block is
         rotated into the new frame. Where the compiled kernel is built, it does the same
-        arithmetic element by element (:meth:`_norm_counts`)."""
-        if _norm_kernel is not None:
+        arithmetic element by element (:meth:`_compiled_norm_penalty`)."""
+        if _kernel_ready((js,)):
             return self._compiled_norm_penalty(heading, ux, uy, dt, js)
         cfg, t = self.config, self._norm_t[: self._sample_count(dt)]  # (T, 1, 1)
         live = self._may_leave_goal_margin(dg, ux, uy, dt) & (old[BON] > 0.5).any(axis=0)
@@ -733,7 +735,7 @@ class Lookahead:
         out = np.empty((b, na))
         side = SIDES[self.config.norm]
         total = _norm_kernel.counts(
-            np.ascontiguousarray(js, dtype=np.float64),
+            js,
             np.ascontiguousarray(heading, dtype=np.float64),
             np.ascontiguousarray(ux, dtype=np.float64),
             np.ascontiguousarray(uy, dtype=np.float64),
@@ -843,7 +845,7 @@ class Lookahead:
         clear = ((dist >= reach) | virtual).all(-1)
         if self.config.norm == "none":
             return clear, values
-        if _norm_kernel is not None and _kernel_ready((nxt, dist), (clear,)):
+        if _kernel_ready((nxt, dist), (clear,)):
             # The same test in C, row by row (agents/_norm_kernel.c).
             side = SIDES[self.config.norm]
             _norm_kernel.free_runs_meet_sets(

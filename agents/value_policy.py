@@ -417,7 +417,7 @@ class ValuePolicy(Policy):
         Rows where R_norm is zero for every action (:meth:`Lookahead.norm_possible`)
         keep their scores. With the compiled R_norm (:attr:`Lookahead.compiled_norm`)
         every action's is cheaper than the pruning: all are computed in one call."""
-        if self.lookahead.compiled_norm:
+        if self.lookahead.compiled_norm and obs.dtype == np.float64 and obs.flags.c_contiguous:
             return q + self.lookahead.norm_penalty(obs)
         live = self.lookahead.norm_possible(obs)
         if not live.all():

@@ -163,3 +163,16 @@ def test_without_the_kernel_the_policies_act_by_numpy_with_the_same_choice():
     env = CrowdNavEnv(config=policy.config)
     env.reset(seed=3)
     assert out[1].strip() == str([int(policy.act(env.step(40)[0])) for _ in range(20)])
+
+
+@needs_kernel
+def test_float32_joint_states_take_the_numpy_path_and_its_rounding(monkeypatch):
+    cfg = CrowdNavConfig(num_agents=4, num_slots=3, norm="right")
+    la = Lookahead(cfg, horizon=2.0)
+    js = dense_states(np.random.default_rng(7), 200, 3).astype(np.float32)
+    called = []
+    monkeypatch.setattr(la, "_compiled_norm_penalty", lambda *a: called.append(a))
+    penalty = la.norm_penalty(js)
+    assert not called and (penalty < 0).any()
+    monkeypatch.setattr(lookahead, "_norm_kernel", None)
+    assert np.array_equal(penalty, la.norm_penalty(js))
