@@ -270,10 +270,15 @@ class Lookahead:
 
     @property
     def compiled_norm(self) -> bool:
-        """Whether R_norm is computed by the compiled kernel (``agents/_norm_kernel.c``,
-        built by the install where a C compiler is found) rather than by numpy: the same
-        values bit for bit, in a few microseconds instead of a few hundred."""
+        """Whether the compiled kernel (``agents/_norm_kernel.c``, built by the install
+        where a C compiler is found) computes R_norm rather than numpy: the same values
+        bit for bit, in a few microseconds instead of a few hundred."""
         return _norm_kernel is not None
+
+    def compiled_norm_for(self, js: np.ndarray) -> bool:
+        """Whether the compiled kernel computes R_norm of the joint states ``js``: where
+        it is built, for C-ordered float64 arrays (:func:`_kernel_ready`)."""
+        return _kernel_ready((js,))
 
     def horizons(self, vp: Array) -> Array:
         """Each agent's lookahead time (s) from its preferred speed ``vp`` (B, 1), numpy or
@@ -622,12 +627,7 @@ class Lookahead:
         ux, uy = ax * vp, ay * vp
         heading = np.where(moving, heading, js[:, PSI, None])
         dt = self.horizons(vp)
-        if _kernel_ready((js,)):
-            penalty = self._compiled_norm_penalty(heading, ux, uy, dt, js)
-        else:
-            b, k = js.shape[0], (js.shape[1] - EGO_DIM) // OTHER_DIM
-            old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
-            penalty = self._norm_over_horizon(heading, ux, uy, js[:, DG, None], old, dt, js)
+        penalty = self._norm_over_horizon(heading, ux, uy, js[:, DG, None], None, dt, js)
         if penalty is None:
             penalty = np.zeros(ux.shape)
         return penalty if rows is None else penalty[:, 0]
@@ -638,14 +638,14 @@ class Lookahead:
         ux: np.ndarray,
         uy: np.ndarray,
         dg: np.ndarray,
-        old: np.ndarray,
+        old: np.ndarray | None,
         dt: Any,
         js: np.ndarray,
     ) -> np.ndarray | None:
         """R_norm of every action (B, A) over the horizons ``dt`` (a number or (B, 1)),
         from each action's heading (standing still keeps the agent's) and velocity
         (B, A), d_g (B, 1) and the neighbours' blocks ``old`` (8, K, B, 1), fields first,
-        of the joint states ``js`` (B, D):
+        of the joint states ``js`` (B, D) (None: taken from ``js`` where needed):
         at each sample time t within the agent's horizon the
         joint state with the closest neighbour is predicted (action held, neighbours at
         their observed velocity, the goal frame of time t) and tested against the
@@ -658,8 +658,11 @@ class Lookahead:
         operation at once (a leading axis), and only the closest neighbour's block is
         rotated into the new frame. Where the compiled kernel is built, it does the same
         arithmetic element by element (:meth:`_compiled_norm_penalty`)."""
-        if _kernel_ready((js,)):
+        if self.compiled_norm_for(js):
             return self._compiled_norm_penalty(heading, ux, uy, dt, js)
+        if old is None:
+            b, k = js.shape[0], (js.shape[1] - EGO_DIM) // OTHER_DIM
+            old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
         cfg, t = self.config, self._norm_t[: self._sample_count(dt)]  # (T, 1, 1)
         live = self._may_leave_goal_margin(dg, ux, uy, dt) & (old[BON] > 0.5).any(axis=0)
         if not bool(live.any()):

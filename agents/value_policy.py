@@ -415,9 +415,9 @@ class ValuePolicy(Policy):
         best actions before it, then for every other action scoring at least the best of
         those. Same best score and the same actions sharing it as over every action.
         Rows where R_norm is zero for every action (:meth:`Lookahead.norm_possible`)
-        keep their scores. With the compiled R_norm (:attr:`Lookahead.compiled_norm`)
+        keep their scores. With the compiled R_norm (:meth:`Lookahead.compiled_norm_for`)
         every action's is cheaper than the pruning: all are computed in one call."""
-        if self.lookahead.compiled_norm and obs.dtype == np.float64 and obs.flags.c_contiguous:
+        if self.lookahead.compiled_norm_for(obs):
             return q + self.lookahead.norm_penalty(obs)
         live = self.lookahead.norm_possible(obs)
         if not live.all():
