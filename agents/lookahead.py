@@ -108,10 +108,12 @@ _FEW_SLOTS = 3
 #: The neighbour fields that stay as observed over the horizon and that eq. 6-8 read.
 _HELD_FIELDS = [OVX, OVY, PHI, BON]
 #: The compiled kernel's arguments that never change: its horizons where every agent has
-#: the same one (unread), the joint state's fields it reads, and per side the bounds of
-#: eq. 6-8 as :func:`crowdnav_gym.norms.violations_of` tests them, with its constants.
+#: the same one (unread), the joint state's fields its two functions read, and per side
+#: the bounds of eq. 6-8 as :func:`crowdnav_gym.norms.violations_of` tests them, with its
+#: constants.
 _NO_DT = np.empty(0)
 _KERNEL_FIELDS = (PX, PY, OVX, OVY, DA, PHI, BON, DG)
+_FREE_RUN_FIELDS = (PX, PY, OVX, OVY, PHI, BON, DG, VPREF)
 _KERNEL_CONSTANTS = {
     side: (*PY_BOUNDS[side][0], *PY_BOUNDS[side][1], *CROSSING_DPHI[side])
     + (3 * math.pi / 4, math.pi / 4, math.pi, TWO_PI, GOAL_MARGIN, NORM_REACH)
@@ -856,7 +858,7 @@ class Lookahead:
                 dist,
                 clear,
                 (clear.size, dist.shape[-1], nxt.shape[-1], EGO_DIM, OTHER_DIM),
-                (PX, PY, OVX, OVY, PHI, BON, DG, VPREF),
+                _FREE_RUN_FIELDS,
                 side,
                 REST_SPEED_SQ,
                 _KERNEL_CONSTANTS[side],

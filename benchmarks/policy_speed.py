@@ -13,7 +13,8 @@ ratio of the two (the gain of batching), and as the same-run baseline the one qu
 through the generic torch path (geometry and network in torch, as in training), with
 its ratio to the numpy path. Where the compiled R_norm (agents/_norm_kernel.c) is built,
 the norm policies are timed again with R_norm by numpy (the "numpy" rows), and their
-rollout means are printed as ratios to SA-CADRL(none)'s of the same run. Targets: one
+one query, rollout mean and scene are printed as ratios to SA-CADRL(none)'s of the same
+run and to the numpy rows. Targets: one
 query <= 0.25 ms, 10-agent scene <= 1 ms; the paper reports 8.7 ms per query (Python,
 i7-5820K).
 """
@@ -65,17 +66,14 @@ def rollout_states(config: CrowdNavConfig, cases: int = 10) -> np.ndarray:
     return np.concatenate(states)
 
 
-def mean_ms(policy, states: np.ndarray, clock, passes: int = 3) -> float:
-    """Mean time of one query over ``states``, one call each (best of ``passes``)."""
+def mean_ms(policy, states: np.ndarray, clock) -> float:
+    """Mean time of one query over ``states``, one call each, after warm-up."""
     for s in states[:50]:
         policy.act(s)
-    best = float("inf")
-    for _ in range(passes):
-        t0 = clock()
-        for s in states:
-            policy.act(s)
-        best = min(best, (clock() - t0) / len(states))
-    return 1e3 * best
+    t0 = clock()
+    for s in states:
+        policy.act(s)
+    return 1e3 * (clock() - t0) / len(states)
 
 
 def main() -> None:
@@ -124,7 +122,7 @@ def main() -> None:
             reps = max((args.repeats if name != "orca" else args.repeats // 10) // args.rounds, 5)
             times = {
                 "one": median_ms(lambda p=policy: p.act(obs), reps, clock=clock),
-                "mean": mean_ms(policy, visited, clock, passes=1),
+                "mean": mean_ms(policy, visited, clock),
                 "many": median_ms(lambda p=policy: p.act(scene), max(reps // 2, 5), clock=clock),
                 "loop": median_ms(
                     lambda p=policy: [p.act(s) for s in scene], max(reps // 10, 5), clock=clock
