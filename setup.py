@@ -16,10 +16,12 @@ FLAGS = [] if sys.platform == "win32" else ["-O2", "-ffp-contract=off"]
 setup(
     ext_modules=[
         Extension(
-            "agents._norm_kernel",
-            ["agents/_norm_kernel.c"],
+            f"agents.{name}",
+            [f"agents/{name}.c"],
+            depends=["agents/_kernel_math.h"],
             extra_compile_args=FLAGS,
             optional=True,
         )
+        for name in ("_norm_kernel", "_step_kernel")
     ]
 )

@@ -17,24 +17,7 @@
 #include <Python.h>
 #include <math.h>
 
-/* numpy's float remainder (np.remainder, the % of wrap_angle): the sign of the divisor,
- * +-0 for an exact multiple. */
-static double np_remainder(double a, double b)
-{
-    double mod = fmod(a, b);
-    if (!b) {
-        return mod;
-    }
-    if (mod) {
-        if ((b < 0) != (mod < 0)) {
-            mod += b;
-        }
-    }
-    else {
-        mod = copysign(0.0, b);
-    }
-    return mod;
-}
+#include "_kernel_math.h"
 
 typedef struct {
     double pass_lo, pass_hi, ovtk_lo, ovtk_hi; /* strict bounds on p~y, per side */
@@ -53,54 +36,32 @@ static int check_len(const char *name, Py_buffer *buf, Py_ssize_t n)
     return 1;
 }
 
-/*
- * counts(js, heading, ux, uy, times, dt, out, shape, fields, side, per_agent,
- *        filter_slots, horizon, consts) -> number of (state, action, sample) triples in
- * a penalty set.
- *
- * js (B, D) joint states; heading, ux, uy (B, A) each action's heading and velocity;
- * times (T,) the sample times; dt (B,) each agent's horizon, read only with per_agent
- * (else any buffer); out (B, A) receives the counts. shape = (B, A, K, T, D, ego_dim,
- * other_dim); fields = the offsets of p~x, p~y, v~x, v~y, d~a, phi~, b~on within a
- * neighbour block and of d_g in the ego block. filter_slots: drop the slots that cannot
- * come within reach of a set over ``horizon``, as the numpy path does for many slots.
- */
-static PyObject *counts(PyObject *self, PyObject *args)
-{
-    Py_buffer js_b, head_b, ux_b, uy_b, t_b, dt_b, out_b;
+/* One call's arrays and sizes for count_core. */
+typedef struct {
+    const double *js, *heading, *ux, *uy, *times, *dt;
+    double *out;
     Py_ssize_t B, A, K, T, D, ego, other;
     Py_ssize_t fpx, fpy, fovx, fovy, fda, fphi, fbon, fdg;
     double side, horizon;
     int per_agent, filter_slots;
-    Consts c;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*(nnnnnnn)(nnnnnnnn)dppd(dddddddddddd)", &js_b,
-                          &head_b, &ux_b, &uy_b, &t_b, &dt_b, &out_b, &B, &A, &K, &T, &D,
-                          &ego, &other, &fpx, &fpy, &fovx, &fovy, &fda, &fphi, &fbon, &fdg,
-                          &side, &per_agent, &filter_slots, &horizon, &c.pass_lo, &c.pass_hi,
-                          &c.ovtk_lo, &c.ovtk_hi, &c.cross_lo, &c.cross_hi,
-                          &c.three_quarter_pi, &c.quarter_pi, &c.pi, &c.two_pi,
-                          &c.goal_margin, &c.norm_reach)) {
-        return NULL;
-    }
-    PyObject *result = NULL;
-    unsigned char *keep = NULL;
-    if (B < 0 || A < 0 || K < 1 || T < 0 || D != ego + K * other ||
-        !check_len("js", &js_b, B * D) || !check_len("heading", &head_b, B * A) ||
-        !check_len("ux", &ux_b, B * A) || !check_len("uy", &uy_b, B * A) ||
-        !check_len("times", &t_b, T) || (per_agent && !check_len("dt", &dt_b, B)) ||
-        !check_len("out", &out_b, B * A)) {
-        if (!PyErr_Occurred()) {
-            PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
-        }
-        goto done;
-    }
-    const double *js = js_b.buf, *heading = head_b.buf, *ux = ux_b.buf, *uy = uy_b.buf;
-    const double *times = t_b.buf, *dt = dt_b.buf;
-    double *out = out_b.buf;
-    keep = PyMem_Malloc((size_t)K);
+} Query;
+
+/* The counts of `counts` into q->out; their total, or -1 when out of memory. */
+static long count_core(const Query *q, const Consts *cp)
+{
+    const double *js = q->js, *heading = q->heading, *ux = q->ux, *uy = q->uy;
+    const double *times = q->times, *dt = q->dt;
+    double *out = q->out;
+    const Py_ssize_t B = q->B, A = q->A, K = q->K, T = q->T, D = q->D, ego = q->ego;
+    const Py_ssize_t other = q->other, fpx = q->fpx, fpy = q->fpy, fovx = q->fovx;
+    const Py_ssize_t fovy = q->fovy, fda = q->fda, fphi = q->fphi, fbon = q->fbon;
+    const Py_ssize_t fdg = q->fdg;
+    const double side = q->side, horizon = q->horizon;
+    const int per_agent = q->per_agent, filter_slots = q->filter_slots;
+    const Consts c = *cp;
+    unsigned char *keep = PyMem_Malloc((size_t)K);
     if (!keep) {
-        PyErr_NoMemory();
-        goto done;
+        return -1;
     }
 #define NB(b, k, f) js[(b) * D + ego + (k) * other + (f)]
     for (Py_ssize_t k = 0; k < K; k++) {
@@ -138,8 +99,8 @@ static PyObject *counts(PyObject *self, PyObject *args)
             for (Py_ssize_t i = 0; i < B * A; i++) {
                 out[i] = 0.0;
             }
-            result = PyLong_FromLong(0);
-            goto done;
+            PyMem_Free(keep);
+            return 0;
         }
     }
     const double reach2 = c.norm_reach * c.norm_reach;
@@ -231,9 +192,60 @@ static PyObject *counts(PyObject *self, PyObject *args)
         }
         total = 0;
     }
+    PyMem_Free(keep);
+    return total;
+}
+
+/*
+ * counts(js, heading, ux, uy, times, dt, out, shape, fields, side, per_agent,
+ *        filter_slots, horizon, consts) -> number of (state, action, sample) triples in
+ * a penalty set.
+ *
+ * js (B, D) joint states; heading, ux, uy (B, A) each action's heading and velocity;
+ * times (T,) the sample times; dt (B,) each agent's horizon, read only with per_agent
+ * (else any buffer); out (B, A) receives the counts. shape = (B, A, K, T, D, ego_dim,
+ * other_dim); fields = the offsets of p~x, p~y, v~x, v~y, d~a, phi~, b~on within a
+ * neighbour block and of d_g in the ego block. filter_slots: drop the slots that cannot
+ * come within reach of a set over ``horizon``, as the numpy path does for many slots.
+ */
+static PyObject *counts(PyObject *self, PyObject *args)
+{
+    Py_buffer js_b, head_b, ux_b, uy_b, t_b, dt_b, out_b;
+    Py_ssize_t B, A, K, T, D, ego, other;
+    Py_ssize_t fpx, fpy, fovx, fovy, fda, fphi, fbon, fdg;
+    double side, horizon;
+    int per_agent, filter_slots;
+    Consts c;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*(nnnnnnn)(nnnnnnnn)dppd(dddddddddddd)", &js_b,
+                          &head_b, &ux_b, &uy_b, &t_b, &dt_b, &out_b, &B, &A, &K, &T, &D,
+                          &ego, &other, &fpx, &fpy, &fovx, &fovy, &fda, &fphi, &fbon, &fdg,
+                          &side, &per_agent, &filter_slots, &horizon, &c.pass_lo, &c.pass_hi,
+                          &c.ovtk_lo, &c.ovtk_hi, &c.cross_lo, &c.cross_hi,
+                          &c.three_quarter_pi, &c.quarter_pi, &c.pi, &c.two_pi,
+                          &c.goal_margin, &c.norm_reach)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (B < 0 || A < 0 || K < 1 || T < 0 || D != ego + K * other ||
+        !check_len("js", &js_b, B * D) || !check_len("heading", &head_b, B * A) ||
+        !check_len("ux", &ux_b, B * A) || !check_len("uy", &uy_b, B * A) ||
+        !check_len("times", &t_b, T) || (per_agent && !check_len("dt", &dt_b, B)) ||
+        !check_len("out", &out_b, B * A)) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
+        }
+        goto done;
+    }
+    Query q = {js_b.buf, head_b.buf, ux_b.buf, uy_b.buf, t_b.buf, dt_b.buf, out_b.buf,
+               B, A, K, T, D, ego, other, fpx, fpy, fovx, fovy, fda, fphi, fbon, fdg,
+               side, horizon, per_agent, filter_slots};
+    const long total = count_core(&q, &c);
+    if (total < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
     result = PyLong_FromLong(total);
 done:
-    PyMem_Free(keep);
     PyBuffer_Release(&js_b);
     PyBuffer_Release(&head_b);
     PyBuffer_Release(&ux_b);
@@ -244,15 +256,110 @@ done:
     return result;
 }
 
-/* numpy's minimum and maximum: NaN wins. */
-static double np_min(double a, double b)
+/*
+ * penalties(js, ax, ay, heading, moving, times, out, shape, fields, side, per_agent,
+ *           filter_slots, horizons, charge, consts) -> number of (state, action, sample)
+ * triples in a penalty set.
+ *
+ * Lookahead.norm_penalty over every candidate action: R_norm (B, A) into out, from joint
+ * states js (B, D) and the unit actions ax, ay (A,) with their headings and whether they
+ * move (A,) bool; each action's velocity, heading (standing still keeps the agent's) and
+ * horizon, and the number of samples, as the Python side derives them for `counts`.
+ * times (>= T,) the norm sample times; shape = (B, A, K, D, ego_dim, other_dim, v_pref's
+ * and psi's offsets); fields as for counts; horizons = (horizon, horizon_distance, norm
+ * interval, fewest and most intervals, samples in the norm window or 0 for none);
+ * charge: what one sample in a set pays.
+ */
+static PyObject *penalties(PyObject *self, PyObject *args)
 {
-    return (a < b || isnan(a)) ? a : b;
-}
-
-static double np_max(double a, double b)
-{
-    return (a > b || isnan(a)) ? a : b;
+    Py_buffer js_b, ax_b, ay_b, head_b, mov_b, t_b, out_b;
+    Py_ssize_t B, A, K, D, ego, other, fvp, fpsi;
+    Py_ssize_t fpx, fpy, fovx, fovy, fda, fphi, fbon, fdg;
+    double side, horizon, distance, interval, fewest, most, window, charge;
+    int per_agent, filter_slots;
+    Consts c;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*(nnnnnnnn)(nnnnnnnn)dpp(dddddd)d(dddddddddddd)",
+                          &js_b, &ax_b, &ay_b, &head_b, &mov_b, &t_b, &out_b, &B, &A, &K, &D,
+                          &ego, &other, &fvp, &fpsi, &fpx, &fpy, &fovx, &fovy, &fda, &fphi,
+                          &fbon, &fdg, &side, &per_agent, &filter_slots, &horizon, &distance,
+                          &interval, &fewest, &most, &window, &charge, &c.pass_lo, &c.pass_hi,
+                          &c.ovtk_lo, &c.ovtk_hi, &c.cross_lo, &c.cross_hi,
+                          &c.three_quarter_pi, &c.quarter_pi, &c.pi, &c.two_pi,
+                          &c.goal_margin, &c.norm_reach)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    double *work = NULL;
+    const Py_ssize_t times_held = t_b.len / (Py_ssize_t)sizeof(double);
+    if (B < 0 || A < 0 || K < 1 || D != ego + K * other || !check_len("js", &js_b, B * D) ||
+        !check_len("ax", &ax_b, A) || !check_len("ay", &ay_b, A) ||
+        !check_len("heading", &head_b, A) || !check_len("out", &out_b, B * A)) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
+        }
+        goto done;
+    }
+    if (mov_b.len != A) {
+        PyErr_Format(PyExc_ValueError, "_norm_kernel: moving holds %zd bytes; expected %zd bool",
+                     mov_b.len, A);
+        goto done;
+    }
+    const double *js = js_b.buf, *ax = ax_b.buf, *ay = ay_b.buf, *head = head_b.buf;
+    const unsigned char *moving = mov_b.buf;
+    double *out = out_b.buf;
+    work = PyMem_Malloc((size_t)(3 * B * A + B + 1) * sizeof(double));
+    if (!work) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    double *ux = work, *uy = work + B * A, *heading = work + 2 * B * A, *dt = work + 3 * B * A;
+    double longest = -INFINITY;
+    for (Py_ssize_t b = 0; b < B; b++) {
+        const double vp = js[b * D + fvp], psi = js[b * D + fpsi];
+        dt[b] = horizon_of(vp, per_agent, horizon, distance, interval, fewest, most);
+        longest = np_max(longest, dt[b]);
+        for (Py_ssize_t a = 0; a < A; a++) {
+            ux[b * A + a] = ax[a] * vp;
+            uy[b * A + a] = ay[a] * vp;
+            heading[b * A + a] = moving[a] ? head[a] : psi;
+        }
+    }
+    /* Lookahead._sample_count. */
+    Py_ssize_t T = 0;
+    if (B > 0) {
+        T = per_agent ? (Py_ssize_t)rint(longest / interval) : times_held;
+        if (window > 0 && (double)T > window) {
+            T = (Py_ssize_t)window;
+        }
+    }
+    if (T < 0 || T > times_held) {
+        PyErr_Format(PyExc_ValueError, "_norm_kernel: %zd samples; times holds %zd", T,
+                     times_held);
+        goto done;
+    }
+    Query q = {js, heading, ux, uy, t_b.buf, dt, out, B, A, K, T, D, ego, other,
+               fpx, fpy, fovx, fovy, fda, fphi, fbon, fdg, side, horizon, per_agent,
+               filter_slots};
+    const long total = count_core(&q, &c);
+    if (total < 0) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    /* As Python scales the counts (count * charge), or zeros where none is in a set. */
+    for (Py_ssize_t i = 0; i < B * A; i++) {
+        out[i] = total ? out[i] * charge : 0.0;
+    }
+    result = PyLong_FromLong(total);
+done:
+    PyMem_Free(work);
+    PyBuffer_Release(&js_b);
+    PyBuffer_Release(&ax_b);
+    PyBuffer_Release(&ay_b);
+    PyBuffer_Release(&head_b);
+    PyBuffer_Release(&mov_b);
+    PyBuffer_Release(&t_b);
+    PyBuffer_Release(&out_b);
+    return result;
 }
 
 /* crowdnav_gym.geometry._band_times: when p + rate t enters and leaves [lo, hi]. */
@@ -373,6 +480,8 @@ done:
 static PyMethodDef methods[] = {
     {"counts", counts, METH_VARARGS,
      "R_norm's sample counts per (state, action); see agents.lookahead."},
+    {"penalties", penalties, METH_VARARGS,
+     "R_norm of every candidate action of every joint state; see agents.lookahead."},
     {"free_runs_meet_sets", free_runs_meet_sets, METH_VARARGS,
      "Strike off the free runs that may meet a neighbour in a penalty set."},
     {NULL, NULL, 0, NULL},

@@ -96,6 +96,10 @@ try:  # the compiled R_norm (setup.py); without it the numpy path, with the same
     from agents import _norm_kernel
 except ImportError:  # pragma: no cover - depends on the install
     _norm_kernel = None
+try:  # the compiled step and free runs (setup.py); likewise optional
+    from agents import _step_kernel
+except ImportError:  # pragma: no cover - depends on the install
+    _step_kernel = None
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
 #: SA-CADRL labels its values (gamma^(t * v_pref / 0.5) with gamma = 0.97).
@@ -114,6 +118,10 @@ _HELD_FIELDS = [OVX, OVY, PHI, BON]
 _NO_DT = np.empty(0)
 _KERNEL_FIELDS = (PX, PY, OVX, OVY, DA, PHI, BON, DG)
 _FREE_RUN_FIELDS = (PX, PY, OVX, OVY, PHI, BON, DG, VPREF)
+#: The fields the compiled step and free runs read and write.
+_STEP_EGO_FIELDS = (DG, VPREF, VX, VY, PSI, R)
+_STEP_NB_FIELDS = (PX, PY, OVX, OVY, OR, DA, PHI, BON)
+_CLEAR_FIELDS = (DG, VPREF, R, PX, PY, OVX, OVY, OR, DA, BON)
 _KERNEL_CONSTANTS = {
     side: (*PY_BOUNDS[side][0], *PY_BOUNDS[side][1], *CROSSING_DPHI[side])
     + (3 * math.pi / 4, math.pi / 4, math.pi, TWO_PI, GOAL_MARGIN, NORM_REACH)
@@ -145,12 +153,15 @@ def check_norm_window(value: Any) -> None:
     _check_optional("norm_window", value, 10.0, "s")
 
 
-def _kernel_ready(floats: tuple[Any, ...], flags: tuple[Any, ...] = ()) -> bool:
-    """Whether the compiled kernel is built and can read (and write) these arrays as they
-    are: C-ordered numpy arrays of float64 (``floats``) and bool (``flags``). Other input
-    (float32 joint states, whose numpy arithmetic rounds in float32 in places) takes the
-    numpy path."""
-    return _norm_kernel is not None and all(
+def _kernel_ready(
+    floats: tuple[Any, ...], flags: tuple[Any, ...] = (), kernel: Any = "norm"
+) -> bool:
+    """Whether the compiled ``kernel`` ("norm": ``_norm_kernel``, "step": ``_step_kernel``)
+    is built and can read (and write) these arrays as they are: C-ordered numpy arrays of
+    float64 (``floats``) and bool (``flags``). Other input (float32 joint states, whose
+    numpy arithmetic rounds in float32 in places) takes the numpy path."""
+    built = _norm_kernel if kernel == "norm" else _step_kernel
+    return built is not None and all(
         isinstance(a, np.ndarray) and a.flags.c_contiguous and a.dtype == dtype
         for arrays, dtype in ((floats, np.float64), (flags, np.bool_))
         for a in arrays
@@ -460,11 +471,17 @@ class Lookahead:
         the blocks are interleaved into the joint-state layout once, at the end. The
         relative motion's quadratic is shared, and each term is computed only where it
         can occur."""
+        terms = self._action_terms(actions)
+        if self.compiled_step_for(js) and _kernel_ready((terms.ax, terms.ay), kernel="step"):
+            nxt, reward, discount, terminal = self._compiled_step(js, terms)
+            if norm and self.config.norm != "none":
+                vp = js[:, VPREF, None]
+                reward = self._plus_norm(reward, js, terms, vp, None, self.horizons(vp))
+            return nxt, reward, discount, terminal
         cfg = self.config
         b, d = js.shape
         k = (d - EGO_DIM) // OTHER_DIM
         na = actions.shape[0]
-        terms = self._action_terms(actions)
         vp, dg, r = js[:, VPREF, None], js[:, DG, None], js[:, R, None]  # (B, 1)
         dt = self.horizons(vp)  # a number, or (B, 1)
         ux, uy = terms.ax * vp, terms.ay * vp  # (B, A) m/s in the old frame
@@ -498,12 +515,77 @@ class Lookahead:
 
         reward, terminal = self._step_reward(qx, qy, dg, vp, r, old, ux, uy, terms.max_speed, dt)
         if norm and cfg.norm != "none":
-            heading = np.where(terms.moving, terms.heading, js[:, PSI, None])
-            penalty = self._norm_over_horizon(heading, ux, uy, dg, old, dt, js)
-            if penalty is not None:
-                reward = reward + penalty
+            reward = self._plus_norm(reward, js, terms, vp, old, dt)
         discount = np.empty((b, na))
         discount[:] = self.gamma ** (dt * vp)
+        return nxt, reward, discount, terminal
+
+    def _plus_norm(
+        self,
+        reward: np.ndarray,
+        js: np.ndarray,
+        terms: _ActionTerms,
+        vp: np.ndarray,
+        old: np.ndarray | None,
+        dt: Any,
+    ) -> np.ndarray:
+        """The step's rewards ``reward`` (B, A) plus R_norm over the horizons ``dt``."""
+        heading = np.where(terms.moving, terms.heading, js[:, PSI, None])
+        ux, uy = terms.ax * vp, terms.ay * vp
+        penalty = self._norm_over_horizon(heading, ux, uy, js[:, DG, None], old, dt, js)
+        return reward if penalty is None else reward + penalty
+
+    def compiled_step_for(self, js: np.ndarray) -> bool:
+        """Whether the compiled kernel (``agents/_step_kernel.c``) computes the step and
+        the free runs of the joint states ``js``: where it is built, for C-ordered float64
+        arrays (:func:`_kernel_ready`); the same values as the numpy path, at a few
+        microseconds instead of a few hundred."""
+        return _kernel_ready((js,), kernel="step")
+
+    def _compiled_step(
+        self, js: np.ndarray, terms: _ActionTerms
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`_step_numpy` without R_norm, by the compiled kernel."""
+        cfg = self.config
+        b, d = js.shape
+        na = terms.ax.shape[0]
+        nxt = np.empty((b, na, d))
+        reward, discount = np.empty((b, na)), np.empty((b, na))
+        terminal = np.empty((b, na), dtype=bool)
+        per_agent = self.horizon_distance is not None
+        _step_kernel.step(
+            js,
+            terms.ax,
+            terms.ay,
+            terms.heading,
+            terms.moving,
+            nxt,
+            reward,
+            discount,
+            terminal,
+            (b, na, (d - EGO_DIM) // OTHER_DIM, d, EGO_DIM, OTHER_DIM),
+            _STEP_EGO_FIELDS,
+            _STEP_NB_FIELDS,
+            (per_agent, self._long, cfg.proximity_penalty == "monotone"),
+            (
+                float(self.horizon),
+                float(self.horizon_distance) if per_agent else 0.0,
+                float(self.norm_interval),
+                self._fewest_steps,
+                float(len(self._norm_times)),
+                float(terms.max_speed),
+                float(cfg.goal_tolerance),
+                cfg.goal_tolerance + 1e-9,
+                float(cfg.comfort_distance),
+                float(cfg.penalty_interval),
+                float(cfg.reward_goal),
+                float(cfg.reward_collision),
+                float(self.gamma),
+                REST_SPEED_SQ,
+                math.pi,
+                TWO_PI,
+            ),
+        )
         return nxt, reward, discount, terminal
 
     def _step_reward(
@@ -618,6 +700,8 @@ class Lookahead:
         if self.config.norm == "none":
             return np.zeros(js.shape[0] if rows is None else (len(rows),))
         terms = self._action_terms(self.actions_np)
+        if rows is None and self.compiled_norm_for(js):
+            return self._compiled_penalties(js, terms)
         if rows is None:
             ax, ay, heading, moving = terms.ax, terms.ay, terms.heading, terms.moving
         else:
@@ -757,6 +841,41 @@ class Lookahead:
         )
         return out * norm_charge(self.config, self._norm_share) if total else None
 
+    def _compiled_penalties(self, js: np.ndarray, terms: _ActionTerms) -> np.ndarray:
+        """:meth:`norm_penalty` of every candidate action by the compiled kernel, which
+        also derives each action's velocity, heading and horizon as the numpy path
+        does: the same values, bit for bit."""
+        b, na = js.shape[0], terms.ax.shape[0]
+        k = (js.shape[1] - EGO_DIM) // OTHER_DIM
+        out = np.empty((b, na))
+        side = SIDES[self.config.norm]
+        per_agent = self.horizon_distance is not None
+        _norm_kernel.penalties(
+            js,
+            terms.ax,
+            terms.ay,
+            terms.heading,
+            terms.moving,
+            self._norm_times_np,
+            out,
+            (b, na, k, js.shape[1], EGO_DIM, OTHER_DIM, VPREF, PSI),
+            _KERNEL_FIELDS,
+            side,
+            per_agent,
+            k > _FEW_SLOTS,
+            (
+                float(self.horizon),
+                float(self.horizon_distance) if per_agent else 0.0,
+                float(self.norm_interval),
+                self._fewest_steps,
+                float(len(self._norm_times)),
+                float(self._window_samples or 0),
+            ),
+            norm_charge(self.config, self._norm_share),
+            _KERNEL_CONSTANTS[side],
+        )
+        return out
+
     def _range(self, n: int) -> np.ndarray:
         """np.arange(n), cached."""
         if n not in self._ranges:
@@ -827,6 +946,10 @@ class Lookahead:
         if self.free_run_clearance is None:
             return None
         k = (nxt.shape[-1] - EGO_DIM) // OTHER_DIM
+        if _kernel_ready((nxt,), kernel="step") and (
+            self.config.norm == "none" or _kernel_ready((nxt,))
+        ):
+            return self._compiled_free_runs(nxt, k)
         nb = nxt[..., EGO_DIM:].reshape(*nxt.shape[:-1], k, OTHER_DIM)
         dg, vp, r = nxt[..., DG, None], nxt[..., VPREF, None], nxt[..., R, None]
         run = clip(dg - self.config.goal_tolerance, 0.0, None)
@@ -885,6 +1008,40 @@ class Lookahead:
         hit = near & False  # all False, numpy or torch alike
         hit[near] = meets
         return clear & ~hit.any(-1), values
+
+    def _compiled_free_runs(self, nxt: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`free_run_values` by the compiled kernels (``agents/_step_kernel.c``, and
+        ``agents/_norm_kernel.c`` for the norm's test)."""
+        lead, d = nxt.shape[:-1], nxt.shape[-1]
+        n = math.prod(lead)
+        clear, values = np.empty(lead, dtype=bool), np.empty(lead)
+        dist = np.empty((*lead, k))
+        started = _step_kernel.free_runs(
+            nxt,
+            clear,
+            values,
+            dist,
+            (n, k, d, EGO_DIM, OTHER_DIM),
+            _CLEAR_FIELDS,
+            (
+                float(self.config.goal_tolerance),
+                float(self.free_run_clearance),
+                float(self.gamma),
+            ),
+        )
+        if started and self.config.norm != "none":
+            side = SIDES[self.config.norm]
+            _norm_kernel.free_runs_meet_sets(
+                nxt,
+                dist,
+                clear,
+                (n, k, d, EGO_DIM, OTHER_DIM),
+                _FREE_RUN_FIELDS,
+                side,
+                REST_SPEED_SQ,
+                _KERNEL_CONSTANTS[side],
+            )
+        return clear, values
 
     def value_bound(self, nxt: Array) -> Array:
         """gamma^(max(d_g - goal tolerance, 0)) of joint states ``nxt`` (..., D), numpy or

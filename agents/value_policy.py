@@ -14,12 +14,13 @@ from typing import Any
 import numpy as np
 import torch
 
+from agents import lookahead
 from agents.base import Policy
 from agents.fast_inference import NumpyValueNet
 from agents.lookahead import Lookahead
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.geometry import clip, wrap_angle
+from crowdnav_gym.geometry import TWO_PI, clip, wrap_angle
 from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI, VPREF, VX, VY
 
 #: The greedy choice first computes R_norm for this many of each row's best actions
@@ -268,7 +269,32 @@ class ValuePolicy(Policy):
         return self.lookahead.action_values(self.value_fn(obs), obs)
 
     def smoothness_cost(self, obs: Any) -> Any:
-        """(B, A) :meth:`turning_cost` plus :meth:`speed_change_cost`, sharing their terms."""
+        """(B, A) :meth:`turning_cost` plus :meth:`speed_change_cost`, sharing their terms;
+        by the compiled kernel (``agents/_step_kernel.c``) where it is built, with the same
+        values."""
+        if self.lookahead.compiled_step_for(obs):
+            b, na = obs.shape[0], self._action_speed.shape[0]
+            out = np.empty((b, na))
+            lookahead._step_kernel.smoothness_cost(
+                obs,
+                self._action_heading,
+                self._action_moves,
+                self._action_speed,
+                out,
+                (b, na, obs.shape[1]),
+                (VX, VY, PSI, VPREF, DG),
+                (
+                    self.turn_cost,
+                    self.speed_cost,
+                    FREE_TURN,
+                    FREE_SPEED_CHANGE,
+                    self._rate_per_metre,
+                    float(self.lookahead.gamma),
+                    math.pi,
+                    TWO_PI,
+                ),
+            )
+            return out
         now = self._speed_now(obs)
         seconds = 0.0
         if self.turn_cost != 0.0:

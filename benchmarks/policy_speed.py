@@ -11,12 +11,13 @@ scene), one batched call
 for all agents of a 10-agent scene, and the same 10 agents one call each, with the
 ratio of the two (the gain of batching), and as the same-run baseline the one query
 through the generic torch path (geometry and network in torch, as in training), with
-its ratio to the numpy path. Where the compiled R_norm (agents/_norm_kernel.c) is built,
-the norm policies are timed again with R_norm by numpy (the "numpy" rows), and their
-one query, rollout mean and scene are printed as ratios to SA-CADRL(none)'s of the same
-run and to the numpy rows. Targets: one
-query <= 0.25 ms, 10-agent scene <= 1 ms; the paper reports 8.7 ms per query (Python,
-i7-5820K).
+its ratio to the numpy path. Where the compiled kernels (agents/_step_kernel.c and
+agents/_norm_kernel.c) are built, the value policies are timed again without them, all
+numpy as after an install without a C compiler (the "numpy" rows); their one query,
+rollout mean and scene are printed as ratios compiled / numpy, and the norm policies'
+as ratios to SA-CADRL(none)'s of the same run. Targets: one query <= 0.25 ms, 10-agent
+scene <= 1 ms, checked per policy in the last lines; the paper reports 8.7 ms per query
+(Python, i7-5820K).
 """
 
 from __future__ import annotations
@@ -40,6 +41,9 @@ from crowdnav_gym.joint_state import world_joint_states
 CLOCKS = {"wall": time.perf_counter, "thread": time.thread_time}
 #: Timed again with R_norm by numpy ("NAME numpy" rows), where the compiled kernel is built.
 NORM_POLICIES = ("sa-cadrl-left", "sa-cadrl-right")
+#: The learning issue's targets (ms): one query, and all agents of a 10-agent scene.
+TARGET_ONE_MS, TARGET_SCENE_MS = 0.25, 1.0
+KEYS = (("one", "1 query"), ("mean", "rollout mean"), ("many", "10 agents"))
 
 
 def median_ms(fn, repeats: int, clock=time.perf_counter) -> float:
@@ -102,8 +106,10 @@ def main() -> None:
         f"{'policy':>20} {'weights':>8} {'1 query ms':>11} {'mean ms':>8} {'10 agents ms':>13} "
         f"{'10 x 1 ms':>10} {'batch gain':>10} {'torch 1 ms':>10} {'speed-up':>8}"
     )
-    compiled = agents.lookahead._norm_kernel
-    rows = [*agents.POLICY_NAMES, *(f"{n} numpy" for n in NORM_POLICIES if compiled)]
+    kernels = (agents.lookahead._norm_kernel, agents.lookahead._step_kernel)
+    compiled = all(k is not None for k in kernels)
+    value_policies = [n for n in agents.POLICY_NAMES if n != "orca"]
+    rows = [*agents.POLICY_NAMES, *(f"{n} numpy" for n in value_policies if compiled)]
     policies, labels = {}, {}
     for name in rows:
         base_name = name.partition(" ")[0]
@@ -117,8 +123,8 @@ def main() -> None:
     for _ in range(args.rounds):
         for name in rows:
             policy, cell = policies[name], cells[name]
-            # The same-run baseline of the compiled R_norm: the numpy path it replaces.
-            agents.lookahead._norm_kernel = None if name.endswith(" numpy") else compiled
+            # The same-run baseline of the compiled kernels: the numpy path they replace.
+            set_kernels(None if name.endswith(" numpy") else kernels)
             reps = max((args.repeats if name != "orca" else args.repeats // 10) // args.rounds, 5)
             times = {
                 "one": median_ms(lambda p=policy: p.act(obs), reps, clock=clock),
@@ -147,20 +153,32 @@ def main() -> None:
         if "torch" in c:
             row += f" {c['torch']:>10.3f} {c['torch'] / c['one']:>7.1f}x"
         print(row)
-    agents.lookahead._norm_kernel = compiled
+    set_kernels(kernels)
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, clock {args.clock}")
+    for name in value_policies:
+        c = cells[name]
+        met = c["one"] <= TARGET_ONE_MS and c["many"] <= TARGET_SCENE_MS
+        print(
+            f"{name}: 1 query {c['one']:.3f} ms (target {TARGET_ONE_MS}), 10 agents "
+            f"{c['many']:.3f} ms (target {TARGET_SCENE_MS}): {'met' if met else 'missed'}"
+        )
     if not compiled:
-        print("R_norm by numpy: agents._norm_kernel is not built (no C compiler at install)")
+        print("all numpy: agents._step_kernel or _norm_kernel is not built (no C compiler)")
         return
     # Ratios within this run, where the machine's speed cancels out.
     none = cells["sa-cadrl-none"]
+    for n in value_policies:
+        fast, slow = cells[n], cells[f"{n} numpy"]
+        ratios = ", ".join(f"{what} {fast[key] / slow[key]:.2f}" for key, what in KEYS)
+        print(f"{n}, compiled / numpy: {ratios}")
     for n in NORM_POLICIES:
-        for key, what in (("one", "1 query"), ("mean", "rollout mean"), ("many", "10 agents")):
-            fast, slow = cells[n][key], cells[f"{n} numpy"][key]
-            print(
-                f"{n}, {what}: compiled R_norm {fast / none[key]:.2f}x SA-CADRL(none), "
-                f"numpy R_norm {slow / none[key]:.2f}x; compiled / numpy {fast / slow:.2f}"
-            )
+        ratios = ", ".join(f"{what} {cells[n][key] / none[key]:.2f}x" for key, what in KEYS)
+        print(f"{n} / SA-CADRL(none), compiled: {ratios}")
+
+
+def set_kernels(kernels: tuple | None) -> None:
+    """Use the compiled kernels ``(norm, step)``, or neither (None): the numpy path."""
+    agents.lookahead._norm_kernel, agents.lookahead._step_kernel = kernels or (None, None)
 
 
 if __name__ == "__main__":

@@ -1,11 +1,11 @@
 """The compiled R_norm (agents/_norm_kernel.c) against the numpy path it replaces."""
 
-import math
 import shutil
 import sysconfig
 
 import numpy as np
 import pytest
+from kernel_scenes import dense_states
 
 import agents
 from agents import lookahead
@@ -13,7 +13,7 @@ from agents.lookahead import Lookahead
 from agents.rollout import simulate
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.joint_state import BON, DA, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PHI, PSI, PX, PY
+from crowdnav_gym.joint_state import BON, DA, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PHI, PX, PY
 
 kernel = lookahead._norm_kernel
 needs_kernel = pytest.mark.skipif(kernel is None, reason="agents._norm_kernel is not built")
@@ -24,30 +24,6 @@ def test_the_install_builds_the_kernel_where_a_c_compiler_is_found():
     if shutil.which(compiler) is None:
         pytest.skip(f"no C compiler ({compiler}); the numpy path runs instead")
     assert kernel is not None, "pip install -e . should have built agents._norm_kernel"
-
-
-def dense_states(rng, n, k):
-    """Joint states with neighbours all around, some virtual, many in the sets."""
-    js = np.zeros((n, EGO_DIM + OTHER_DIM * k))
-    js[:, DG] = rng.uniform(0.0, 10.0, n)
-    js[:, 1] = rng.uniform(0.3, 1.8, n)  # v_pref
-    js[:, 2:4] = rng.normal(0.0, 0.7, (n, 2))
-    js[:, PSI] = rng.uniform(-math.pi, math.pi, n)
-    js[:, 5] = rng.uniform(0.2, 0.5, n)
-    nb = js[:, EGO_DIM:].reshape(n, k, OTHER_DIM)
-    nb[..., PX : PY + 1] = rng.normal(0.0, 3.0, (n, k, 2))
-    nb[..., OVX : OVY + 1] = rng.normal(0.0, 1.0, (n, k, 2))
-    nb[..., 4] = rng.uniform(0.2, 0.5, (n, k))
-    nb[..., DA] = np.hypot(nb[..., PX], nb[..., PY])
-    nb[..., PHI] = rng.uniform(-math.pi, math.pi, (n, k))
-    nb[..., BON] = rng.random((n, k)) < 0.8
-    # Exact ties of the closest neighbour (a virtual slot replicating a real one) and
-    # headings on the sets' bounds.
-    if k > 1:
-        nb[::7, 1] = nb[::7, 0]
-        nb[::7, 1, BON] = 0.0
-    nb[::11, 0, PHI] = js[::11, PSI, None][:, 0] + 3 * math.pi / 4
-    return js
 
 
 def both_paths(monkeypatch, fn):
@@ -146,12 +122,15 @@ def test_without_the_kernel_the_policies_act_by_numpy_with_the_same_choice():
 
     # As after an install that found no C compiler: the module cannot be imported.
     script = (
-        "import sys; sys.modules['agents._norm_kernel'] = None\n"
+        "import sys\n"
+        "sys.modules['agents._norm_kernel'] = sys.modules['agents._step_kernel'] = None\n"
         "import numpy as np, agents\n"
         "p = agents.load_policy('sa-cadrl-right')\n"
         "from crowdnav_gym import CrowdNavEnv\n"
         "env = CrowdNavEnv(config=p.config); obs, _ = env.reset(seed=3)\n"
-        "print(p.lookahead.compiled_norm, [int(p.act(env.step(40)[0])) for _ in range(20)])\n"
+        "la = p.lookahead\n"
+        "print(la.compiled_norm or la.compiled_step_for(obs.astype(float)),"
+        " [int(p.act(env.step(40)[0])) for _ in range(20)])\n"
     )
     out = subprocess.run(
         [sys.executable, "-c", script], capture_output=True, text=True, check=True

@@ -1,0 +1,31 @@
+"""Joint states for the tests of the compiled kernels against the numpy path."""
+
+import math
+
+import numpy as np
+
+from crowdnav_gym.joint_state import BON, DA, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PHI, PSI, PX, PY
+
+
+def dense_states(rng, n, k):
+    """Joint states with neighbours all around, some virtual, many in the sets."""
+    js = np.zeros((n, EGO_DIM + OTHER_DIM * k))
+    js[:, DG] = rng.uniform(0.0, 10.0, n)
+    js[:, 1] = rng.uniform(0.3, 1.8, n)  # v_pref
+    js[:, 2:4] = rng.normal(0.0, 0.7, (n, 2))
+    js[:, PSI] = rng.uniform(-math.pi, math.pi, n)
+    js[:, 5] = rng.uniform(0.2, 0.5, n)
+    nb = js[:, EGO_DIM:].reshape(n, k, OTHER_DIM)
+    nb[..., PX : PY + 1] = rng.normal(0.0, 3.0, (n, k, 2))
+    nb[..., OVX : OVY + 1] = rng.normal(0.0, 1.0, (n, k, 2))
+    nb[..., 4] = rng.uniform(0.2, 0.5, (n, k))
+    nb[..., DA] = np.hypot(nb[..., PX], nb[..., PY])
+    nb[..., PHI] = rng.uniform(-math.pi, math.pi, (n, k))
+    nb[..., BON] = rng.random((n, k)) < 0.8
+    # Exact ties of the closest neighbour (a virtual slot replicating a real one) and
+    # headings on the sets' bounds.
+    if k > 1:
+        nb[::7, 1] = nb[::7, 0]
+        nb[::7, 1, BON] = 0.0
+    nb[::11, 0, PHI] = js[::11, PSI, None][:, 0] + 3 * math.pi / 4
+    return js

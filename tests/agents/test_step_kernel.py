@@ -1,0 +1,190 @@
+"""The compiled step, free runs and smoothness cost (agents/_step_kernel.c) against the
+numpy path they replace."""
+
+import shutil
+import sysconfig
+
+import numpy as np
+import pytest
+from kernel_scenes import dense_states
+
+import agents
+from agents import lookahead
+from agents.lookahead import Lookahead
+from agents.rollout import simulate
+from crowdnav_gym import scenarios
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI, VX, VY
+
+kernel = lookahead._step_kernel
+needs_kernel = pytest.mark.skipif(kernel is None, reason="agents._step_kernel is not built")
+
+HORIZONS = [
+    {},  # one env step
+    {"horizon": 2.0},
+    {"horizon": 4.0, "horizon_distance": 2.0, "norm_window": 0.5},  # the shipped policies'
+]
+
+
+def numpy_only(monkeypatch, fn):
+    """``fn()`` with the compiled kernels, then with neither (as without a compiler)."""
+    compiled = fn()
+    with monkeypatch.context() as m:
+        m.setattr(lookahead, "_step_kernel", None)
+        m.setattr(lookahead, "_norm_kernel", None)
+        numpy = fn()
+    return compiled, numpy
+
+
+def same(a, b):
+    return np.array_equal(a, b, equal_nan=True)
+
+
+def crowded_states(seed, n, k):
+    """Dense scenes with arrivals, contacts, near misses and neighbours at rest."""
+    rng = np.random.default_rng(seed)
+    js = dense_states(rng, n, k)
+    js[::5, DG] *= 0.05  # within reach of the goal
+    nb = js[:, EGO_DIM:].reshape(n, k, OTHER_DIM)
+    nb[::13, :, :2] *= 0.1  # touching
+    nb[::4, 0, OVX : OVY + 1] = 0.0  # at rest: no relative motion while standing still
+    return js
+
+
+def test_the_install_builds_the_step_kernel_where_a_c_compiler_is_found():
+    compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    if shutil.which(compiler) is None:
+        pytest.skip(f"no C compiler ({compiler}); the numpy path runs instead")
+    assert kernel is not None, "pip install -e . should have built agents._step_kernel"
+
+
+@needs_kernel
+@pytest.mark.parametrize("slots", [1, 3, 6])
+@pytest.mark.parametrize("proximity", ["monotone", "literal"])
+@pytest.mark.parametrize("horizons", HORIZONS)
+@pytest.mark.parametrize("norm", ["none", "right"])
+def test_the_kernel_computes_the_step_bit_for_bit_as_numpy(
+    slots, proximity, horizons, norm, monkeypatch
+):
+    cfg = CrowdNavConfig(
+        num_agents=slots + 1, num_slots=slots, norm=norm, proximity_penalty=proximity
+    )
+    la = Lookahead(cfg, **horizons)
+    dense = crowded_states(slots, 300, slots)
+    # What numpy decides for a whole batch: every slot real or some virtual, some agent
+    # near its goal or none.
+    all_real = dense.copy()
+    all_real[:, EGO_DIM + BON :: OTHER_DIM] = 1.0
+    far = dense.copy()
+    far[:, DG] += 5.0
+    for js in (dense, all_real, far):
+        assert la.compiled_step_for(js)
+        compiled, numpy = numpy_only(monkeypatch, lambda js=js: la.step(js))
+        for a, b in zip(compiled, numpy, strict=True):
+            assert same(a, b)
+    nxt, reward, _, terminal = la.step(dense)
+    # Contacts, arrivals and near misses all occur, so that the test can fail.
+    assert (reward == cfg.reward_collision).any() or (reward < cfg.reward_collision / 2).any()
+    assert (terminal & (reward > 0.5)).mean() > 0.01
+    assert ((reward < 0) & (reward > cfg.reward_collision / 2)).mean() > 0.01
+
+
+@needs_kernel
+@pytest.mark.parametrize("norm", ["none", "left", "right"])
+@pytest.mark.parametrize("slots", [1, 3])
+def test_the_kernel_finds_the_same_free_runs_and_values_as_numpy(norm, slots, monkeypatch):
+    cfg = CrowdNavConfig(num_agents=slots + 1, num_slots=slots, norm=norm)
+    la = Lookahead(cfg, horizon=4.0, horizon_distance=2.0)
+    nxt = la.step(crowded_states(20 + slots, 300, slots))[0]
+    compiled, numpy = numpy_only(monkeypatch, lambda: la.free_run_values(nxt))
+    assert same(compiled[0], numpy[0]) and same(compiled[1], numpy[1])
+    assert 0.2 < compiled[0].mean() < 0.95  # free runs and others
+    # One row of states at once (the network's asks), and a batch where no run starts
+    # clear.
+    row = nxt[3]
+    compiled, numpy = numpy_only(monkeypatch, lambda: la.free_run_values(row))
+    assert same(compiled[0], numpy[0]) and same(compiled[1], numpy[1])
+    blocked = nxt[:, :5].copy()
+    blocked[..., EGO_DIM : EGO_DIM + 2] = 0.0  # a neighbour on top of every agent
+    blocked[..., EGO_DIM + BON] = 1.0
+    compiled, numpy = numpy_only(monkeypatch, lambda: la.free_run_values(blocked))
+    assert not compiled[0].any() and same(compiled[0], numpy[0]) and same(compiled[1], numpy[1])
+
+
+@needs_kernel
+@pytest.mark.parametrize("costs", [None, (0.0, 0.3), (0.2, 0.0)])
+def test_the_kernel_computes_the_smoothness_cost_bit_for_bit_as_numpy(costs, monkeypatch):
+    policy = agents.load_policy("sa-cadrl-none")
+    if costs is not None:
+        policy.turn_cost, policy.speed_cost = costs
+    js = crowded_states(3, 400, policy.config.num_slots)
+    js[::3, VX : VY + 1] = 0.0  # at rest: no turning cost
+    js[::7, PSI] = 3.0
+    compiled, numpy = numpy_only(monkeypatch, lambda: policy.smoothness_cost(js))
+    assert same(compiled, numpy)
+    assert (compiled > 0).mean() > 0.5 and (compiled == 0).any()
+
+
+@needs_kernel
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["cadrl", "sa-cadrl-none", "sa-cadrl-right"])
+def test_the_kernels_leave_the_shipped_policies_trajectories_as_they_are(name, monkeypatch):
+    cfg = CrowdNavConfig(num_agents=4)
+    policy = agents.load_policy(name, cfg)
+    cases = scenarios.test_set(2, 4, 8, cfg, True, 0.3)
+
+    def run():
+        return [
+            simulate(c, policy, cfg, np.random.default_rng(i)).trajectory.position
+            for i, c in enumerate(cases)
+        ]
+
+    compiled, numpy = numpy_only(monkeypatch, run)
+    for a, b in zip(compiled, numpy, strict=True):
+        assert np.array_equal(a, b)
+
+
+@needs_kernel
+def test_the_kernel_refuses_buffers_of_the_wrong_size():
+    b, na, k, d = 2, 3, 1, EGO_DIM + OTHER_DIM
+    la = Lookahead(CrowdNavConfig(num_agents=2, num_slots=1))
+    js = np.zeros((b, d))
+    js[:, 1] = 1.0
+    terms = la._action_terms(la.actions_np[:na])
+    out = [np.zeros(b * na * d), np.zeros(b * na), np.zeros(b * na), np.zeros(b * na, bool)]
+    rest = [(b, na, k, d, EGO_DIM, OTHER_DIM), lookahead._STEP_EGO_FIELDS]
+    rest += [lookahead._STEP_NB_FIELDS, (False, True, True), (1.0,) * 16]
+    args = [js, terms.ax, terms.ay, terms.heading, terms.moving, *out, *rest]
+    assert kernel.step(*args) is None
+    short = list(args)
+    short[6] = np.zeros(b * na - 1)
+    with pytest.raises(ValueError, match="reward holds 40 bytes; expected 6 float64"):
+        kernel.step(*short)
+    flags = list(args)
+    flags[8] = np.zeros(b * na)
+    with pytest.raises(ValueError, match="terminal holds 48 bytes; expected 6 bool"):
+        kernel.step(*flags)
+    wrong = list(args)
+    wrong[9] = (b, na, k, d + 1, EGO_DIM, OTHER_DIM)
+    with pytest.raises(ValueError, match="_step_kernel: inconsistent shape"):
+        kernel.step(*wrong)
+    with pytest.raises(TypeError):
+        kernel.step(*args[:-1])
+    with pytest.raises(ValueError, match="dist holds"):
+        kernel.free_runs(
+            js, np.zeros(b, bool), np.zeros(b), np.zeros(b * k + 1), (b, k, d, EGO_DIM, OTHER_DIM),
+            lookahead._CLEAR_FIELDS, (0.1, 0.5, 0.9),
+        )  # fmt: skip
+
+
+@needs_kernel
+def test_float32_joint_states_take_the_numpy_step(monkeypatch):
+    la = Lookahead(CrowdNavConfig(num_agents=4, num_slots=3), horizon=2.0)
+    js = crowded_states(5, 100, 3).astype(np.float32)
+    called = []
+    monkeypatch.setattr(la, "_compiled_step", lambda *a: called.append(a))
+    step = la.step(js)
+    assert not called and not la.compiled_step_for(js)
+    monkeypatch.setattr(lookahead, "_step_kernel", None)
+    for a, b in zip(step, la.step(js), strict=True):
+        assert same(a, b)
