@@ -1,9 +1,10 @@
 """The optional compiled part of the package; everything else is in pyproject.toml.
 
-``agents._norm_kernel`` computes the norm policies' R_norm over the lookahead horizon
-in C, bit for bit as the numpy path does (see ``agents/_norm_kernel.c``). It is
-optional: where no C compiler is found the install goes on without it and the numpy
-path runs, with the same results, a little slower.
+``agents._step_kernel`` computes the lookahead's step, free runs and smoothness cost,
+and ``agents._norm_kernel`` the norm policies' R_norm over the horizon, in C, with the
+numpy path's values (see ``agents/_step_kernel.c`` and ``agents/_norm_kernel.c``). They
+are optional: where no C compiler is found the install goes on without them and the
+numpy path runs, with the same results, slower.
 """
 
 import sys

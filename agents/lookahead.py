@@ -37,7 +37,10 @@ The lookahead runs on torch tensors (differentiable, any device; the generic pat
 on numpy arrays (the query path of the policies, :meth:`Lookahead._step_numpy`): for the
 few hundred elements of a query, numpy's per-operation cost is several times lower than
 torch's, and the float64 geometry reproduces the env's next observation exactly. Tests
-hold the two paths to the same results.
+hold the two paths to the same results. Where the optional C kernels are built
+(``agents/_step_kernel.c``, ``agents/_norm_kernel.c``; see ``setup.py``), the numpy
+path's step, free runs and R_norm run in them, element by element, with the numpy
+path's values (:meth:`Lookahead.compiled_step_for`).
 """
 
 from __future__ import annotations
@@ -160,12 +163,21 @@ def _kernel_ready(
     is built and can read (and write) these arrays as they are: C-ordered numpy arrays of
     float64 (``floats``) and bool (``flags``). Other input (float32 joint states, whose
     numpy arithmetic rounds in float32 in places) takes the numpy path."""
-    built = _norm_kernel if kernel == "norm" else _step_kernel
-    return built is not None and all(
-        isinstance(a, np.ndarray) and a.flags.c_contiguous and a.dtype == dtype
-        for arrays, dtype in ((floats, np.float64), (flags, np.bool_))
-        for a in arrays
-    )
+    if (_norm_kernel if kernel == "norm" else _step_kernel) is None:
+        return False
+    # Plain loops: this runs several times per query, where a generator costs microseconds.
+    for arrays, dtype in ((floats, _FLOAT64), (flags, _BOOL)):
+        for a in arrays:
+            if not (
+                isinstance(a, np.ndarray)
+                and (a.dtype is dtype or a.dtype == dtype)
+                and a.flags.c_contiguous
+            ):
+                return False
+    return True
+
+
+_FLOAT64, _BOOL = np.dtype(np.float64), np.dtype(np.bool_)
 
 
 @dataclass(frozen=True)

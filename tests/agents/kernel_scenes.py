@@ -29,3 +29,17 @@ def dense_states(rng, n, k):
         nb[::7, 1, BON] = 0.0
     nb[::11, 0, PHI] = js[::11, PSI, None][:, 0] + 3 * math.pi / 4
     return js
+
+
+def numpy_rounds_as_libm() -> bool:
+    """Whether numpy's float64 sin, cos, arctan2 and power return libm's results here, as
+    the compiled step (which calls libm) needs to match the numpy path bit for bit. On
+    CPUs with AVX-512, numpy may take its own SIMD versions, which can differ in the last
+    bit; the two paths then agree to rounding only."""
+    x = np.random.default_rng(0).uniform(-10.0, 10.0, 4096)
+    y = np.roll(x, 1)
+    return (
+        all(np.sin(x)[i] == math.sin(v) and np.cos(x)[i] == math.cos(v) for i, v in enumerate(x))
+        and all(np.arctan2(y, x)[i] == math.atan2(y[i], v) for i, v in enumerate(x))
+        and all(np.power(0.94, x)[i] == math.pow(0.94, v) for i, v in enumerate(x))
+    )

@@ -6,7 +6,7 @@ import sysconfig
 
 import numpy as np
 import pytest
-from kernel_scenes import dense_states
+from kernel_scenes import dense_states, numpy_rounds_as_libm
 
 import agents
 from agents import lookahead
@@ -18,6 +18,8 @@ from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI,
 
 kernel = lookahead._step_kernel
 needs_kernel = pytest.mark.skipif(kernel is None, reason="agents._step_kernel is not built")
+#: Where numpy's transcendental functions are not libm's, the paths agree to rounding.
+EXACT = numpy_rounds_as_libm()
 
 HORIZONS = [
     {},  # one env step
@@ -37,7 +39,9 @@ def numpy_only(monkeypatch, fn):
 
 
 def same(a, b):
-    return np.array_equal(a, b, equal_nan=True)
+    if EXACT or a.dtype == bool:
+        return np.array_equal(a, b, equal_nan=True)
+    return np.allclose(a, b, rtol=1e-12, atol=1e-12, equal_nan=True)
 
 
 def crowded_states(seed, n, k):
@@ -127,6 +131,7 @@ def test_the_kernel_computes_the_smoothness_cost_bit_for_bit_as_numpy(costs, mon
 
 @needs_kernel
 @pytest.mark.slow
+@pytest.mark.skipif(not EXACT, reason="numpy's sin, cos, arctan2 or power is not libm's here")
 @pytest.mark.parametrize("name", ["cadrl", "sa-cadrl-none", "sa-cadrl-right"])
 def test_the_kernels_leave_the_shipped_policies_trajectories_as_they_are(name, monkeypatch):
     cfg = CrowdNavConfig(num_agents=4)
