@@ -423,7 +423,171 @@ done:
     return result;
 }
 
+/*
+ * asked(nxt, terminal, clear, rows, index, shape) -> how many states go to the network.
+ *
+ * The next states (N, D) of Lookahead.action_values that are neither terminal nor free
+ * runs, in order, cast to float32 into rows (N, D) float32, and their flat indices into
+ * index (N,) int64. shape = (N, D).
+ */
+static PyObject *asked(PyObject *self, PyObject *args)
+{
+    Py_buffer nxt_b, term_b, clear_b, rows_b, idx_b;
+    Py_ssize_t N, D;
+    if (!PyArg_ParseTuple(args, "y*y*y*w*w*(nn)", &nxt_b, &term_b, &clear_b, &rows_b, &idx_b, &N,
+                          &D)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (N < 0 || D < 1 || !check_len("nxt", &nxt_b, N * D, sizeof(double)) ||
+        !check_len("terminal", &term_b, N, 1) || !check_len("clear", &clear_b, N, 1) ||
+        !check_len("rows", &rows_b, N * D, sizeof(float)) ||
+        !check_len("index", &idx_b, N, sizeof(long long))) {
+        goto done;
+    }
+    const double *nxt = nxt_b.buf;
+    const unsigned char *terminal = term_b.buf, *clear = clear_b.buf;
+    float *rows = rows_b.buf;
+    long long *index = idx_b.buf;
+    Py_ssize_t m = 0;
+    for (Py_ssize_t i = 0; i < N; i++) {
+        if (terminal[i] || clear[i]) {
+            continue;
+        }
+        for (Py_ssize_t j = 0; j < D; j++) {
+            rows[m * D + j] = (float)nxt[i * D + j];
+        }
+        index[m++] = (long long)i;
+    }
+    result = PyLong_FromSsize_t(m);
+done:
+    PyBuffer_Release(&nxt_b);
+    PyBuffer_Release(&term_b);
+    PyBuffer_Release(&clear_b);
+    PyBuffer_Release(&rows_b);
+    PyBuffer_Release(&idx_b);
+    return result;
+}
+
+/*
+ * scores(reward, discount, terminal, bound, index, estimates, q, n) -> None
+ *
+ * Lookahead.action_values' reward + (not terminal) discount V(s_next) into q (N,): V the
+ * free-run value bound (N,), and for the n states of index (n,) int64 the network's
+ * estimates (n,) float64 (its float32 values, exactly), capped at that bound.
+ */
+static PyObject *scores(PyObject *self, PyObject *args)
+{
+    Py_buffer rew_b, disc_b, term_b, bound_b, idx_b, est_b, q_b;
+    Py_ssize_t n;
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*n", &rew_b, &disc_b, &term_b, &bound_b, &idx_b,
+                          &est_b, &q_b, &n)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    const Py_ssize_t N = rew_b.len / (Py_ssize_t)sizeof(double);
+    if (n < 0 || n > N || !check_len("discount", &disc_b, N, sizeof(double)) ||
+        !check_len("terminal", &term_b, N, 1) || !check_len("bound", &bound_b, N, sizeof(double)) ||
+        idx_b.len < n * (Py_ssize_t)sizeof(long long) ||
+        !check_len("estimates", &est_b, n, sizeof(double)) ||
+        !check_len("q", &q_b, N, sizeof(double))) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetString(PyExc_ValueError, "_step_kernel: index holds fewer than n states");
+        }
+        goto done;
+    }
+    const double *reward = rew_b.buf, *discount = disc_b.buf, *bound = bound_b.buf;
+    const unsigned char *terminal = term_b.buf;
+    const long long *index = idx_b.buf;
+    const double *est = est_b.buf;
+    double *q = q_b.buf;
+    for (Py_ssize_t i = 0; i < N; i++) {
+        q[i] = bound[i];
+    }
+    for (Py_ssize_t j = 0; j < n; j++) {
+        const long long i = index[j];
+        if (i < 0 || i >= N) {
+            PyErr_SetString(PyExc_ValueError, "_step_kernel: index out of range");
+            goto done;
+        }
+        q[i] = np_min(est[j], bound[i]);
+    }
+    for (Py_ssize_t i = 0; i < N; i++) {
+        q[i] = reward[i] + ((double)!terminal[i] * discount[i]) * q[i];
+    }
+    Py_INCREF(Py_None);
+    result = Py_None;
+done:
+    PyBuffer_Release(&rew_b);
+    PyBuffer_Release(&disc_b);
+    PyBuffer_Release(&term_b);
+    PyBuffer_Release(&bound_b);
+    PyBuffer_Release(&idx_b);
+    PyBuffer_Release(&est_b);
+    PyBuffer_Release(&q_b);
+    return result;
+}
+
+/*
+ * scan(q, stand, best, shape) -> (standing may win somewhere, some row has tied bests)
+ *
+ * The greedy choice's look at its scores q (B, A): each row's argmax into best (B,)
+ * int64 (numpy's: the first largest, or the first NaN); whether standing (action
+ * ``stand``, -1 for none) scores the row's best or the best is at most 0 in some row
+ * (ValuePolicy._rescore_standing's test), and whether some row's best is shared
+ * (ValuePolicy._break_ties' test). shape = (B, A).
+ */
+static PyObject *scan(PyObject *self, PyObject *args)
+{
+    Py_buffer q_b, best_b;
+    Py_ssize_t stand, B, A;
+    if (!PyArg_ParseTuple(args, "y*nw*(nn)", &q_b, &stand, &best_b, &B, &A)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (B < 0 || A < 1 || stand >= A || !check_len("q", &q_b, B * A, sizeof(double)) ||
+        !check_len("best", &best_b, B, sizeof(long long))) {
+        if (!PyErr_Occurred()) {
+            PyErr_SetString(PyExc_ValueError, "_step_kernel: stand is not an action");
+        }
+        goto done;
+    }
+    const double *q = q_b.buf;
+    long long *best = best_b.buf;
+    int may_win = 0, tied = 0;
+    for (Py_ssize_t b = 0; b < B; b++) {
+        const double *row = q + b * A;
+        Py_ssize_t arg = 0;
+        double top = row[0];
+        for (Py_ssize_t a = 1; a < A && !isnan(top); a++) {
+            if (row[a] > top || isnan(row[a])) {
+                top = row[a], arg = a;
+            }
+        }
+        best[b] = arg;
+        Py_ssize_t shared = 0;
+        for (Py_ssize_t a = 0; a < A; a++) {
+            shared += row[a] == top;
+        }
+        tied |= shared > 1;
+        if (stand >= 0) {
+            may_win |= (row[stand] == top) | (top <= 0.0);
+        }
+    }
+    result = Py_BuildValue("(OO)", may_win ? Py_True : Py_False, tied ? Py_True : Py_False);
+done:
+    PyBuffer_Release(&q_b);
+    PyBuffer_Release(&best_b);
+    return result;
+}
+
 static PyMethodDef methods[] = {
+    {"scan", scan, METH_VARARGS,
+     "Each row's best action, and whether standing may win or bests are tied."},
+    {"asked", asked, METH_VARARGS,
+     "The next states the network must value, as float32 rows; see agents.lookahead."},
+    {"scores", scores, METH_VARARGS,
+     "Each action's reward plus its discounted next-state value; see agents.lookahead."},
     {"smoothness_cost", smoothness_cost, METH_VARARGS,
      "Each candidate's turning and speed-change cost; see agents.value_policy."},
     {"step", step, METH_VARARGS,

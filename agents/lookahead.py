@@ -119,6 +119,7 @@ _HELD_FIELDS = [OVX, OVY, PHI, BON]
 #: the bounds of eq. 6-8 as :func:`crowdnav_gym.norms.violations_of` tests them, with its
 #: constants.
 _NO_DT = np.empty(0)
+_NO_ESTIMATES = np.empty(0)
 _KERNEL_FIELDS = (PX, PY, OVX, OVY, DA, PHI, BON, DG)
 _FREE_RUN_FIELDS = (PX, PY, OVX, OVY, PHI, BON, DG, VPREF)
 #: The fields the compiled step and free runs read and write.
@@ -1055,6 +1056,28 @@ class Lookahead:
             )
         return clear, values
 
+    def _compiled_scores(
+        self,
+        value_fn: Any,
+        nxt: np.ndarray,
+        reward: np.ndarray,
+        discount: np.ndarray,
+        terminal: np.ndarray,
+        free: tuple[np.ndarray, np.ndarray],
+    ) -> np.ndarray:
+        """:meth:`action_values`' scores before R_norm, with the selection of the states
+        the network values and the sum around its estimates done by the compiled kernel:
+        the same values as numpy's."""
+        n, d = terminal.size, nxt.shape[-1]
+        rows, index = np.empty((n, d), dtype=np.float32), np.empty(n, dtype=np.int64)
+        m = _step_kernel.asked(nxt, terminal, free[0], rows, index, (n, d))
+        est = value_fn(rows[:m]) if m else _NO_ESTIMATES
+        q = np.empty(terminal.shape)
+        # float32 estimates widen exactly, as numpy's minimum with the float64 bound does.
+        est = np.ascontiguousarray(est, dtype=np.float64)
+        _step_kernel.scores(reward, discount, terminal, free[1], index, est, q, m)
+        return q
+
     def value_bound(self, nxt: Array) -> Array:
         """gamma^(max(d_g - goal tolerance, 0)) of joint states ``nxt`` (..., D), numpy or
         torch: what the straight run to the goal at preferred speed is worth, and an
@@ -1088,8 +1111,11 @@ class Lookahead:
                 v = torch.minimum(v, bound.to(v.dtype))
             return reward + ~terminal * discount * v
         nxt, reward, discount, terminal = self.step(js, norm=False)
-        live = ~terminal
         free = self.free_run_values(nxt)
+        if self.bound_values and free is not None and self.compiled_step_for(nxt):
+            q = self._compiled_scores(value_fn, nxt, reward, discount, terminal, free)
+            return q + self.norm_penalty(js) if norm and self.config.norm != "none" else q
+        live = ~terminal
         # Only the states whose value is unknown go through the network: a terminal
         # action has no future value (in a crowded scene, a fifth of the rows collide or
         # arrive), and a free run has its own.

@@ -379,6 +379,14 @@ class ValuePolicy(Policy):
             q = np.where(mask, q, -np.inf)
         if pruned:
             q = self._with_norm_where_it_counts(obs, q)
+        if self.lookahead.compiled_step_for(q):
+            # Both tests below at once, compiled; in the common case neither applies and
+            # the argmax stands.
+            best = np.empty(len(q), dtype=np.int64)
+            stand = -1 if self._stand is None else self._stand
+            may_win, tied = lookahead._step_kernel.scan(q, stand, best, q.shape)
+            if not (may_win or tied):
+                return best
         return self._break_ties(obs, self._rescore_standing(obs, q, mask, complete=not pruned))
 
     def _rescore_standing(

@@ -130,6 +130,36 @@ def test_the_kernel_computes_the_smoothness_cost_bit_for_bit_as_numpy(costs, mon
 
 
 @needs_kernel
+@pytest.mark.parametrize("name", ["cadrl", "sa-cadrl-none", "sa-cadrl-right"])
+def test_the_kernels_score_and_choose_as_numpy(name, monkeypatch):
+    policy = agents.load_policy(name)
+    k = policy.config.num_slots
+    js = crowded_states(9, 240, k)
+    # Agents and neighbours at rest (standing is rescored there), and copies of a state
+    # mirrored across the goal line (tied free runs).
+    js[:40, VX : VY + 1] = 0.0
+    js[:40, EGO_DIM + OVX :: OTHER_DIM] = js[:40, EGO_DIM + OVY :: OTHER_DIM] = 0.0
+    js[200:, EGO_DIM:] = 0.0
+    js[200:, EGO_DIM + 5 :: OTHER_DIM] = 20.0  # every neighbour far, virtual
+    js[200:, PSI] = 0.0
+    js[200:, VX : VY + 1] = (1.0, 0.0)
+    seen = []
+    scan = kernel.scan
+    monkeypatch.setattr(kernel, "scan", lambda *a: seen.append(scan(*a)) or seen[-1])
+
+    def run():
+        rows = [policy.greedy(js[i : i + 20]) for i in range(0, len(js), 20)]
+        return policy.action_values(js), np.concatenate(rows)
+
+    (q, best), (q_np, best_np) = numpy_only(monkeypatch, run)
+    assert same(q, q_np) and np.array_equal(best, best_np)
+    # The compiled scan saw batches with standing in question, with tied bests, and
+    # with neither (where its argmax is the choice).
+    assert any(may for may, _ in seen) and any(tie for _, tie in seen)
+    assert (False, False) in seen
+
+
+@needs_kernel
 @pytest.mark.slow
 @pytest.mark.skipif(not EXACT, reason="numpy's sin, cos, arctan2 or power is not libm's here")
 @pytest.mark.parametrize("name", ["cadrl", "sa-cadrl-none", "sa-cadrl-right"])
@@ -175,6 +205,13 @@ def test_the_kernel_refuses_buffers_of_the_wrong_size():
         kernel.step(*wrong)
     with pytest.raises(TypeError):
         kernel.step(*args[:-1])
+    best = np.empty(b, dtype=np.int64)
+    with pytest.raises(ValueError, match="stand is not an action"):
+        kernel.scan(np.zeros((b, na)), na, best, (b, na))
+    with pytest.raises(ValueError, match="index out of range"):
+        q = np.empty(b * na)
+        kernel.scores(*(np.zeros(b * na),) * 2, np.zeros(b * na, bool), np.zeros(b * na),
+                      np.array([b * na]), np.zeros(1), q, 1)  # fmt: skip
     with pytest.raises(ValueError, match="dist holds"):
         kernel.free_runs(
             js, np.zeros(b, bool), np.zeros(b), np.zeros(b * k + 1), (b, k, d, EGO_DIM, OTHER_DIM),
