@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from agents import lookahead
+from agents import lookahead as lookahead_module
 from agents.base import Policy
 from agents.fast_inference import NumpyValueNet
 from agents.lookahead import Lookahead
@@ -275,7 +275,7 @@ class ValuePolicy(Policy):
         if self.lookahead.compiled_step_for(obs):
             b, na = obs.shape[0], self._action_speed.shape[0]
             out = np.empty((b, na))
-            lookahead._step_kernel.smoothness_cost(
+            lookahead_module._step_kernel.smoothness_cost(
                 obs,
                 self._action_heading,
                 self._action_moves,
@@ -384,7 +384,7 @@ class ValuePolicy(Policy):
             # the argmax stands.
             best = np.empty(len(q), dtype=np.int64)
             stand = -1 if self._stand is None else self._stand
-            may_win, tied = lookahead._step_kernel.scan(q, stand, best, q.shape)
+            may_win, tied = lookahead_module._step_kernel.scan(q, stand, best, q.shape)
             if not (may_win or tied):
                 return best
         return self._break_ties(obs, self._rescore_standing(obs, q, mask, complete=not pruned))
