@@ -19,7 +19,7 @@ setup(
         Extension(
             f"agents.{name}",
             [f"agents/{name}.c"],
-            depends=["agents/_kernel_math.h"],
+            depends=["agents/_kernel_common.h"],
             extra_compile_args=FLAGS,
             optional=True,
         )

@@ -17,7 +17,8 @@
 #include <Python.h>
 #include <math.h>
 
-#include "_kernel_math.h"
+#define KERNEL_NAME "_norm_kernel"
+#include "_kernel_common.h"
 
 typedef struct {
     double pass_lo, pass_hi, ovtk_lo, ovtk_hi; /* strict bounds on p~y, per side */
@@ -25,16 +26,6 @@ typedef struct {
     double three_quarter_pi, quarter_pi, pi, two_pi;
     double goal_margin, norm_reach;
 } Consts;
-
-static int check_len(const char *name, Py_buffer *buf, Py_ssize_t n)
-{
-    if (buf->len != n * (Py_ssize_t)sizeof(double)) {
-        PyErr_Format(PyExc_ValueError, "_norm_kernel: %s holds %zd bytes; expected %zd float64",
-                     name, buf->len, n);
-        return 0;
-    }
-    return 1;
-}
 
 /* One call's arrays and sizes for count_core. */
 typedef struct {
@@ -227,10 +218,10 @@ static PyObject *counts(PyObject *self, PyObject *args)
     }
     PyObject *result = NULL;
     if (B < 0 || A < 0 || K < 1 || T < 0 || D != ego + K * other ||
-        !check_len("js", &js_b, B * D) || !check_len("heading", &head_b, B * A) ||
-        !check_len("ux", &ux_b, B * A) || !check_len("uy", &uy_b, B * A) ||
-        !check_len("times", &t_b, T) || (per_agent && !check_len("dt", &dt_b, B)) ||
-        !check_len("out", &out_b, B * A)) {
+        !check_floats("js", &js_b, B * D) || !check_floats("heading", &head_b, B * A) ||
+        !check_floats("ux", &ux_b, B * A) || !check_floats("uy", &uy_b, B * A) ||
+        !check_floats("times", &t_b, T) || (per_agent && !check_floats("dt", &dt_b, B)) ||
+        !check_floats("out", &out_b, B * A)) {
         if (!PyErr_Occurred()) {
             PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
         }
@@ -291,17 +282,15 @@ static PyObject *penalties(PyObject *self, PyObject *args)
     PyObject *result = NULL;
     double *work = NULL;
     const Py_ssize_t times_held = t_b.len / (Py_ssize_t)sizeof(double);
-    if (B < 0 || A < 0 || K < 1 || D != ego + K * other || !check_len("js", &js_b, B * D) ||
-        !check_len("ax", &ax_b, A) || !check_len("ay", &ay_b, A) ||
-        !check_len("heading", &head_b, A) || !check_len("out", &out_b, B * A)) {
+    if (B < 0 || A < 0 || K < 1 || D != ego + K * other || !check_floats("js", &js_b, B * D) ||
+        !check_floats("ax", &ax_b, A) || !check_floats("ay", &ay_b, A) ||
+        !check_floats("heading", &head_b, A) || !check_floats("out", &out_b, B * A)) {
         if (!PyErr_Occurred()) {
             PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
         }
         goto done;
     }
-    if (mov_b.len != A) {
-        PyErr_Format(PyExc_ValueError, "_norm_kernel: moving holds %zd bytes; expected %zd bool",
-                     mov_b.len, A);
+    if (!check_flags("moving", &mov_b, A)) {
         goto done;
     }
     const double *js = js_b.buf, *ax = ax_b.buf, *ay = ay_b.buf, *head = head_b.buf;
@@ -431,16 +420,14 @@ static PyObject *free_runs_meet_sets(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (N < 0 || K < 1 || D != ego + K * other || !check_len("nxt", &nxt_b, N * D) ||
-        !check_len("dist", &dist_b, N * K)) {
+    if (N < 0 || K < 1 || D != ego + K * other || !check_floats("nxt", &nxt_b, N * D) ||
+        !check_floats("dist", &dist_b, N * K)) {
         if (!PyErr_Occurred()) {
             PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
         }
         goto done;
     }
-    if (clear_b.len != N) {
-        PyErr_Format(PyExc_ValueError, "_norm_kernel: clear holds %zd bytes; expected %zd bool",
-                     clear_b.len, N);
+    if (!check_flags("clear", &clear_b, N)) {
         goto done;
     }
     const double *nxt = nxt_b.buf, *dist = dist_b.buf;

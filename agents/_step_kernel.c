@@ -21,17 +21,8 @@
 #include <Python.h>
 #include <math.h>
 
-#include "_kernel_math.h"
-
-static int check_len(const char *name, Py_buffer *buf, Py_ssize_t n, Py_ssize_t size)
-{
-    if (buf->len != n * size) {
-        PyErr_Format(PyExc_ValueError, "_step_kernel: %s holds %zd bytes; expected %zd %s",
-                     name, buf->len, n, size == 1 ? "bool" : "float64");
-        return 0;
-    }
-    return 1;
-}
+#define KERNEL_NAME "_step_kernel"
+#include "_kernel_common.h"
 
 /* The lookahead's constants (agents.lookahead.Lookahead and the env's config). */
 typedef struct {
@@ -90,13 +81,12 @@ static PyObject *step(PyObject *self, PyObject *args)
     }
     PyObject *result = NULL;
     double *work = NULL;
-    const Py_ssize_t F = sizeof(double);
-    if (B < 0 || A < 0 || K < 1 || D != ego + K * other || !check_len("js", &js_b, B * D, F) ||
-        !check_len("ax", &ax_b, A, F) || !check_len("ay", &ay_b, A, F) ||
-        !check_len("heading", &head_b, A, F) || !check_len("moving", &mov_b, A, 1) ||
-        !check_len("nxt", &nxt_b, B * A * D, F) || !check_len("reward", &rew_b, B * A, F) ||
-        !check_len("discount", &disc_b, B * A, F) ||
-        !check_len("terminal", &term_b, B * A, 1)) {
+    if (B < 0 || A < 0 || K < 1 || D != ego + K * other || !check_floats("js", &js_b, B * D) ||
+        !check_floats("ax", &ax_b, A) || !check_floats("ay", &ay_b, A) ||
+        !check_floats("heading", &head_b, A) || !check_flags("moving", &mov_b, A) ||
+        !check_floats("nxt", &nxt_b, B * A * D) || !check_floats("reward", &rew_b, B * A) ||
+        !check_floats("discount", &disc_b, B * A) ||
+        !check_flags("terminal", &term_b, B * A)) {
         if (!PyErr_Occurred()) {
             PyErr_SetString(PyExc_ValueError, "_step_kernel: inconsistent shape");
         }
@@ -309,10 +299,9 @@ static PyObject *free_runs(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    const Py_ssize_t F = sizeof(double);
-    if (N < 0 || K < 1 || D != ego + K * other || !check_len("nxt", &nxt_b, N * D, F) ||
-        !check_len("clear", &clear_b, N, 1) || !check_len("values", &val_b, N, F) ||
-        !check_len("dist", &dist_b, N * K, F)) {
+    if (N < 0 || K < 1 || D != ego + K * other || !check_floats("nxt", &nxt_b, N * D) ||
+        !check_flags("clear", &clear_b, N) || !check_floats("values", &val_b, N) ||
+        !check_floats("dist", &dist_b, N * K)) {
         if (!PyErr_Occurred()) {
             PyErr_SetString(PyExc_ValueError, "_step_kernel: inconsistent shape");
         }
@@ -384,10 +373,9 @@ static PyObject *smoothness_cost(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    const Py_ssize_t F = sizeof(double);
-    if (B < 0 || A < 0 || D < 1 || !check_len("js", &js_b, B * D, F) ||
-        !check_len("heading", &head_b, A, F) || !check_len("moves", &mov_b, A, F) ||
-        !check_len("speed", &speed_b, A, F) || !check_len("out", &out_b, B * A, F)) {
+    if (B < 0 || A < 0 || D < 1 || !check_floats("js", &js_b, B * D) ||
+        !check_floats("heading", &head_b, A) || !check_floats("moves", &mov_b, A) ||
+        !check_floats("speed", &speed_b, A) || !check_floats("out", &out_b, B * A)) {
         goto done;
     }
     const double *js = js_b.buf, *heading = head_b.buf, *moves = mov_b.buf;
@@ -439,10 +427,10 @@ static PyObject *asked(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (N < 0 || D < 1 || !check_len("nxt", &nxt_b, N * D, sizeof(double)) ||
-        !check_len("terminal", &term_b, N, 1) || !check_len("clear", &clear_b, N, 1) ||
-        !check_len("rows", &rows_b, N * D, sizeof(float)) ||
-        !check_len("index", &idx_b, N, sizeof(long long))) {
+    if (N < 0 || D < 1 || !check_floats("nxt", &nxt_b, N * D) ||
+        !check_flags("terminal", &term_b, N) || !check_flags("clear", &clear_b, N) ||
+        !check_len("rows", &rows_b, N * D, sizeof(float), "float32") ||
+        !check_len("index", &idx_b, N, sizeof(long long), "int64")) {
         goto done;
     }
     const double *nxt = nxt_b.buf;
@@ -486,11 +474,11 @@ static PyObject *scores(PyObject *self, PyObject *args)
     }
     PyObject *result = NULL;
     const Py_ssize_t N = rew_b.len / (Py_ssize_t)sizeof(double);
-    if (n < 0 || n > N || !check_len("discount", &disc_b, N, sizeof(double)) ||
-        !check_len("terminal", &term_b, N, 1) || !check_len("bound", &bound_b, N, sizeof(double)) ||
+    if (n < 0 || n > N || !check_floats("discount", &disc_b, N) ||
+        !check_flags("terminal", &term_b, N) || !check_floats("bound", &bound_b, N) ||
         idx_b.len < n * (Py_ssize_t)sizeof(long long) ||
-        !check_len("estimates", &est_b, n, sizeof(double)) ||
-        !check_len("q", &q_b, N, sizeof(double))) {
+        !check_floats("estimates", &est_b, n) ||
+        !check_floats("q", &q_b, N)) {
         if (!PyErr_Occurred()) {
             PyErr_SetString(PyExc_ValueError, "_step_kernel: index holds fewer than n states");
         }
@@ -545,8 +533,8 @@ static PyObject *scan(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (B < 0 || A < 1 || stand >= A || !check_len("q", &q_b, B * A, sizeof(double)) ||
-        !check_len("best", &best_b, B, sizeof(long long))) {
+    if (B < 0 || A < 1 || stand >= A || !check_floats("q", &q_b, B * A) ||
+        !check_len("best", &best_b, B, sizeof(long long), "int64")) {
         if (!PyErr_Occurred()) {
             PyErr_SetString(PyExc_ValueError, "_step_kernel: stand is not an action");
         }

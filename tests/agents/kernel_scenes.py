@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 
+from agents.rollout import simulate
 from crowdnav_gym.joint_state import BON, DA, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PHI, PSI, PX, PY
 
 
@@ -43,3 +44,11 @@ def numpy_rounds_as_libm() -> bool:
         and all(np.arctan2(y, x)[i] == math.atan2(y[i], v) for i, v in enumerate(x))
         and all(np.power(0.94, x)[i] == math.pow(0.94, v) for i, v in enumerate(x))
     )
+
+
+def positions(policy, cases, config):
+    """The agents' positions over each case's trajectory, every agent driven by ``policy``."""
+    return [
+        simulate(c, policy, config, np.random.default_rng(i)).trajectory.position
+        for i, c in enumerate(cases)
+    ]

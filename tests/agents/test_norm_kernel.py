@@ -5,12 +5,11 @@ import sysconfig
 
 import numpy as np
 import pytest
-from kernel_scenes import dense_states
+from kernel_scenes import dense_states, positions
 
 import agents
 from agents import lookahead
 from agents.lookahead import Lookahead
-from agents.rollout import simulate
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.joint_state import BON, DA, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PHI, PX, PY
@@ -86,13 +85,7 @@ def test_the_kernel_leaves_the_shipped_norm_policies_trajectories_as_they_are(na
     policy = agents.load_policy(name, cfg)
     cases = scenarios.test_set(3, 4, 5, cfg, True, 0.3)
 
-    def run():
-        return [
-            simulate(c, policy, cfg, np.random.default_rng(i)).trajectory.position
-            for i, c in enumerate(cases)
-        ]
-
-    compiled, numpy = both_paths(monkeypatch, run)
+    compiled, numpy = both_paths(monkeypatch, lambda: positions(policy, cases, cfg))
     for a, b in zip(compiled, numpy, strict=True):
         assert np.array_equal(a, b)
 

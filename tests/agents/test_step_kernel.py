@@ -6,12 +6,11 @@ import sysconfig
 
 import numpy as np
 import pytest
-from kernel_scenes import dense_states, numpy_rounds_as_libm
+from kernel_scenes import dense_states, numpy_rounds_as_libm, positions
 
 import agents
 from agents import lookahead
 from agents.lookahead import Lookahead
-from agents.rollout import simulate
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI, VX, VY
@@ -168,13 +167,7 @@ def test_the_kernels_leave_the_shipped_policies_trajectories_as_they_are(name, m
     policy = agents.load_policy(name, cfg)
     cases = scenarios.test_set(2, 4, 8, cfg, True, 0.3)
 
-    def run():
-        return [
-            simulate(c, policy, cfg, np.random.default_rng(i)).trajectory.position
-            for i, c in enumerate(cases)
-        ]
-
-    compiled, numpy = numpy_only(monkeypatch, run)
+    compiled, numpy = numpy_only(monkeypatch, lambda: positions(policy, cases, cfg))
     for a, b in zip(compiled, numpy, strict=True):
         assert np.array_equal(a, b)
 

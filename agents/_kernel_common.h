@@ -1,11 +1,30 @@
 /*
- * numpy's element-wise semantics for the compiled kernels (agents/_norm_kernel.c,
- * agents/_step_kernel.c), so that they round and select as the numpy path does.
+ * What the compiled kernels (agents/_norm_kernel.c, agents/_step_kernel.c) share:
+ * numpy's element-wise semantics, so that they round and select as the numpy path does,
+ * and the check of their buffers. Each defines KERNEL_NAME (its module's name, for
+ * error messages) before including this file.
  */
-#ifndef CROWDNAV_KERNEL_MATH_H
-#define CROWDNAV_KERNEL_MATH_H
+#ifndef CROWDNAV_KERNEL_COMMON_H
+#define CROWDNAV_KERNEL_COMMON_H
 
+#include <Python.h>
 #include <math.h>
+
+/* Whether buffer ``buf`` holds n items of ``size`` bytes (of type ``kind``); a ValueError
+ * naming it if not. */
+static int check_len(const char *name, Py_buffer *buf, Py_ssize_t n, Py_ssize_t size,
+                     const char *kind)
+{
+    if (buf->len != n * size) {
+        PyErr_Format(PyExc_ValueError, KERNEL_NAME ": %s holds %zd bytes; expected %zd %s", name,
+                     buf->len, n, kind);
+        return 0;
+    }
+    return 1;
+}
+
+#define check_floats(name, buf, n) check_len(name, buf, n, (Py_ssize_t)sizeof(double), "float64")
+#define check_flags(name, buf, n) check_len(name, buf, n, 1, "bool")
 
 /* numpy's float remainder (np.remainder, the % of wrap_angle): the sign of the divisor,
  * +-0 for an exact multiple. */
