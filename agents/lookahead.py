@@ -555,6 +555,19 @@ class Lookahead:
         microseconds instead of a few hundred."""
         return _kernel_ready((js,), kernel="step")
 
+    def _horizon_args(self) -> tuple[float, float, float, float, float]:
+        """What the compiled kernels need to derive each agent's horizon as
+        :meth:`horizons` does: the horizon, the lookahead distance (0 for none), the norm
+        interval, and the fewest and most intervals."""
+        distance = 0.0 if self.horizon_distance is None else float(self.horizon_distance)
+        return (
+            float(self.horizon),
+            distance,
+            float(self.norm_interval),
+            self._fewest_steps,
+            float(len(self._norm_times)),
+        )
+
     def _compiled_step(
         self, js: np.ndarray, terms: _ActionTerms
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -581,11 +594,7 @@ class Lookahead:
             _STEP_NB_FIELDS,
             (per_agent, self._long, cfg.proximity_penalty == "monotone"),
             (
-                float(self.horizon),
-                float(self.horizon_distance) if per_agent else 0.0,
-                float(self.norm_interval),
-                self._fewest_steps,
-                float(len(self._norm_times)),
+                *self._horizon_args(),
                 float(terms.max_speed),
                 float(cfg.goal_tolerance),
                 cfg.goal_tolerance + 1e-9,
@@ -876,14 +885,7 @@ class Lookahead:
             side,
             per_agent,
             k > _FEW_SLOTS,
-            (
-                float(self.horizon),
-                float(self.horizon_distance) if per_agent else 0.0,
-                float(self.norm_interval),
-                self._fewest_steps,
-                float(len(self._norm_times)),
-                float(self._window_samples or 0),
-            ),
+            (*self._horizon_args(), float(self._window_samples or 0)),
             norm_charge(self.config, self._norm_share),
             _KERNEL_CONSTANTS[side],
         )
