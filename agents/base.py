@@ -40,10 +40,12 @@ class Policy(ABC):
         ``info["action_mask"]`` among static obstacles); the policy picks the best
         feasible one. Only policies with ``supports_action_mask`` take it."""
         obs, single = self.check_observations(observations)
-        if action_mask is None:
-            a = self.act_batch(obs)
-        elif not self.supports_action_mask:
+        if action_mask is not None and not self.supports_action_mask:
             raise ValueError(f"{self.name}: action_mask given; allowed: None for this policy")
+        if len(obs) == 0:  # an empty batch (a scene with nobody left to act)
+            a = np.zeros(0, dtype=np.int64)
+        elif action_mask is None:
+            a = self.act_batch(obs)
         else:
             a = self.act_batch(obs, action_mask=action_mask)
         if self.config.action_type == "continuous":
@@ -61,6 +63,8 @@ class Policy(ABC):
 
     def velocities(self, world: World, agents: np.ndarray) -> np.ndarray:
         """World-frame velocities (m/s) of ``agents`` chosen by this policy."""
+        if len(agents) == 0:
+            return np.zeros((0, 2))
         a = self.act_batch(self.joint_states(world, agents))
         return self.world_velocities(world, agents, a)
 

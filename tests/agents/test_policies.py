@@ -132,6 +132,11 @@ def test_every_policy_acts_on_one_or_many_observations_and_drives_a_crowd(name):
         obs, _, term, trunc, _ = crowd_env.step(policy.act(obs))
         if term or trunc:
             break
+    # A batch of nobody (every agent of a scene arrived): no actions, no velocities.
+    none = policy.act(np.empty((0, policy.config.obs_dim)))
+    assert none.shape == (0,) and none.dtype == np.int64
+    world = crowd_env.unwrapped.world
+    assert policy.velocities(world, np.arange(0)).shape == (0, 2)
 
 
 @pytest.mark.parametrize(
