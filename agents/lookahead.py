@@ -485,7 +485,7 @@ class Lookahead:
         relative motion's quadratic is shared, and each term is computed only where it
         can occur."""
         terms = self._action_terms(actions)
-        if self.compiled_step_for(js) and _kernel_ready((terms.ax, terms.ay), kernel="step"):
+        if _kernel_ready((js, terms.ax, terms.ay, terms.heading), (terms.moving,), kernel="step"):
             nxt, reward, discount, terminal = self._compiled_step(js, terms)
             if norm and self.config.norm != "none":
                 vp = js[:, VPREF, None]
