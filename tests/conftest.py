@@ -9,6 +9,15 @@ matplotlib.use("Agg")
 ROOT = Path(__file__).resolve().parents[1]
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _sb3_logs_in_pytest_tmp(tmp_path_factory):
+    """Other SB3 algorithms (PPO in the SB3 tests) make a folder in the temp dir per
+    learn unless SB3_LOGDIR names one: the suite's go to its own temporary folder."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("SB3_LOGDIR", str(tmp_path_factory.mktemp("sb3-logs")))
+        yield
+
+
 @pytest.fixture
 def run_script(capsys, monkeypatch):
     """Runs one of the project's scripts in-process, as ``python SCRIPT ARGS`` would

@@ -15,6 +15,7 @@ reports (and the progress bar shows).
 
 from __future__ import annotations
 
+import sys
 import time
 from typing import Any
 
@@ -22,6 +23,8 @@ import numpy as np
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from agents.lookahead import GAMMA_PER_METRE
@@ -235,6 +238,29 @@ class VLearning(BaseAlgorithm):
             "_holdout",
             "config",
         ]
+
+    def _setup_learn(
+        self,
+        total_timesteps: int,
+        callback: MaybeCallback = None,
+        reset_num_timesteps: bool = True,
+        tb_log_name: str = "run",
+        progress_bar: bool = False,
+    ) -> tuple[int, BaseCallback]:
+        if self._custom_logger or self.tensorboard_log is not None:
+            return super()._setup_learn(
+                total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+            )
+        # SB3's default logger makes a folder in the temp dir (SB3-<date>) on every
+        # learn, even when it writes no file; the same outputs need none.
+        outputs = [HumanOutputFormat(sys.stdout)] if self.verbose >= 1 else []
+        self._logger, self._custom_logger = Logger(None, outputs), True
+        try:
+            return super()._setup_learn(
+                total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+            )
+        finally:
+            self._custom_logger = False
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
         return ["policy", "policy.optimizer"], []

@@ -256,3 +256,54 @@ def test_update_settings_checks_every_setting_before_changing_any():
         model.update_settings(gamma=0.5)
     model.update_settings(gradient_steps=7, n_step=None)
     assert model.gradient_steps == 7 and model.n_step is None
+
+
+def _quick_model(**kw):
+    env = small_env(area_size=6.0, min_travel=3.0, v_pref_range=(0.8, 1.2), time_limit=8.0)
+    return VLearning(
+        "ValueNetPolicy",
+        env,
+        seed=0,
+        cases_per_episode=1,
+        init_cases=2,
+        init_epochs=1,
+        eval_interval=100,
+        gradient_steps=1,
+        num_validation_cases=1,
+        **kw,
+    )
+
+
+@pytest.mark.parametrize("verbose", [0, 1])
+def test_learning_without_a_log_folder_leaves_nothing_in_the_temp_dir(
+    tmp_path, monkeypatch, capsys, verbose
+):
+    import tempfile
+
+    # SB3's own default makes an empty SB3-<date> folder in the temp dir per learn.
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    model = _quick_model(verbose=verbose)
+    model.learn(2)
+    model.learn(1, reset_num_timesteps=False)
+    assert list(tmp_path.glob("SB3-*")) == []
+    printed = capsys.readouterr().out
+    # The episode table SB3 prints at verbose 1, twice per learn of 2 episodes.
+    assert printed.count("exploration_rate") == 3 * verbose
+    # Once a tensorboard folder is set, it logs there as SB3 would.
+    model.tensorboard_log = str(tmp_path / "tb")
+    model.learn(1, reset_num_timesteps=False)
+    assert list((tmp_path / "tb").rglob("events.out.tfevents.*"))
+    assert list(tmp_path.glob("SB3-*")) == []
+
+
+def test_a_logger_set_by_the_user_is_kept(tmp_path):
+    from stable_baselines3.common.logger import configure
+
+    model = _quick_model()
+    mine = configure(str(tmp_path / "mine"), ["csv"])
+    model.set_logger(mine)
+    model.learn(2)
+    assert model.logger is mine
+    rows = (tmp_path / "mine" / "progress.csv").read_text().splitlines()
+    assert "train/loss" in rows[0] and len(rows) == 3
