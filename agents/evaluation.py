@@ -53,6 +53,10 @@ def evaluate(
 ) -> dict[str, Any]:
     """Table 1 metrics of ``policy`` (a name of :data:`agents.POLICY_NAMES` or a
     :class:`Policy`) over ``cases``; worker processes need a policy name."""
+    if len(cases) == 0:
+        raise ValueError("evaluate: no cases; allowed: one or more test cases")
+    if isinstance(processes, bool) or not isinstance(processes, int) or processes < 1:
+        raise ValueError(f"evaluate: processes {processes!r}; allowed: an integer >= 1")
     config = config or CrowdNavConfig(num_agents=max(c.num_agents for c in cases))
     jobs = [(i, c, seed + i) for i, c in enumerate(cases)]
     if processes > 1:

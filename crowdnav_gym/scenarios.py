@@ -398,6 +398,8 @@ def test_set(
     paper's left-right balanced test set (2 * num_cases cases); ``interacting`` as in
     :func:`random_case`. Each case is a :func:`symmetric_case` with probability
     ``symmetric_fraction`` (the lab's generator: ``LAB_SYMMETRIC_FRACTION``)."""
+    if isinstance(num_cases, bool) or not isinstance(num_cases, (int, np.integer)) or num_cases < 0:
+        raise ValueError(f"test_set num_cases {num_cases!r}; allowed: an integer >= 0")
     if not 0.0 <= symmetric_fraction <= 1.0:
         raise ValueError(f"symmetric_fraction {symmetric_fraction!r}; allowed: [0, 1]")
     config = config or CrowdNavConfig(num_agents=max(num_agents, 1))

@@ -72,7 +72,17 @@ class ValueNetPolicy(BasePolicy):
         speed_cost: float = DEFAULT_SPEED_COST,
         horizon_distance: float | None = DEFAULT_HORIZON_DISTANCE,
         shortest_horizon: float | None = DEFAULT_SHORTEST_HORIZON,
+        **unexpected: Any,
     ) -> None:
+        if unexpected:
+            # PPO, A2C and the like pass their action-distribution settings here.
+            raise TypeError(
+                f"ValueNetPolicy: unexpected argument(s) {', '.join(sorted(unexpected))}. "
+                "It is the state-value network of VLearning (Algorithm 1) and has no "
+                "action distribution; with PPO or A2C use 'MlpPolicy' with "
+                "policy_kwargs={'features_extractor_class': SymmetricFeaturesExtractor} "
+                "(agents.networks)"
+            )
         super().__init__(
             observation_space,
             action_space,

@@ -18,6 +18,7 @@ from agents.networks import (
     SymmetricValueNet,
     pairwise_joint_states,
 )
+from agents.sb3 import ValueNetPolicy
 from agents.weights_io import check_slots, load_network, save_network
 from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM
 
@@ -233,6 +234,14 @@ def test_extractor_trains_inside_sb3_ppo():
     )
     model.learn(16)
     assert isinstance(model.policy.features_extractor, SymmetricFeaturesExtractor)
+
+
+def test_value_net_policy_in_ppo_is_refused_with_the_way_to_use_the_net_there():
+    from stable_baselines3 import PPO
+
+    env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1)
+    with pytest.raises(TypeError, match="use_sde.*SymmetricFeaturesExtractor"):
+        PPO(ValueNetPolicy, env, device="cpu")
 
 
 def test_one_joint_state_and_a_560_row_batch_run():

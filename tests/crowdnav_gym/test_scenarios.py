@@ -166,3 +166,10 @@ def test_test_set_mixes_symmetric_cases_in_the_share_asked():
     assert all(np.array_equal(x.start, y.start) for x, y in zip(plain, again, strict=True))
     with pytest.raises(ValueError, match="symmetric_fraction"):
         sc.test_set(2, 2, seed=0, symmetric_fraction=1.5)
+
+
+@pytest.mark.parametrize("num_cases", [-1, 2.5, True, "3"])
+def test_test_set_refuses_a_bad_case_count(num_cases):
+    with pytest.raises(ValueError, match="num_cases"):
+        sc.test_set(num_cases, 2, seed=0)
+    assert sc.test_set(0, 2, seed=0) == []
