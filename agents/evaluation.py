@@ -28,11 +28,13 @@ from crowdnav_gym.scenarios import Case
 _WORKER: dict[str, Any] = {}
 
 
-def _init_worker(name: str, config: CrowdNavConfig, weights: str | None) -> None:
+def _init_worker(
+    name: str, config: CrowdNavConfig, weights: str | None, options: dict[str, Any]
+) -> None:
     import torch
 
     torch.set_num_threads(1)
-    _WORKER["policy"] = load_policy(name, config, weights=weights)
+    _WORKER["policy"] = load_policy(name, config, weights=weights, **options)
     _WORKER["config"] = config
 
 
@@ -50,9 +52,21 @@ def evaluate(
     processes: int = 1,
     seed: int = 0,
     weights: str | None = None,
+    policy_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Table 1 metrics of ``policy`` (a name of :data:`agents.POLICY_NAMES` or a
-    :class:`Policy`) over ``cases``; worker processes need a policy name."""
+    :class:`Policy`) over ``cases``; worker processes need a policy name.
+    ``policy_options`` are :func:`agents.load_policy`'s ``lookahead_reward`` and
+    ``norm_window`` for a policy given by name, e.g. ``{"lookahead_reward":
+    {"norm_penalty": -0.1}}``."""
+    options = dict(policy_options or {})
+    unknown = sorted(set(options) - {"lookahead_reward", "norm_window"})
+    if unknown:
+        raise ValueError(
+            f"evaluate: policy_options {', '.join(unknown)}; allowed: lookahead_reward, norm_window"
+        )
+    if options and not isinstance(policy, str):
+        raise ValueError("evaluate: policy_options apply to a policy given by name")
     if len(cases) == 0:
         raise ValueError("evaluate: no cases; allowed: one or more test cases")
     if isinstance(processes, bool) or not isinstance(processes, int) or processes < 1:
@@ -62,13 +76,18 @@ def evaluate(
     if processes > 1:
         if not isinstance(policy, str):
             raise ValueError("evaluate with processes > 1 takes a policy name, not an object")
+        # Loaded here first so that a bad name, weight file or option is refused by
+        # name, not as a broken worker pool.
+        load_policy(policy, config, weights=weights, **options)
         with ProcessPoolExecutor(
-            processes, initializer=_init_worker, initargs=(policy, config, weights)
+            processes, initializer=_init_worker, initargs=(policy, config, weights, options)
         ) as pool:
             results = dict(pool.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * processes))))
     else:
         _WORKER["policy"] = (
-            load_policy(policy, config, weights=weights) if isinstance(policy, str) else policy
+            load_policy(policy, config, weights=weights, **options)
+            if isinstance(policy, str)
+            else policy
         )
         _WORKER["config"] = config
         results = dict(map(_run, jobs))

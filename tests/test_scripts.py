@@ -50,6 +50,34 @@ def test_table1_writes_its_json_and_markdown_beside_the_papers(tmp_path, monkeyp
     assert "| 2 | ORCA |" in table and "| 2 | SA-CADRL(rh) |" in table
 
 
+@pytest.mark.slow
+def test_the_norm_tradeoff_sweeps_q_n_beside_orca_and_none(tmp_path, monkeypatch, capsys):
+    args = ["--cases", "3", "--norm-penalties", "0", "-0.25", "--windows", "0.5", "10"]
+    args += ["--processes", "1", "--out", str(tmp_path)]
+    out = _run("benchmarks/norm_tradeoff.py", *args, monkeypatch=monkeypatch, capsys=capsys)
+    found = json.loads((tmp_path / "norm_tradeoff.json").read_text())
+    swept = [k for k in found if k.startswith("sa-cadrl-right/")]
+    assert len(swept) == 4 and {"orca", "sa-cadrl-none"} <= set(found)
+    orca = found["orca"]["summary"]["extra_time_avg"]
+    for key in swept:
+        res = found[key]
+        assert res["extra_time_minus_orca"] == pytest.approx(
+            res["summary"]["extra_time_avg"] - orca
+        )
+        # The shares on rh's side are the right-hand halves of the norm preference.
+        assert res["norm_side"] == {
+            kind: pair[1] for kind, pair in res["summary"]["norm_preference"].items()
+        }
+    # q_n 0 charges nothing whatever the window: the two runs are the same, bit for bit.
+    free = [found[k]["cases"] for k in swept if "/q_n=0/" in k]
+    assert len(free) == 2 and free[0] == free[1]
+    charged = [found[k]["cases"] for k in swept if "/q_n=-0.25/" in k]
+    assert charged[0] != free[0]
+    table = (tmp_path / "norm_tradeoff.md").read_text()
+    assert "| 2 | ORCA |" in table and "| -0.25 | 0.5 |" in table and "| 0 | 10 |" in table
+    assert table.strip().splitlines()[-1] in out
+
+
 def _readme_python_blocks() -> list[str]:
     import re
 

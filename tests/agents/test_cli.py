@@ -35,6 +35,9 @@ def test_number_takes_its_range_and_refuses_nan_and_the_open_end():
         ("benchmarks/orca_speed.py", "--sizes", "0"),
         ("benchmarks/training_speed.py", "--agents", "1"),
         ("examples/compare_policies.py", "--random", "-1"),
+        ("benchmarks/norm_tradeoff.py", "--norm-penalties", "0.5"),
+        ("benchmarks/norm_tradeoff.py", "--windows", "0"),
+        ("benchmarks/norm_tradeoff.py", "--cases", "0"),
     ],
 )
 def test_the_scripts_refuse_values_out_of_range_by_flag(

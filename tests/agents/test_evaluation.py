@@ -53,3 +53,25 @@ def test_worker_processes_need_a_policy_name():
     cfg, cases = _cases()
     with pytest.raises(ValueError, match="policy name"):
         evaluate(agents.load_policy("orca", cfg), cases, cfg, processes=2)
+
+
+def test_policy_options_reach_the_policy_and_bad_ones_are_refused():
+    cfg, cases = _cases()
+    cases = cases[:1]
+    free = evaluate(
+        "sa-cadrl-right", cases, cfg, policy_options={"lookahead_reward": {"norm_penalty": 0.0}}
+    )
+    same = evaluate(
+        "sa-cadrl-right",
+        cases,
+        cfg,
+        policy_options={"lookahead_reward": {"norm_penalty": 0.0}, "norm_window": 10.0},
+    )
+    assert free["cases"] == same["cases"]  # no R_norm charged, over any window
+    with pytest.raises(ValueError, match="policy_options horizon; allowed: lookahead_reward"):
+        evaluate("sa-cadrl-right", cases, cfg, policy_options={"horizon": 1.0})
+    with pytest.raises(ValueError, match="by name"):
+        evaluate(agents.load_policy("orca", cfg), cases, cfg, policy_options={"norm_window": 1})
+    # Refused in the caller's process before any worker starts, by the option's name.
+    with pytest.raises(ValueError, match="norm_window"):
+        evaluate("sa-cadrl-right", cases, cfg, processes=2, policy_options={"norm_window": -1})
