@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import numbers
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
@@ -69,7 +70,7 @@ def evaluate(
         raise ValueError("evaluate: policy_options apply to a policy given by name")
     if len(cases) == 0:
         raise ValueError("evaluate: no cases; allowed: one or more test cases")
-    if isinstance(processes, bool) or not isinstance(processes, int) or processes < 1:
+    if isinstance(processes, bool) or not isinstance(processes, numbers.Integral) or processes < 1:
         raise ValueError(f"evaluate: processes {processes!r}; allowed: an integer >= 1")
     config = config or CrowdNavConfig(num_agents=max(c.num_agents for c in cases))
     jobs = [(i, c, seed + i) for i, c in enumerate(cases)]
@@ -80,7 +81,7 @@ def evaluate(
         # name, not as a broken worker pool.
         load_policy(policy, config, weights=weights, **options)
         with ProcessPoolExecutor(
-            processes, initializer=_init_worker, initargs=(policy, config, weights, options)
+            int(processes), initializer=_init_worker, initargs=(policy, config, weights, options)
         ) as pool:
             results = dict(pool.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * processes))))
     else:

@@ -49,6 +49,15 @@ def test_bad_evaluations_are_refused_by_name(kwargs, match):
         evaluate(**args)
 
 
+def test_numpy_integers_count_as_integers():
+    import numpy as np
+
+    cfg, cases = _cases()
+    res = evaluate("orca", cases[:1], cfg, processes=np.int64(1))
+    assert res["summary"]["cases"] == 1
+    assert len(scenarios.test_set(np.int64(2), 2, seed=0, config=cfg)) == 4
+
+
 def test_worker_processes_need_a_policy_name():
     cfg, cases = _cases()
     with pytest.raises(ValueError, match="policy name"):
