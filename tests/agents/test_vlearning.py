@@ -102,17 +102,30 @@ class RandomPolicy:
         return getattr(self.p, k)
 
 
+def brisk_env(**kw):
+    """Short, brisk scenes: a run of a few episodes takes seconds."""
+    return small_env(area_size=6.0, min_travel=3.0, v_pref_range=(0.8, 1.2), **kw)
+
+
+def tiny_model(env, **settings):
+    """VLearning at its smallest, with ``settings`` overriding."""
+    smallest = {
+        "cases_per_episode": 1,
+        "init_cases": 2,
+        "init_epochs": 1,
+        "eval_interval": 100,
+        "gradient_steps": 1,
+        "num_validation_cases": 1,
+    }
+    return VLearning("ValueNetPolicy", env, seed=0, **{**smallest, **settings})
+
+
 @pytest.mark.slow
 def test_tiny_v_learning_run_learns(tmp_path):
     torch.manual_seed(0)
-    # Short, brisk scenes keep the run to seconds.
-    env = small_env(
-        norm="right", area_size=6.0, min_travel=3.0, v_pref_range=(0.8, 1.2), time_limit=12.0
-    )
-    model = VLearning(
-        "ValueNetPolicy",
+    env = brisk_env(norm="right", time_limit=12.0)
+    model = tiny_model(
         env,
-        seed=0,
         cases_per_episode=2,
         init_cases=20,
         init_epochs=5,
@@ -258,22 +271,6 @@ def test_update_settings_checks_every_setting_before_changing_any():
     assert model.gradient_steps == 7 and model.n_step is None
 
 
-def _quick_model(**kw):
-    env = small_env(area_size=6.0, min_travel=3.0, v_pref_range=(0.8, 1.2), time_limit=8.0)
-    return VLearning(
-        "ValueNetPolicy",
-        env,
-        seed=0,
-        cases_per_episode=1,
-        init_cases=2,
-        init_epochs=1,
-        eval_interval=100,
-        gradient_steps=1,
-        num_validation_cases=1,
-        **kw,
-    )
-
-
 @pytest.mark.parametrize("verbose", [0, 1])
 def test_learning_without_a_log_folder_leaves_nothing_in_the_temp_dir(
     tmp_path, monkeypatch, capsys, verbose
@@ -283,7 +280,7 @@ def test_learning_without_a_log_folder_leaves_nothing_in_the_temp_dir(
     # SB3's own default makes an empty SB3-<date> folder in the temp dir per learn.
     monkeypatch.delenv("SB3_LOGDIR", raising=False)
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
-    model = _quick_model(verbose=verbose)
+    model = tiny_model(brisk_env(time_limit=8.0), verbose=verbose)
     model.learn(2)
     model.learn(1, reset_num_timesteps=False)
     assert list(tmp_path.glob("SB3-*")) == []
@@ -300,7 +297,7 @@ def test_learning_without_a_log_folder_leaves_nothing_in_the_temp_dir(
 def test_a_logger_set_by_the_user_is_kept(tmp_path):
     from stable_baselines3.common.logger import configure
 
-    model = _quick_model()
+    model = tiny_model(brisk_env(time_limit=8.0))
     mine = configure(str(tmp_path / "mine"), ["csv"])
     model.set_logger(mine)
     model.learn(2)
