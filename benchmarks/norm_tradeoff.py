@@ -44,9 +44,9 @@ SWEEP_HEADER = (
 
 
 def norm_side_shares(summary: dict, policy: str) -> dict[str, float]:
-    """Per kind, the share (%) of the trajectories that violate one side's version of
-    eq. 6-8 which violate the other side's: those that keep ``policy``'s norm."""
-    keep = 0 if policy == "sa-cadrl-left" else 1  # [left, right]: rh keeps the right
+    """Per kind, the norm preference's share (%) on ``policy``'s side: of [left, right],
+    the right for rh and the left for lh."""
+    keep = 0 if policy == "sa-cadrl-left" else 1
     return {kind: summary["norm_preference"][kind][keep] for kind in NORM_KINDS}
 
 
@@ -112,7 +112,10 @@ def main() -> None:
         interacting=True,
         symmetric_fraction=scenarios.LAB_SYMMETRIC_FRACTION,
     )
-    recorded = agents.load_policy(args.policy, config, args.weights).lookahead.norm_window
+    try:
+        recorded = agents.load_policy(args.policy, config, args.weights).lookahead.norm_window
+    except (ValueError, OSError) as e:  # a corrupt file, or one for another norm or net
+        ap.error(str(e))
     windows = args.windows or [recorded]
     start = time.perf_counter()
     results: dict[str, dict] = {}

@@ -78,6 +78,22 @@ def test_the_norm_tradeoff_sweeps_q_n_beside_orca_and_none(tmp_path, monkeypatch
     assert table.strip().splitlines()[-1] in out
 
 
+def test_the_norm_tradeoff_refuses_weights_of_the_other_norm(run_script, tmp_path):
+    import agents
+
+    out = tmp_path / "out"
+    code, err = run_script(
+        "benchmarks/norm_tradeoff.py",
+        "--policy",
+        "sa-cadrl-left",
+        "--weights",
+        str(agents.weights_path("sa-cadrl-right")),
+        "--out",
+        str(out),
+    )
+    assert code == 2 and "trained with norm 'right'" in err and not out.exists()
+
+
 def _readme_python_blocks() -> list[str]:
     import re
 
