@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import numbers
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
@@ -23,7 +22,7 @@ from agents import load_policy
 from agents.base import Policy
 from agents.rollout import simulate
 from crowdnav_gym import metrics
-from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.config import CrowdNavConfig, is_integer
 from crowdnav_gym.scenarios import Case
 
 _WORKER: dict[str, Any] = {}
@@ -70,7 +69,7 @@ def evaluate(
         raise ValueError("evaluate: policy_options apply to a policy given by name")
     if len(cases) == 0:
         raise ValueError("evaluate: no cases; allowed: one or more test cases")
-    if isinstance(processes, bool) or not isinstance(processes, numbers.Integral) or processes < 1:
+    if not is_integer(processes) or processes < 1:
         raise ValueError(f"evaluate: processes {processes!r}; allowed: an integer >= 1")
     config = config or CrowdNavConfig(num_agents=max(c.num_agents for c in cases))
     jobs = [(i, c, seed + i) for i, c in enumerate(cases)]

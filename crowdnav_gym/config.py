@@ -7,6 +7,7 @@ field, the value and what is allowed, at construction, never later inside a step
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from typing import Any
@@ -31,6 +32,12 @@ REWARD_FIELDS = (
     "norm_penalty",
     "penalty_interval",
 )
+
+
+def is_integer(value: Any) -> bool:
+    """Whether ``value`` is an integer of any integer type (Python's or numpy's), and not
+    a bool: the counts that callers pass in (cases, processes)."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
 def _fail(name: str, value: Any, allowed: str) -> None:

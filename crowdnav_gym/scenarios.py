@@ -8,13 +8,12 @@ and preferred speeds (m/s) of every agent, agent 0 first. Generators take an exp
 from __future__ import annotations
 
 import math
-import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from crowdnav_gym.config import MAP_SCENARIOS, CrowdNavConfig
+from crowdnav_gym.config import MAP_SCENARIOS, CrowdNavConfig, is_integer
 
 #: Least surface gap between any two starts, and any two goals, of a generated case (m):
 #: the paper's desired minimum separation, so no case starts in collision or in contact.
@@ -399,7 +398,7 @@ def test_set(
     paper's left-right balanced test set (2 * num_cases cases); ``interacting`` as in
     :func:`random_case`. Each case is a :func:`symmetric_case` with probability
     ``symmetric_fraction`` (the lab's generator: ``LAB_SYMMETRIC_FRACTION``)."""
-    if isinstance(num_cases, bool) or not isinstance(num_cases, numbers.Integral) or num_cases < 0:
+    if not is_integer(num_cases) or num_cases < 0:
         raise ValueError(f"test_set num_cases {num_cases!r}; allowed: an integer >= 0")
     if not 0.0 <= symmetric_fraction <= 1.0:
         raise ValueError(f"symmetric_fraction {symmetric_fraction!r}; allowed: [0, 1]")
