@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -15,6 +16,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
 
 from agents.lookahead import check_norm_window
+from agents.paths import file_in_the_way
 from agents.sb3.policies import NETWORKS
 from agents.sb3.vlearning import SETTING_RANGES, VLearning, check_learning_rate
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
@@ -94,7 +96,12 @@ def train(
     ``norm_penalty``). ``lookahead_norm_window`` (s) is the window of the horizon over
     which it charges R_norm (the record's ``lookahead``;
     :attr:`agents.lookahead.Lookahead.norm_window`). The run's own episodes and
-    validations act with the env's q_n over the whole horizon."""
+    validations act with the env's q_n over the whole horizon.
+
+    ``out`` must name a file other than the record and the checkpoint written beside it
+    (so not a ``.json`` or ``.zip``) that can be written, and ``tensorboard_log`` a
+    folder that can be made, else :class:`SettingsError`."""
+    out = _check_paths(out, tensorboard_log)
     _check_int("episodes", episodes, 0, 10**9)
     _check_int("agents", agents, 2, 200)
     _check_int("seed", seed, 0, 2**32 - 1)
@@ -133,7 +140,6 @@ def train(
         # 0 asks for the fixed horizon (no lookahead distance).
         **({"horizon_distance": horizon_distance or None} if horizon_distance is not None else {}),
     }
-    out = Path(out)
     ckpt = out.with_suffix(".zip")
     slots = 1 if network == "cadrl" else agents - 1
     try:
@@ -203,6 +209,58 @@ def train(
     save_network(model.policy.value_net, out, metadata=_without_nan(summary))
     out.with_suffix(".json").write_text(json.dumps(record, indent=1, default=str))
     return record
+
+
+def _check_paths(out: Any, tensorboard_log: Any) -> Path:
+    """``out`` as a path, refused unless it names a weight file that can be written and
+    that the record and checkpoint beside it do not overwrite, and unless
+    ``tensorboard_log`` can be a folder: else a run fails, or loses its weights or its
+    checkpoint, only once it has trained."""
+    example = "e.g. runs/sa-cadrl-right.pt"
+    # Path("") is the current folder, so an empty name is caught before it becomes one.
+    if not isinstance(out, (str, Path)) or not str(out):
+        raise SettingsError(f"train out: got {out!r}; allowed: a weight file path ({example})")
+    text = str(out)
+    path = Path(out)
+    if text.endswith(("/", os.sep)) or path.is_dir() or path.name in ("", ".", ".."):
+        raise SettingsError(
+            f"train out: got {text!r}, a folder; allowed: a weight file path, {example}"
+        )
+    for suffix, what in ((".zip", "checkpoint"), (".json", "record")):
+        if path.suffix.lower() == suffix:
+            raise SettingsError(
+                f"train out: got {text!r}, but the {what} is written beside the weights as "
+                f"<out>{suffix}, the same file; allowed: a weight file path with another "
+                f"suffix, e.g. {str(path.with_suffix('.pt'))!r}"
+            )
+    for beside, what in (
+        (path.with_suffix(".json"), "record"),
+        (path.with_suffix(".zip"), "checkpoint"),
+    ):
+        if beside.is_dir():
+            raise SettingsError(
+                f"train out: got {text!r}, but {beside} (where its {what} goes) is a folder; "
+                "allowed: a weight file path whose .json and .zip are not folders"
+            )
+    blocker = file_in_the_way(path.parent)
+    if blocker is not None:
+        raise SettingsError(
+            f"train out: got {text!r}, but {blocker} is a file, not a folder; allowed: a "
+            f"weight file path in a folder, {example}"
+        )
+    if tensorboard_log is not None:
+        allowed = "a folder path (made if missing), or None for no TensorBoard log"
+        if not isinstance(tensorboard_log, (str, Path)) or not str(tensorboard_log):
+            raise SettingsError(
+                f"train tensorboard_log: got {tensorboard_log!r}; allowed: {allowed}"
+            )
+        blocker = file_in_the_way(Path(tensorboard_log))
+        if blocker is not None:
+            raise SettingsError(
+                f"train tensorboard_log: got {str(tensorboard_log)!r}, but {blocker} is a "
+                f"file, not a folder; allowed: {allowed}"
+            )
+    return path
 
 
 def _check_int(name: str, value: Any, lo: int, hi: int, note: str = "") -> None:

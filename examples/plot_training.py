@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
+from typing import Any
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
@@ -18,24 +20,30 @@ from matplotlib.figure import Figure
 WEIGHTS = Path(__file__).resolve().parents[1] / "agents" / "weights"
 
 
+KINDS = ("passing", "crossing", "overtaking")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("records", nargs="*", type=Path)
-    ap.add_argument("--out", type=Path, default=WEIGHTS / "training.png")
+    ap.add_argument("records", nargs="*", type=Path, help="the .json records of training runs")
+    # A string, not a Path: Path("") is the current folder, and the message should
+    # name what was typed.
+    ap.add_argument("--out", default=str(WEIGHTS / "training.png"), help="picture to write")
     args = ap.parse_args()
     records = args.records or sorted(WEIGHTS.glob("*.json"))
     if not records:
         raise SystemExit("no training records found")
+    # Everything is read and checked before anything is drawn or written.
+    curves = [read_curve(path, ap) for path in records]
+    out = check_out(args.out, ap)
     fig = Figure(figsize=(4.2 * len(records), 3.4), dpi=90)
     FigureCanvasAgg(fig)
-    for i, path in enumerate(records):
-        rec = json.loads(path.read_text())
-        curve = rec["training_curve"]
+    for i, (path, curve) in enumerate(zip(records, curves, strict=True)):
         ep = [c["episode"] for c in curve]
         ax = fig.add_subplot(1, len(records), i + 1)
         ax.plot(ep, [c["success_rate"] for c in curve], label="success %")
         ax.plot(ep, [c["collision_rate"] for c in curve], label="collision %")
-        for kind in ("passing", "crossing", "overtaking"):
+        for kind in KINDS:
             ax.plot(
                 ep,
                 [c["norm_preference"][kind][1] for c in curve],
@@ -48,8 +56,72 @@ def main() -> None:
         if i == 0:
             ax.legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(args.out)
-    print(f"wrote {args.out}")
+    fig.savefig(out)
+    print(f"wrote {out}")
+
+
+def read_curve(path: Path, ap: argparse.ArgumentParser) -> list[dict[str, Any]]:
+    """The training curve of the record at ``path``, or a usage error naming why it has
+    none (each of these was once a traceback)."""
+    allowed = "the .json record written beside a weight file (e.g. agents/weights/cadrl.json)"
+    if path.is_dir():
+        ap.error(f"record {path} is a folder; allowed: {allowed}")
+    if not path.is_file():
+        ap.error(f"record {path}: no such file; allowed: {allowed}")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        # A weight file (.pt) is a zip, not text: the commonest mix-up.
+        ap.error(f"record {path} is not text (a weight file?); allowed: {allowed}")
+    except OSError as e:
+        ap.error(f"record {path} cannot be read ({e.strerror}); allowed: {allowed}")
+    try:
+        rec = json.loads(text)
+    except json.JSONDecodeError as e:
+        ap.error(f"record {path} is not valid JSON ({e}); allowed: {allowed}")
+    curve = rec.get("training_curve") if isinstance(rec, dict) else None
+    if not isinstance(curve, list):
+        ap.error(f"record {path} has no training_curve list; allowed: {allowed}")
+    for i, c in enumerate(curve):
+        if not _is_validation(c):
+            ap.error(
+                f"record {path}: training_curve[{i}] is not a validation (episode, "
+                "success_rate, collision_rate and norm_preference of passing, crossing and "
+                f"overtaking); allowed: {allowed}"
+            )
+    return curve
+
+
+def _is_validation(c: Any) -> bool:
+    if not isinstance(c, dict) or not {"episode", "success_rate", "collision_rate"} <= set(c):
+        return False
+    pref = c.get("norm_preference")
+    return isinstance(pref, dict) and all(
+        isinstance(pref.get(kind), list) and len(pref[kind]) == 2 for kind in KINDS
+    )
+
+
+def check_out(out: str, ap: argparse.ArgumentParser) -> Path:
+    """``--out`` as a path, or a usage error: matplotlib would fail on a missing folder
+    or an unknown format only after drawing, and given a folder or no extension it
+    writes <out>.png instead."""
+    formats = FigureCanvasAgg.get_supported_filetypes()
+    exts = ", ".join(f".{f}" for f in sorted(formats))
+    path = Path(out)
+    if not out:
+        ap.error(f"--out is empty; allowed: a picture path ending in one of {exts}")
+    if out.endswith(("/", os.sep)) or path.is_dir():
+        ap.error(
+            f"--out {out} is a folder; allowed: a picture path, e.g. {path / 'training.png'}, "
+            f"ending in one of {exts}"
+        )
+    if path.suffix[1:].lower() not in formats:
+        what = f"format {path.suffix!r} cannot be written" if path.suffix else "no extension"
+        ap.error(f"--out {out}: {what}; allowed: a picture path ending in one of {exts}")
+    if not path.parent.is_dir():
+        why = "is a file, not a folder" if path.parent.exists() else "does not exist"
+        ap.error(f"--out {out}: {path.parent} {why}; allowed: a picture path in an existing folder")
+    return path
 
 
 if __name__ == "__main__":

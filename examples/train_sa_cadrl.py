@@ -6,8 +6,9 @@
 Writes the weights (``--out``), a JSON record beside them (command, seed, commit,
 training curve, final validation metrics) and a resumable checkpoint (``.zip``): run the
 same command again after a kill and it carries on from the last checkpoint. Settings out
-of range, and a checkpoint trained otherwise than asked, are usage errors before any
-training.
+of range, an output path that cannot be written (or whose checkpoint would overwrite
+its weights), and a checkpoint trained otherwise than asked, are usage errors before
+any training.
 """
 
 from __future__ import annotations
@@ -26,9 +27,14 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--network", choices=["symmetric", "cadrl"], default="symmetric")
-    ap.add_argument("--out", required=True, help="weight file to write (.pt)")
+    ap.add_argument(
+        "--out",
+        required=True,
+        help="weight file to write, e.g. runs/m.pt; its record and checkpoint go beside "
+        "it as runs/m.json and runs/m.zip, so not a .json or .zip",
+    )
     ap.add_argument("--checkpoint-every", type=int, default=25)
-    ap.add_argument("--tensorboard", default=None, help="TensorBoard log folder")
+    ap.add_argument("--tensorboard", default=None, help="TensorBoard log folder (made if missing)")
     ap.add_argument("--progress-bar", action="store_true")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--eval-interval", type=int, default=25)
