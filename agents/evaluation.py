@@ -8,8 +8,10 @@ bit for bit (each case has its own seeded generator).
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
+import os
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
@@ -20,6 +22,7 @@ import numpy as np
 
 from agents import load_policy
 from agents.base import Policy
+from agents.paths import file_in_the_way
 from agents.rollout import simulate
 from crowdnav_gym import metrics
 from crowdnav_gym.config import CrowdNavConfig, is_integer
@@ -79,10 +82,14 @@ def evaluate(
         # Loaded here first so that a bad name, weight file or option is refused by
         # name, not as a broken worker pool.
         load_policy(policy, config, weights=weights, **options)
+        # No more workers than cases: the rest would only load the policy and sit idle
+        # (64 for 2 cases took 86 s). Each case has its own seeded generator, so how the
+        # cases are shared out does not change a figure.
+        workers = min(int(processes), len(jobs))
         with ProcessPoolExecutor(
-            int(processes), initializer=_init_worker, initargs=(policy, config, weights, options)
+            workers, initializer=_init_worker, initargs=(policy, config, weights, options)
         ) as pool:
-            results = dict(pool.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * processes))))
+            results = dict(pool.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * workers))))
     else:
         _WORKER["policy"] = (
             load_policy(policy, config, weights=weights, **options)
@@ -98,6 +105,46 @@ def evaluate(
         "summary": metrics.summarize(per_case),
         "cases": [asdict(m) for m in per_case],
     }
+
+
+# The benchmark scripts' checks of their input, shared here rather than copied into each
+# script: each turns input that would fail only after minutes of work into an argparse
+# usage error (exit code 2) that names the argument, before that work starts.
+
+
+def load_policy_or_usage_error(
+    ap: argparse.ArgumentParser,
+    what: str,
+    name: str,
+    config: CrowdNavConfig,
+    weights: str | Path | None = None,
+    **options: Any,
+) -> Policy:
+    """:func:`agents.load_policy` ``(name, config, weights, **options)``, or a usage error
+    of ``ap`` that starts with ``what`` (e.g. ``"--weights"``) and says why the weights
+    cannot be used, naming the file: a missing, corrupt or truncated one, or one trained
+    for another norm, network or slot count."""
+    try:
+        return load_policy(name, config, weights=weights, **options)
+    except (ValueError, OSError) as err:  # load_policy's refusals; an OSError: unreadable
+        ap.error(f"{what}: {err}")
+
+
+def out_dir_or_usage_error(ap: argparse.ArgumentParser, what: str, path: str | Path) -> Path:
+    """The folder ``path`` for a script's results, made now; a usage error of ``ap``
+    starting with ``what`` (e.g. ``"--out DIR"``) if it, or a folder above it, is an
+    existing file, or if it cannot be made or written to."""
+    out = Path(path)
+    blocker = file_in_the_way(out)
+    if blocker is not None:
+        ap.error(f"{what}: {blocker} is a file; allowed: an existing or new folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        ap.error(f"{what}: cannot make the folder: {err}")
+    if not os.access(out, os.W_OK | os.X_OK):
+        ap.error(f"{what}: the folder is not writable")
+    return out
 
 
 def _fmt(x: float, digits: int = 2) -> str:

@@ -24,8 +24,8 @@ import time
 
 import numpy as np
 
-from agents import load_policy
 from agents.cli import integer
+from agents.evaluation import load_policy_or_usage_error
 from crowdnav_gym import CrowdNavConfig, CrowdNavEnv
 from crowdnav_gym.metrics import VIOLATION_TIME, norm_violation_times
 from crowdnav_gym.norms import NORM_KINDS
@@ -89,13 +89,29 @@ def main() -> None:
     ap.add_argument("--cases", type=integer(1, 100_000), default=20, help="cases per scenario")
     ap.add_argument("--agents", type=integer(1, 200), default=4)
     ap.add_argument("--seed", type=integer(0, 2**31), default=0)
-    ap.add_argument("--weights", default=None, help="weights file of sa-cadrl-right")
-    ap.add_argument("--untrained", action="store_true", help="a fresh, untrained network")
+    # One network or the other: --untrained would silently ignore --weights.
+    net = ap.add_mutually_exclusive_group()
+    net.add_argument("--weights", default=None, help="weights file of sa-cadrl-right")
+    net.add_argument("--untrained", action="store_true", help="a fresh, untrained network")
     ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
     args = ap.parse_args()
+    # A scenario named twice would run (and print) twice; once each, in the order given.
+    args.scenarios = list(dict.fromkeys(args.scenarios))
     import torch
 
     torch.set_num_threads(1)
+    # Every scenario's and vehicle's policy is loaded before the first episode, so that a
+    # weight file it cannot use (missing, corrupt, or for another norm or network) is a
+    # usage error now rather than a traceback after the rows before it.
+    what = "--weights" if args.weights else "sa-cadrl-right's shipped weights"
+    configs, policies = {}, {}
+    for scenario in args.scenarios:
+        base = CrowdNavConfig(num_agents=args.agents, scenario=scenario, norm="right")
+        for vehicle in VEHICLES:
+            configs[scenario, vehicle] = config = base.replace(vehicle=vehicle)
+            policies[scenario, vehicle] = load_policy_or_usage_error(
+                ap, what, "sa-cadrl-right", config, args.weights, untrained=args.untrained
+            )
     print(
         f"sa-cadrl-right ({'untrained' if args.untrained else args.weights or 'shipped weights'}), "
         f"{args.agents} agents, {args.cases} cases per scenario, ORCA crowd"
@@ -109,11 +125,8 @@ def main() -> None:
         base = CrowdNavConfig(num_agents=args.agents, scenario=scenario, norm="right")
         cases = draw_cases(base, args.cases, args.seed, base.max_linear_speed)
         for vehicle in VEHICLES:
-            config = base.replace(vehicle=vehicle)
-            env = CrowdNavEnv(config=config)
-            policy = load_policy(
-                "sa-cadrl-right", config, weights=args.weights, untrained=args.untrained
-            )
+            env = CrowdNavEnv(config=configs[scenario, vehicle])
+            policy = policies[scenario, vehicle]
             t0 = time.perf_counter()
             rows = [run_episode(env, policy, c, args.seed + i) for i, c in enumerate(cases)]
             print(f"| {scenario} | {vehicle} | {summary(rows)} | {time.perf_counter() - t0:.0f} |")

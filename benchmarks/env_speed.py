@@ -49,7 +49,10 @@ def main() -> None:
     for n in (2, 4, 10):
         base = None
         for crowd in ("noncooperative", "static", "orca"):
-            sps = steps_per_second(n, crowd, args.steps if crowd != "orca" else args.steps // 4)
+            # The ORCA crowd is slower, so it runs a quarter of the steps, but at least
+            # one: --steps below 4 would time no step and divide by zero.
+            steps = args.steps if crowd != "orca" else max(1, args.steps // 4)
+            sps = steps_per_second(n, crowd, steps)
             base = base or sps
             print(f"{n:>6} {crowd:>15} {sps:>10.0f} {1e6 / sps:>9.1f} {sps / base:>10.2f}")
     print(f"numpy {np.__version__}")

@@ -28,7 +28,14 @@ from pathlib import Path
 
 import agents
 from agents.cli import integer, number
-from agents.evaluation import TABLE_HEADER, evaluate, markdown_row, write_json
+from agents.evaluation import (
+    TABLE_HEADER,
+    evaluate,
+    load_policy_or_usage_error,
+    markdown_row,
+    out_dir_or_usage_error,
+    write_json,
+)
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.norms import NORM_KINDS
@@ -100,10 +107,20 @@ def main() -> None:
         ap.error(f"{args.policy}: no shipped weights; pass --weights PATH")
     if args.weights is not None and not Path(args.weights).is_file():
         ap.error(f"--weights {args.weights}: no such file")
+    # A repeated value would sweep the same setting twice under one JSON key; once each.
+    args.norm_penalties = list(dict.fromkeys(args.norm_penalties))
+    if args.windows is not None:
+        args.windows = list(dict.fromkeys(args.windows))
 
     n = args.agents
     seed = 4037 + n if args.seed is None else args.seed
     config = CrowdNavConfig(num_agents=n, num_slots=3)
+    what = "--weights" if args.weights else f"{args.policy}'s shipped weights"
+    policy = load_policy_or_usage_error(ap, what, args.policy, config, args.weights)
+    recorded = policy.lookahead.norm_window
+    windows = args.windows or [recorded]
+    # Made now, not after the sweep: an --out that is a file fails before minutes of work.
+    out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
     cases = scenarios.test_set(
         args.cases,
         n,
@@ -112,11 +129,6 @@ def main() -> None:
         interacting=True,
         symmetric_fraction=scenarios.LAB_SYMMETRIC_FRACTION,
     )
-    try:
-        recorded = agents.load_policy(args.policy, config, args.weights).lookahead.norm_window
-    except (ValueError, OSError) as e:  # a corrupt file, or one for another norm or net
-        ap.error(str(e))
-    windows = args.windows or [recorded]
     start = time.perf_counter()
     results: dict[str, dict] = {}
     reference_rows = []
@@ -177,8 +189,6 @@ def main() -> None:
             verdict,
         ]
     )
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     (out / "norm_tradeoff.md").write_text(md + "\n")
     write_json(
         {"seconds": seconds, "targets": TARGETS, "settings_meeting_both": both, **results},

@@ -13,7 +13,9 @@ row, average minimum separation 0.13 m, shows its set is of that kind).
         [--policies NAME ...] [--weights NAME=PATH ...]
 
 Every agent of a case runs the same policy (as in the paper). Prints our table beside
-the paper's figures and writes ``table1.json`` and ``table1.md`` to ``--out``.
+the paper's figures and writes ``table1.json`` and ``table1.md`` to ``--out``. Any
+``--agents`` count runs; the paper has figures for 2 and 4 only, and shows ``-`` for
+others. A policy or agent count named twice runs once, in the order first named.
 ``--weights sa-cadrl-right=runs/mine.pt`` puts your own trained weights in a policy's
 row. Each value policy scores its lookahead with the reward its weight file records
 (the one it was trained with; see :func:`agents.load_policy`), so weights trained with
@@ -29,7 +31,14 @@ from pathlib import Path
 
 import agents
 from agents.cli import integer, number
-from agents.evaluation import TABLE_HEADER, evaluate, markdown_row, write_json
+from agents.evaluation import (
+    TABLE_HEADER,
+    evaluate,
+    load_policy_or_usage_error,
+    markdown_row,
+    out_dir_or_usage_error,
+    write_json,
+)
 from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import CrowdNavConfig
 
@@ -55,6 +64,9 @@ PAPER = {
     (4, "sa-cadrl-left"): "0.49 / 0.69 / 1.00 | 0.155 / 0.178 | 83 / 17 | 67 / 33 | 73 / 27",
     (4, "sa-cadrl-right"): "0.46 / 1.63 / 1.02 | 0.155 / 0.180 | 12 / 88 | 29 / 71 | 30 / 70",
 }
+#: The paper's cells for an agent count it has no figures for (it has 2 and 4): one "-"
+#: per column, so that the markdown row has as many cells as its header.
+NO_PAPER = " | ".join(["-"] * 5)
 
 
 def _norm_split_row(label: str, n: int, res: dict, cases: list) -> str:
@@ -92,6 +104,8 @@ def _weights(ap: argparse.ArgumentParser, pairs: list[str]) -> dict[str, str]:
             ap.error(f"--weights {pair!r}: unknown value policy {name!r}; allowed: {allowed}")
         if not Path(path).is_file():
             ap.error(f"--weights {pair!r}: no such file {path!r}")
+        if out.get(name, path) != path:  # which one the row would run is unclear
+            ap.error(f"--weights {name}: given twice, {out[name]!r} and {path!r}; allowed: one")
         out[name] = path
     return out
 
@@ -133,16 +147,25 @@ def main() -> None:
         help="weight file for a value policy instead of the shipped one (repeatable)",
     )
     args = ap.parse_args()
+    # A repeated name would run (and print) the same row twice and keep only one in the
+    # JSON; run each once, in the order given, and record the lists as run.
+    args.policies = list(dict.fromkeys(args.policies))
+    args.agents = list(dict.fromkeys(args.agents))
     weights = _weights(ap, args.weights)
     unused = sorted(set(weights) - set(args.policies))
     if unused:
         ap.error(f"--weights for {', '.join(unused)}, which --policies leaves out")
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    configs = {n: CrowdNavConfig(num_agents=n, num_slots=3) for n in args.agents}
+    # Every weight file is loaded for every agent count before the first row runs, so
+    # that one it cannot use (corrupt, or for another norm or network) stops the run now
+    # rather than as a traceback after the rows before it.
+    for name, path in weights.items():
+        for config in configs.values():
+            load_policy_or_usage_error(ap, f"--weights {name}", name, config, path)
+    out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
     results, rows, paper_rows, split_rows = {}, [], [], []
     start = time.perf_counter()
-    for n in args.agents:
-        config = CrowdNavConfig(num_agents=n, num_slots=3)
+    for n, config in configs.items():
         cases = scenarios.test_set(
             args.cases,
             n,
@@ -171,7 +194,7 @@ def main() -> None:
             label += f" ({path})" if path else ""
             rows.append(markdown_row(label, n, res["summary"]))
             split_rows.append(_norm_split_row(label, n, res, cases))
-            paper_rows.append(f"| {n} | {LABELS[name]} | {PAPER[(n, name)]} |")
+            paper_rows.append(f"| {n} | {LABELS[name]} | {PAPER.get((n, name), NO_PAPER)} |")
             print(rows[-1], flush=True)
     seconds = time.perf_counter() - start
     md = "\n".join(

@@ -34,6 +34,9 @@ import crowdnav_gym  # noqa: F401  (registers CrowdNav-v0)
 from agents.cli import integer
 from agents.sb3 import VLearning
 
+#: The most agents the run can train with: its network has a neighbour slot for each
+#: other agent (num_slots = agents - 1), and CrowdNavConfig allows at most 64 slots.
+MAX_AGENTS = 65
 #: The side each norm passes on in the canonical passing case, and overtakes on.
 SIDES = {"right": ("right", "left"), "left": ("left", "right")}
 
@@ -83,7 +86,13 @@ def main() -> None:
     ap.add_argument("--episodes", type=integer(1, 10**7), default=300)
     ap.add_argument("--eval-interval", type=integer(1, 10**7), default=25)
     ap.add_argument("--norm", choices=sorted(SIDES), default="right")
-    ap.add_argument("--agents", type=integer(2, 200), default=4)
+    ap.add_argument(
+        "--agents",
+        type=integer(2, MAX_AGENTS),
+        default=4,
+        help=f"agents per scene, 2 to {MAX_AGENTS} (the network has one neighbour slot "
+        f"per other agent, and a config allows at most {MAX_AGENTS - 1})",
+    )
     ap.add_argument("--seed", type=integer(0, 2**31), default=0)
     args = ap.parse_args()
     if args.episodes < args.eval_interval or args.eval_interval < 1:
