@@ -105,6 +105,12 @@ class ValueNetPolicy(BasePolicy):
                 f"observation space {observation_space.shape} does not match the config's "
                 f"joint state ({self.config.obs_dim},)"
             )
+        # Numpy numbers as Python's: the agents-level policy's checks take Python floats
+        # (np.float32 would be refused as "not in [0, 100]"), and SB3 saves these as JSON.
+        horizon, turn_cost, speed_cost, horizon_distance, shortest_horizon = (
+            v.item() if isinstance(v, np.generic) else v
+            for v in (horizon, turn_cost, speed_cost, horizon_distance, shortest_horizon)
+        )
         self.network = network
         self.horizon = horizon
         self.horizon_distance = horizon_distance
@@ -144,9 +150,25 @@ class ValueNetPolicy(BasePolicy):
     def forward(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
         return self._predict(obs, deterministic)
 
+    def predict(
+        self,
+        observation: Any,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        """SB3's ``predict``, with the observation checked as :meth:`agents.base.Policy.act`
+        checks it: ``ValueError`` naming its shape and the joint state's size, or NaN and
+        inf, which the lookahead would score as NaN everywhere, so that argmax would
+        silently return action 0."""
+        self.agent_policy.check_observations(observation)
+        return super().predict(observation, state, episode_start, deterministic)
+
     def _predict(self, observation: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
         """Greedy actions (B,) of joint states (B, D); exploration is the algorithm's."""
-        obs = observation.detach().cpu().numpy().astype(np.float64)
+        # ``forward`` reaches here without ``predict``: the same check, as cheap as it is
+        # beside the lookahead.
+        obs, _ = self.agent_policy.check_observations(observation.detach().cpu().numpy())
         return torch.as_tensor(self.agent_policy.greedy(obs), device=observation.device)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:

@@ -15,9 +15,11 @@ reports (and the progress bar shows).
 
 from __future__ import annotations
 
+import io
+import os
 import sys
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch
@@ -30,9 +32,10 @@ from stable_baselines3.common.type_aliases import MaybeCallback
 from agents.lookahead import GAMMA_PER_METRE
 from agents.rollout import Rollout, simulate, simulate_many
 from agents.sb3.experience import ExperienceSet, find_values
+from agents.sb3.model_files import check_load_env, crowdnav_config, model_source, read_model, rewind
 from agents.sb3.policies import LEGACY_LOOKAHEAD, LOOKAHEAD_DEFAULTS, ValueNetPolicy
 from crowdnav_gym import metrics, scenarios
-from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.config import CrowdNavConfig, is_integer
 from crowdnav_gym.crowd import make_crowd
 from crowdnav_gym.scenarios import Case
 
@@ -110,12 +113,46 @@ class VLearning(BaseAlgorithm):
         device: str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
+        # Every setting is checked before SB3 wraps the env or anything is built, so a bad
+        # one costs nothing and is named, not found later as NaN values or a bare
+        # TypeError deep in the buffers.
         if not callable(learning_rate):
-            check_learning_rate(learning_rate)
+            # SB3's schedule takes Python numbers only (np.float32 fails its assert).
+            learning_rate = check_learning_rate(learning_rate)
         if seed is not None and not (
             isinstance(seed, (int, np.integer)) and 0 <= seed < 2**32 and seed is not True
         ):
             raise ValueError(f"VLearning seed: got {seed!r}; allowed: None or [0, 2**32 - 1]")
+        fixed = {
+            "mirror_prob": mirror_prob,
+            "mirror_both": mirror_both,
+            "exploration_fraction": exploration_fraction,
+            "experience_size": experience_size,
+            "bad_experience_size": bad_experience_size,
+            "init_cases": init_cases,
+            "init_epochs": init_epochs,
+            "num_validation_cases": num_validation_cases,
+            "max_agents": max_agents,
+            "gamma": gamma,
+        }
+        for name, value in fixed.items():
+            _check(name, value, FIXED_RANGES[name])
+        settings = {
+            "cases_per_episode": cases_per_episode,
+            "exploration_initial_eps": exploration_initial_eps,
+            "exploration_final_eps": exploration_final_eps,
+            "batch_size": batch_size,
+            "gradient_steps": gradient_steps,
+            "bad_fraction": bad_fraction,
+            "eval_interval": eval_interval,
+            "n_step": n_step,
+            "interacting_fraction": interacting_fraction,
+            "symmetric_fraction": symmetric_fraction,
+        }
+        _check_settings(settings)
+        # An env id (str) is made by SB3 below; _env_config checks what it makes.
+        if env is not None and not isinstance(env, str):
+            crowdnav_config(env)
         # The lookahead's horizons are saved with the model, so that a checkpoint resumes
         # with the horizons it was trained with, whatever the defaults later become.
         policy_kwargs = {**LOOKAHEAD_DEFAULTS, **(policy_kwargs or {})}
@@ -137,32 +174,9 @@ class VLearning(BaseAlgorithm):
             supported_action_spaces=(spaces.Discrete,),
             support_multi_env=True,
         )
-        _check("mirror_prob", mirror_prob, 0.0, 1.0)
-        _check("exploration_fraction", exploration_fraction, 0.0, 1.0)
-        _check("init_cases", init_cases, 0, 10**7)
-        _check("init_epochs", init_epochs, 0, 10**6)
-        self.update_settings(
-            cases_per_episode=cases_per_episode,
-            exploration_initial_eps=exploration_initial_eps,
-            exploration_final_eps=exploration_final_eps,
-            batch_size=batch_size,
-            gradient_steps=gradient_steps,
-            bad_fraction=bad_fraction,
-            eval_interval=eval_interval,
-            n_step=n_step,
-            interacting_fraction=interacting_fraction,
-            symmetric_fraction=symmetric_fraction,
-        )
-        self.max_agents = max_agents
-        self.exploration_fraction = exploration_fraction
-        self.mirror_prob = mirror_prob
-        self.mirror_both = bool(mirror_both)
-        self.experience_size = experience_size
-        self.bad_experience_size = bad_experience_size
-        self.init_cases = init_cases
-        self.init_epochs = init_epochs
-        self.num_validation_cases = num_validation_cases
-        self.gamma = gamma
+        self.update_settings(**settings)
+        for name, value in fixed.items():
+            setattr(self, name, _plain(value))
         self.initialised = False
         self.exploration_rate = exploration_initial_eps
         self.eval_history: list[dict[str, Any]] = []
@@ -174,15 +188,9 @@ class VLearning(BaseAlgorithm):
         """Set any of ``SETTING_RANGES``' settings (``n_step`` may also be None: one-step
         targets); a resumed run changes them this way. Raises ``ValueError`` naming the
         setting and its range, before changing any."""
+        _check_settings(settings)
         for name, value in settings.items():
-            if name not in SETTING_RANGES:
-                raise ValueError(
-                    f"VLearning setting {name!r}; allowed: {', '.join(SETTING_RANGES)}"
-                )
-            if not (name == "n_step" and value is None):
-                _check(name, value, *SETTING_RANGES[name])
-        for name, value in settings.items():
-            setattr(self, name, value)
+            setattr(self, name, _plain(value))
 
     # -- set-up ---------------------------------------------------------------------
     def _setup_model(self) -> None:
@@ -219,7 +227,7 @@ class VLearning(BaseAlgorithm):
         """The env's config; for a model loaded without an env, the config it was saved
         with."""
         if self.env is not None:
-            return self.env.get_attr("config")[0]
+            return crowdnav_config(self.env)
         saved = getattr(self, "env_config", None)
         if saved is None:
             raise ValueError(
@@ -227,6 +235,51 @@ class VLearning(BaseAlgorithm):
                 "before the config was stored with them load only with env=...)"
             )
         return CrowdNavConfig.from_kwargs(**saved)
+
+    @classmethod
+    def load(  # type: ignore[override]
+        cls,
+        path: str | os.PathLike[str] | io.BufferedIOBase,
+        env: Any = None,
+        device: torch.device | str = "auto",
+        custom_objects: dict[str, Any] | None = None,
+        print_system_info: bool = False,
+        force_reset: bool = True,
+        **kwargs: Any,
+    ) -> VLearning:
+        """SB3's ``load``, with the file and the env checked first. Raises
+        ``FileNotFoundError`` for a missing file and ``ValueError`` naming the file for
+        anything but a model zip of :meth:`save` (a weight file, a corrupt zip, another
+        algorithm's model), for an env that is not CrowdNav or has another slot count or
+        action set than the model, and for a setting in ``kwargs`` out of its range."""
+        source, name = model_source(path)
+        data = read_model(source, name, custom_objects)
+        if env is not None:
+            check_load_env(name, data, env)
+        # SB3 sets ``kwargs`` on the loaded model as they are: check those with ranges.
+        for key, value in kwargs.items():
+            if key in SETTING_RANGES:
+                _check(key, value, SETTING_RANGES[key])
+            elif key in FIXED_RANGES:
+                _check(key, value, FIXED_RANGES[key])
+            elif key == "learning_rate" and not callable(value):
+                check_learning_rate(value)
+            kwargs[key] = _plain(value)
+        return super().load(
+            rewind(source),
+            env=env,
+            device=device,
+            custom_objects=custom_objects,
+            print_system_info=print_system_info,
+            force_reset=force_reset,
+            **kwargs,
+        )
+
+    def _setup_lr_schedule(self) -> None:
+        # SB3 takes a constant rate only as a Python number (np.float32 fails its assert);
+        # agents.training sets learning_rate directly on a resumed model.
+        self.learning_rate = _plain(self.learning_rate)
+        super()._setup_lr_schedule()
 
     def _excluded_save_params(self) -> list[str]:
         return [
@@ -401,9 +454,23 @@ class VLearning(BaseAlgorithm):
         reset_num_timesteps: bool = True,
         progress_bar: bool = False,
     ) -> VLearning:
-        """Run ``total_timesteps`` episodes of Algorithm 1."""
+        """Run ``total_timesteps`` episodes of Algorithm 1 (more, with
+        ``reset_num_timesteps=False``). Raises ``ValueError`` before any work for a count
+        that is not an integer >= 1 or a model without an env."""
+        # SB3 compares the count with num_timesteps: -1 or NaN would run nothing, 1.5 two
+        # episodes, and "2" or None fail with a bare TypeError.
+        if not is_integer(total_timesteps) or total_timesteps < 1:
+            raise ValueError(
+                f"VLearning.learn total_timesteps: got {total_timesteps!r}; allowed: an "
+                "integer >= 1 (Algorithm 1 episodes)"
+            )
+        if self.env is None:  # SB3 would fail a bare assert in _setup_learn
+            raise ValueError(
+                "VLearning.learn needs an env: load the model with VLearning.load(path, "
+                "env=env) or call model.set_env(env)"
+            )
         total, callback = self._setup_learn(
-            total_timesteps, callback, reset_num_timesteps, tb_log_name, progress_bar
+            int(total_timesteps), callback, reset_num_timesteps, tb_log_name, progress_bar
         )
         callback.on_training_start(locals(), globals())
         if not self.initialised:
@@ -463,38 +530,113 @@ class VLearning(BaseAlgorithm):
         self.policy.sync_target()
 
 
+class Range(NamedTuple):
+    """The values a setting allows: an integer in [lo, hi] where both bounds are ints (a
+    count), True or False where both are bools (a flag), else any number in [lo, hi]
+    ((lo, hi] with ``lo_open``). Numpy numbers count as numbers. ``none``, where given,
+    says what None means, and allows it; ``note`` says what the setting is, for the
+    message."""
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    none: str | None = None
+    note: str = ""
+
+
 #: The settings a resumed run may change (:meth:`VLearning.update_settings`): case
 #: sampling, exploration, value targets and the fitting schedule, with their ranges.
-SETTING_RANGES: dict[str, tuple[float, float]] = {
-    "cases_per_episode": (1, 10_000),
-    "exploration_initial_eps": (0.0, 1.0),
-    "exploration_final_eps": (0.0, 1.0),
-    "batch_size": (1, 10**7),
-    "gradient_steps": (0, 10**6),
-    "bad_fraction": (0.0, 1.0),
-    "eval_interval": (1, 10**7),
-    "n_step": (1, 10**6),
-    "interacting_fraction": (0.0, 1.0),
-    "symmetric_fraction": (0.0, 1.0),
+SETTING_RANGES: dict[str, Range] = {
+    "cases_per_episode": Range(1, 10_000),
+    "exploration_initial_eps": Range(0.0, 1.0),
+    "exploration_final_eps": Range(0.0, 1.0),
+    "batch_size": Range(1, 10**7),
+    "gradient_steps": Range(0, 10**6),
+    "bad_fraction": Range(0.0, 1.0),
+    "eval_interval": Range(1, 10**7),
+    "n_step": Range(1, 10**6, none="whole returns, bootstrapped only at a time-out"),
+    "interacting_fraction": Range(0.0, 1.0),
+    "symmetric_fraction": Range(0.0, 1.0),
+}
+
+#: The settings fixed when a model is made: used up at the start (line 1's ORCA
+#: regression), or shaping the buffers, the case draw and the value targets for the whole
+#: run. A resumed run keeps them (``agents.training`` refuses a change).
+FIXED_RANGES: dict[str, Range] = {
+    "mirror_prob": Range(0.0, 1.0),
+    "mirror_both": Range(False, True),
+    "exploration_fraction": Range(0.0, 1.0),
+    # E and E_b are allocated in full up front (float32 (capacity, obs_dim)).
+    "experience_size": Range(1, 10**8),
+    "bad_experience_size": Range(1, 10**8),
+    "init_cases": Range(0, 10**7),
+    "init_epochs": Range(0, 10**6),
+    "num_validation_cases": Range(0, 10**5),
+    # Algorithm 1 draws p ~ U(2, n) agents per case.
+    "max_agents": Range(2, 1000, none="the env's num_agents"),
+    # gamma^(d) discounts a reward d metres of travel away: 0 would leave no value but
+    # the next step's, above 1 the values grow with the way to go, NaN makes them NaN.
+    "gamma": Range(
+        0.0,
+        1.0,
+        lo_open=True,
+        note="discount per metre at preferred speed; the paper's 0.97 per 0.5 m is "
+        f"{GAMMA_PER_METRE:.4f}",
+    ),
 }
 
 
-def check_learning_rate(lr: Any) -> None:
-    """Raises ``ValueError`` unless ``lr`` is a number in (0, 1]."""
-    if isinstance(lr, bool) or not isinstance(lr, (int, float)) or not 0.0 < lr <= 1.0:
+def check_learning_rate(lr: Any) -> float:
+    """``lr`` as a Python float; raises ``ValueError`` unless it is a number (numpy's too)
+    in (0, 1]."""
+    number = isinstance(lr, (int, float, np.integer, np.floating)) and not isinstance(lr, bool)
+    if not (number and 0.0 < lr <= 1.0):  # NaN fails the comparison
         raise ValueError(
             f"VLearning learning_rate: got {lr!r}; allowed: (0, 1] or a schedule (a "
             "callable of the remaining progress)"
         )
+    return float(lr)
 
 
-def _check(name: str, value: float, lo: float, hi: float) -> None:
-    """Integer bounds ask for an integer (a count), float bounds for any number."""
-    counts = isinstance(lo, int) and isinstance(hi, int)
-    kinds = (int, np.integer) if counts else (int, float, np.integer, np.floating)
-    if isinstance(value, bool) or not isinstance(value, kinds) or not lo <= value <= hi:
-        allowed = f"an integer in [{lo}, {hi}]" if counts else f"[{lo}, {hi}]"
-        raise ValueError(f"VLearning {name}: got {value!r}; allowed: {allowed}")
+def _check(name: str, value: Any, allowed: Range) -> None:
+    """Raises ``ValueError`` naming ``name``, ``value`` and ``allowed`` unless ``value``
+    is one of the values ``allowed`` describes (see :class:`Range`)."""
+    lo, hi = allowed.lo, allowed.hi
+    if value is None and allowed.none is not None:
+        return
+    if isinstance(lo, bool) and isinstance(hi, bool):
+        # Any truthy value would pass bool(); a string such as "no" is almost surely a
+        # mistake, not True.
+        ok = isinstance(value, (bool, np.bool_))
+        text = "True or False"
+    else:
+        counts = isinstance(lo, int) and isinstance(hi, int)
+        kinds = (int, np.integer) if counts else (int, float, np.integer, np.floating)
+        ok = isinstance(value, kinds) and not isinstance(value, bool)
+        # NaN fails every comparison, and the bounds are finite, so inf fails too.
+        ok = ok and (lo < value if allowed.lo_open else lo <= value) and value <= hi
+        bracket = "(" if allowed.lo_open else "["
+        text = f"an integer in [{lo}, {hi}]" if counts else f"{bracket}{lo}, {hi}]"
+    if allowed.none is not None:
+        text = f"None ({allowed.none}) or {text}"
+    if allowed.note:
+        text = f"{text} ({allowed.note})"
+    if not ok:
+        raise ValueError(f"VLearning {name}: got {value!r}; allowed: {text}")
+
+
+def _check_settings(settings: dict[str, Any]) -> None:
+    """Raises ``ValueError`` for a name not in ``SETTING_RANGES`` or a value out of its
+    range: every one checked before the caller changes any."""
+    for name, value in settings.items():
+        if name not in SETTING_RANGES:
+            raise ValueError(f"VLearning setting {name!r}; allowed: {', '.join(SETTING_RANGES)}")
+        _check(name, value, SETTING_RANGES[name])
+
+
+def _plain(value: Any) -> Any:
+    """Numpy scalars as Python numbers: SB3 saves those as JSON, numpy's as pickles."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
