@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+
 from agents.base import Policy
 from crowdnav_gym.config import CrowdNavConfig
 
@@ -51,11 +53,28 @@ def load_policy(
     """
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(POLICY_NAMES)}")
+    if config is not None and not isinstance(config, CrowdNavConfig):
+        # A dict here would fail later as "'dict' object has no attribute 'replace'".
+        raise TypeError(
+            f"load_policy({name!r}): config: got {type(config).__name__} {config!r}; "
+            "allowed: None or a crowdnav_gym.CrowdNavConfig, e.g. CrowdNavConfig(num_agents=2)"
+        )
+    if not isinstance(untrained, (bool, np.bool_)):
+        raise TypeError(f"load_policy({name!r}): untrained {untrained!r}; allowed: True or False")
     config = config or CrowdNavConfig()
     if name == "orca":
-        for option, value in (("lookahead_reward", lookahead_reward), ("norm_window", norm_window)):
+        # ORCA has neither a network nor a lookahead: these would be ignored silently.
+        for option, value, what in (
+            ("weights", weights, "network"),
+            ("untrained", untrained or None, "network"),
+            ("lookahead_reward", lookahead_reward, "lookahead"),
+            ("norm_window", norm_window, "lookahead"),
+        ):
             if value is not None:
-                raise ValueError(f"load_policy('orca'): ORCA has no lookahead to take {option}")
+                raise ValueError(
+                    f"load_policy('orca'): ORCA has no {what} to take {option} (got "
+                    f"{option}={value!r}); allowed: {option} left at its default for 'orca'"
+                )
         from agents.orca import ORCAPolicy
 
         return ORCAPolicy(config)
@@ -63,6 +82,17 @@ def load_policy(
     from agents.value_policy import CADRLPolicy, SACADRLPolicy
     from agents.weights_io import check_slots, load_network
 
+    if untrained and weights is not None:
+        # A fresh network would be built and the file never read.
+        raise ValueError(
+            f"load_policy({name!r}): weights={str(weights)!r} and untrained=True; allowed: "
+            "one of them (weights loads a trained network, untrained builds a fresh one)"
+        )
+    from agents.lookahead import check_norm_window
+
+    # Checked now and kept as a Python float (a numpy scalar would reach the lookahead
+    # and any record written from it).
+    norm_window = check_norm_window(norm_window)
     norm = "none" if name == "cadrl" else name.rsplit("-", 1)[1]
     config = config.replace(norm=norm)
     overrides = _reward_fields(

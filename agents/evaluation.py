@@ -74,6 +74,9 @@ def evaluate(
         raise ValueError("evaluate: no cases; allowed: one or more test cases")
     if not is_integer(processes) or processes < 1:
         raise ValueError(f"evaluate: processes {processes!r}; allowed: an integer >= 1")
+    if not is_integer(seed) or seed < 0:
+        # Case i runs with seed + i: a seed is what makes the figures repeat.
+        raise ValueError(f"evaluate: seed {seed!r}; allowed: an integer >= 0")
     config = config or CrowdNavConfig(num_agents=max(c.num_agents for c in cases))
     jobs = [(i, c, seed + i) for i, c in enumerate(cases)]
     if processes > 1:

@@ -152,9 +152,20 @@ def _check_optional(name: str, value: Any, hi: float, unit: str) -> None:
         raise ValueError(f"{name} {value!r}; allowed: None or (0, {hi:g}] {unit}")
 
 
-def check_norm_window(value: Any) -> None:
-    """A ``ValueError`` unless ``value`` is a valid :attr:`Lookahead.norm_window`."""
-    _check_optional("norm_window", value, 10.0, "s")
+def check_norm_window(value: Any) -> float | None:
+    """``value`` as a valid :attr:`Lookahead.norm_window` (None, or the Python number it
+    stands for); a ``ValueError`` naming it otherwise.
+
+    numpy numbers are taken (windows are often swept with ``np.arange``) and returned as
+    Python values, which weight-file records can hold as JSON; bools are refused."""
+    from crowdnav_gym.config import is_number, plain_value
+
+    if value is not None and not (is_number(value) and 0.0 < value <= 10.0):
+        raise ValueError(
+            f"norm_window {value!r}; allowed: None or a number of seconds in (0, 10] "
+            "(Python or numpy, not a bool)"
+        )
+    return plain_value(value)
 
 
 def _kernel_ready(

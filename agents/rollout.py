@@ -8,7 +8,7 @@ import numpy as np
 
 from agents.base import Policy
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.crowd import Crowd
+from crowdnav_gym.crowd import Crowd, reset_crowd
 from crowdnav_gym.joint_state import world_joint_states
 from crowdnav_gym.scenarios import Case
 from crowdnav_gym.world import Trajectory, World
@@ -33,7 +33,7 @@ class _Episode:
     ) -> None:
         self.config = config
         self.world = World(config, case)
-        crowd.reset(self.world, rng)
+        reset_crowd(crowd, self.world, rng)  # the protocol makes reset optional
         self.everyone = np.arange(self.world.n)
         self.states: list[np.ndarray] = []
         self.gaps: list[np.ndarray] = []

@@ -12,6 +12,8 @@ from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from typing import Any
 
+import numpy as np
+
 NORMS = ("none", "left", "right")
 PROXIMITY_PENALTIES = ("monotone", "literal")
 ACTION_TYPES = ("discrete", "continuous")
@@ -40,12 +42,53 @@ def is_integer(value: Any) -> bool:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
+def is_number(value: Any) -> bool:
+    """Whether ``value`` is a real number of any type (Python's or numpy's, integer or
+    floating), and not a bool: the values callers pass for lengths, times and rewards."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def plain_value(value: Any) -> Any:
+    """The Python value a numpy scalar stands for (``int``, ``float``, ``bool`` or
+    ``str``); anything else as it is.
+
+    Settings often come out of numpy (``for n in np.arange(2, 6)``); stored as they are,
+    they would change a config's repr and break its JSON records. A numpy float becomes
+    the Python float of its shortest decimal repr, so ``np.float32(0.1)`` is the 0.1 it
+    was written as, not 0.10000000149 (its value widened to float64): a config built from
+    it equals the one built from the Python literal."""
+    if type(value) in (int, float, bool, str):  # the common case, nothing to convert
+        return value
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, numbers.Integral) and not isinstance(value, bool):
+        return int(value)
+    if isinstance(value, np.floating):
+        return float(str(value))
+    if isinstance(value, numbers.Real) and not isinstance(value, bool):
+        return float(value)
+    if isinstance(value, np.str_):
+        return str(value)
+    return value
+
+
+def _plain_sequence(value: Any) -> Any:
+    """A tuple, list or 1-D numpy array of numbers as a tuple of Python values (the
+    frozen config keeps tuples, which hash and compare as the defaults do); anything
+    else as it is, for the field's check to refuse."""
+    if isinstance(value, np.ndarray) and value.ndim == 1:
+        value = value.tolist()
+    if isinstance(value, (tuple, list)):
+        return tuple(plain_value(v) for v in value)
+    return value
+
+
 def _fail(name: str, value: Any, allowed: str) -> None:
     raise ValueError(f"config field {name!r}: got {value!r}; allowed: {allowed}")
 
 
 def _check_number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False) -> None:
-    ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    ok = is_number(value) and math.isfinite(value)
     if ok:
         ok = (value > lo if lo_open else value >= lo) and value <= hi
     if not ok:
@@ -54,7 +97,7 @@ def _check_number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool 
 
 
 def _check_int(name: str, value: Any, lo: int, hi: int) -> None:
-    if not isinstance(value, int) or isinstance(value, bool) or not lo <= value <= hi:
+    if not is_integer(value) or not lo <= value <= hi:
         _fail(name, value, f"an integer in [{lo}, {hi}]")
 
 
@@ -62,7 +105,7 @@ def _check_range(name: str, value: Any, lo: float, hi: float) -> None:
     if (
         not isinstance(value, (tuple, list))
         or len(value) != 2
-        or not all(isinstance(v, (int, float)) and math.isfinite(v) for v in value)
+        or not all(is_number(v) and math.isfinite(v) for v in value)
         or not lo <= value[0] <= value[1] <= hi
     ):
         _fail(name, value, f"a pair (low, high) with {lo} <= low <= high <= {hi}")
@@ -95,6 +138,29 @@ def _as_obstacles(value: Any) -> tuple[tuple[tuple[float, float], ...], ...]:
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
     if value not in choices:
         _fail(name, value, " | ".join(repr(c) for c in choices))
+
+
+def _check_crowd(crowd: Any) -> None:
+    """A crowd name, or an instance of the :class:`crowdnav_gym.crowd.Crowd` protocol:
+    ``velocities()`` required, ``reset()`` optional (called only where present)."""
+    allowed = " | ".join(repr(c) for c in CROWDS) + (
+        " or an object with velocities(world, agents) (reset(world, rng) optional)"
+    )
+    if isinstance(crowd, str):
+        _check_choice("crowd", crowd, CROWDS)
+    elif isinstance(crowd, type):
+        # A class has velocities() too, unbound: it would fail at the first reset or step
+        # with a TypeError about a missing argument.
+        name = crowd.__name__
+        _fail("crowd", crowd, f"an instance, not the class itself (pass {name}()); {allowed}")
+    elif not callable(getattr(crowd, "velocities", None)):
+        _fail("crowd", crowd, allowed)
+    elif getattr(crowd, "reset", None) is not None and not callable(crowd.reset):
+        _fail("crowd", crowd, f"{allowed}; its reset is not callable")
+
+
+#: Fields that hold a sequence of numbers.
+_SEQUENCE_FIELDS = ("radius_range", "v_pref_range", "action_speeds")
 
 
 @dataclass(frozen=True)
@@ -251,6 +317,18 @@ class CrowdNavConfig:
     use_subgoals: bool = True
 
     def __post_init__(self) -> None:
+        # numpy scalars are stored as the Python values they stand for (plain_value), so
+        # that equality, repr and JSON records do not depend on where a value came from.
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in _SEQUENCE_FIELDS:
+                plain = _plain_sequence(value)
+            elif f.name in ("crowd", "obstacles"):
+                continue  # objects and polygons: checked (and converted) below
+            else:
+                plain = plain_value(value)
+            if plain is not value:
+                object.__setattr__(self, f.name, plain)
         _check_int("num_agents", self.num_agents, 1, 200)
         if self.min_agents is not None:
             _check_int("min_agents", self.min_agents, 1, self.num_agents)
@@ -282,15 +360,12 @@ class CrowdNavConfig:
         if (
             not isinstance(speeds, (tuple, list))
             or len(speeds) == 0
-            or not all(isinstance(s, (int, float)) and 0.0 < s <= 1.0 for s in speeds)
+            or not all(is_number(s) and 0.0 < s <= 1.0 for s in speeds)
         ):
             _fail("action_speeds", speeds, "a non-empty tuple of speed fractions in (0, 1]")
         _check_int("action_headings", self.action_headings, 1, 360)
         _check_number("action_heading_span", self.action_heading_span, 0.0, math.pi)
-        if isinstance(self.crowd, str):
-            _check_choice("crowd", self.crowd, CROWDS)
-        elif not (callable(getattr(self.crowd, "velocities", None))):
-            _fail("crowd", self.crowd, " | ".join(CROWDS) + " or an object with velocities()")
+        _check_crowd(self.crowd)
         if not isinstance(self.robot_visible, bool):
             _fail("robot_visible", self.robot_visible, "True or False")
         _check_choice("vehicle", self.vehicle, VEHICLES)
@@ -321,7 +396,7 @@ class CrowdNavConfig:
         out = {f.name: getattr(self, f.name) for f in fields(self)}
         if not isinstance(out["crowd"], str):
             out["crowd"] = "orca"
-        for key in ("radius_range", "v_pref_range", "action_speeds"):
+        for key in _SEQUENCE_FIELDS:
             out[key] = list(out[key])
         out["obstacles"] = [[list(v) for v in poly] for poly in out["obstacles"]]
         return out

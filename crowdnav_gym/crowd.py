@@ -3,12 +3,13 @@
 The env never imports a policy. Whatever moves the crowd (ORCA, the built-in default, or
 a learned policy from ``agents``) is an object with ``velocities(world, agents)``, which
 returns the velocity (m/s, world frame) of each listed agent for the coming step, all
-agents in one call.
+agents in one call, and, if it keeps per-episode state, ``reset(world, rng)``, which the
+env calls once per episode where the object has it (:func:`reset_crowd`).
 """
 
 from __future__ import annotations
 
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -17,10 +18,14 @@ from crowdnav_gym.world import World
 
 @runtime_checkable
 class Crowd(Protocol):
-    """Batched behaviour of a set of agents."""
+    """Batched behaviour of a set of agents.
+
+    ``reset`` is optional: an object with ``velocities`` alone drives a crowd (the env
+    calls ``reset`` only where it exists). ``isinstance(obj, Crowd)`` checks both."""
 
     def reset(self, world: World, rng: np.random.Generator) -> None:
-        """Called once per episode, after the world is built (optional state)."""
+        """Called once per episode, after the world is built (optional: for objects that
+        keep per-episode state)."""
 
     def velocities(self, world: World, agents: np.ndarray) -> np.ndarray:
         """Velocities (len(agents), 2) in m/s for the agents with indices ``agents``."""
@@ -46,9 +51,30 @@ class Static:
         return np.zeros((len(agents), 2))
 
 
+def reset_crowd(crowd: Any, world: World, rng: np.random.Generator) -> None:
+    """``crowd.reset(world, rng)`` where the crowd has a ``reset``: the protocol makes it
+    optional, for crowds that keep no per-episode state."""
+    reset = getattr(crowd, "reset", None)
+    if reset is not None:
+        reset(world, rng)
+
+
 def make_crowd(spec: object) -> Crowd:
-    """A crowd from a name (``"orca" | "noncooperative" | "static"``) or an object."""
+    """A crowd from a name (``"orca" | "noncooperative" | "static"``) or an object;
+    ``ValueError`` for a class (not an instance) or an object without ``velocities``."""
     if not isinstance(spec, str):
+        if isinstance(spec, type):
+            # Its velocities() is unbound: the first call would fail on a missing argument.
+            raise ValueError(
+                f"crowd {spec!r}: a class; allowed: an instance of it ({spec.__name__}()) "
+                "or a name 'orca' | 'noncooperative' | 'static'"
+            )
+        if not callable(getattr(spec, "velocities", None)):
+            raise ValueError(
+                f"crowd {spec!r}: no velocities(world, agents); allowed: 'orca' | "
+                "'noncooperative' | 'static' or an object with velocities() "
+                "(reset(world, rng) optional)"
+            )
         return spec  # type: ignore[return-value]
     if spec == "noncooperative":
         return NonCooperative()

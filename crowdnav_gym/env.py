@@ -38,7 +38,7 @@ from gymnasium import spaces
 
 from crowdnav_gym import actions as act
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.crowd import Crowd, make_crowd
+from crowdnav_gym.crowd import Crowd, make_crowd, reset_crowd
 from crowdnav_gym.joint_state import (
     BON,
     DG,
@@ -97,6 +97,13 @@ class CrowdNavEnv(gym.Env):
         case: Case | None = None,
         **kwargs: Any,
     ) -> None:
+        if config is not None and not isinstance(config, CrowdNavConfig):
+            # A dict here would fail later as "'dict' object has no attribute 'dt'".
+            raise TypeError(
+                f"config: got {type(config).__name__} {config!r}; allowed: None or a "
+                "crowdnav_gym.CrowdNavConfig (or its fields as keyword arguments, e.g. "
+                "gym.make('CrowdNav-v0', num_agents=2))"
+            )
         if config is not None and kwargs:
             config = config.replace(**kwargs)
         elif config is None:
@@ -132,14 +139,15 @@ class CrowdNavEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        case = (options or {}).get("case", self.fixed_case)
+        case = _reset_options(options).get("case", self.fixed_case)
         if case is None:
             case = case_from_config(self.np_random, self.config)
         elif not isinstance(case, Case):
             raise ValueError(f"options['case']: {type(case).__name__}; allowed: Case")
         self.world = World(self.config, case)
         self._use_map_crowd(self.world.polygons)
-        self.crowd.reset(self.world, self.np_random)
+        # reset is optional in the Crowd protocol: a velocities-only object is a crowd too.
+        reset_crowd(self.crowd, self.world, self.np_random)
         obs = self._observe()
         return obs, self._info(obs, None, 0.0, 0.0, None)
 
@@ -339,6 +347,30 @@ class CrowdNavEnv(gym.Env):
         if self.world is None:
             raise RuntimeError("trajectory() before reset()")
         return self.world.trajectory()
+
+
+#: The keys ``reset(options=...)`` takes.
+RESET_OPTIONS = ("case",)
+
+
+def _reset_options(options: Any) -> dict[str, Any]:
+    """``reset``'s options as a dict; a ``TypeError`` for anything but None or a dict, a
+    ``ValueError`` for an unknown key (which would otherwise be ignored silently)."""
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(
+            f"reset options: got {type(options).__name__} {options!r}; allowed: None or a "
+            f"dict with keys {', '.join(map(repr, RESET_OPTIONS))}, e.g. "
+            "options={'case': case}"
+        )
+    unknown = sorted(map(repr, set(options) - set(RESET_OPTIONS)))
+    if unknown:
+        raise ValueError(
+            f"reset options: unknown key(s) {', '.join(unknown)}; allowed: "
+            f"{', '.join(map(repr, RESET_OPTIONS))}"
+        )
+    return options
 
 
 def _discrete_index(action: Any, n: int) -> int:

@@ -13,7 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from crowdnav_gym.config import MAP_SCENARIOS, CrowdNavConfig, is_integer
+from crowdnav_gym.config import (
+    MAP_SCENARIOS,
+    CrowdNavConfig,
+    is_integer,
+    is_number,
+    plain_value,
+)
 
 #: Least surface gap between any two starts, and any two goals, of a generated case (m):
 #: the paper's desired minimum separation, so no case starts in collision or in contact.
@@ -398,12 +404,31 @@ def test_set(
     paper's left-right balanced test set (2 * num_cases cases); ``interacting`` as in
     :func:`random_case`. Each case is a :func:`symmetric_case` with probability
     ``symmetric_fraction`` (the lab's generator: ``LAB_SYMMETRIC_FRACTION``)."""
+    # Checked here, by name: numpy would otherwise refuse them in its own words
+    # ("negative dimensions are not allowed", SeedSequence errors) or Python compare
+    # them with a bare TypeError.
     if not is_integer(num_cases) or num_cases < 0:
         raise ValueError(f"test_set num_cases {num_cases!r}; allowed: an integer >= 0")
-    if not 0.0 <= symmetric_fraction <= 1.0:
-        raise ValueError(f"symmetric_fraction {symmetric_fraction!r}; allowed: [0, 1]")
-    config = config or CrowdNavConfig(num_agents=max(num_agents, 1))
-    rng = np.random.default_rng(seed)
+    if not is_integer(num_agents) or not 1 <= num_agents <= 200:
+        raise ValueError(f"test_set num_agents {num_agents!r}; allowed: an integer in [1, 200]")
+    # None (fresh entropy, a set that is not reproducible) is numpy's own default.
+    if seed is not None and (not is_integer(seed) or seed < 0):
+        raise ValueError(f"test_set seed {seed!r}; allowed: an integer >= 0 (or None)")
+    if not (is_number(symmetric_fraction) and 0.0 <= symmetric_fraction <= 1.0):
+        raise ValueError(
+            f"test_set symmetric_fraction {symmetric_fraction!r}; allowed: a number in [0, 1]"
+        )
+    if config is not None and not isinstance(config, CrowdNavConfig):
+        raise TypeError(
+            f"test_set config: got {type(config).__name__} {config!r}; allowed: None or a "
+            "crowdnav_gym.CrowdNavConfig"
+        )
+    # Python values from here on: the cases and their config do not depend on whether
+    # the counts came from numpy.
+    num_cases, num_agents = int(num_cases), int(num_agents)
+    symmetric_fraction = float(plain_value(symmetric_fraction))
+    config = config or CrowdNavConfig(num_agents=num_agents)
+    rng = np.random.default_rng(None if seed is None else int(seed))
     cases = [
         mixed_case(rng, num_agents, config, interacting, symmetric_fraction)
         for _ in range(num_cases)

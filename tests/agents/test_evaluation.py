@@ -40,6 +40,8 @@ def test_worker_processes_give_the_same_figures_bit_for_bit():
         ({"processes": 0}, "processes 0"),
         ({"processes": 1.5}, "processes 1.5"),
         ({"processes": True}, "processes True"),
+        ({"seed": None}, "seed None"),
+        ({"seed": -1}, "seed -1"),
     ],
 )
 def test_bad_evaluations_are_refused_by_name(kwargs, match):
