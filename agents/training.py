@@ -21,7 +21,7 @@ from agents.sb3.policies import NETWORKS
 from agents.sb3.vlearning import SETTING_RANGES, VLearning, check_learning_rate
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from agents.weights_io import save_network
-from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.config import CrowdNavConfig, is_integer
 
 
 class _Checkpoint(BaseCallback):
@@ -102,11 +102,14 @@ def train(
     (so not a ``.json`` or ``.zip``) that can be written, and ``tensorboard_log`` a
     folder that can be made, else :class:`SettingsError`."""
     out = _check_paths(out, tensorboard_log)
-    _check_int("episodes", episodes, 0, 10**9)
-    _check_int("agents", agents, 2, 200)
-    _check_int("seed", seed, 0, 2**32 - 1)
-    _check_int("checkpoint_every", checkpoint_every, 0, 10**9, "0 saves only at the end")
-    _check_int("threads", threads, 1, 1024)
+    # Plain ints from here on: numpy's would go into the record as strings.
+    episodes = _check_int("episodes", episodes, 0, 10**9)
+    agents = _check_int("agents", agents, 2, 200)
+    seed = _check_int("seed", seed, 0, 2**32 - 1)
+    checkpoint_every = _check_int(
+        "checkpoint_every", checkpoint_every, 0, 10**9, "0 saves only at the end"
+    )
+    threads = _check_int("threads", threads, 1, 1024)
     if network not in NETWORKS:
         raise SettingsError(f"train network {network!r}; allowed: {' | '.join(NETWORKS)}")
     acting = {"comfort_distance": LOOKAHEAD_COMFORT_DISTANCE}
@@ -263,11 +266,13 @@ def _check_paths(out: Any, tensorboard_log: Any) -> Path:
     return path
 
 
-def _check_int(name: str, value: Any, lo: int, hi: int, note: str = "") -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or not lo <= value <= hi:
+def _check_int(name: str, value: Any, lo: int, hi: int, note: str = "") -> int:
+    """``value`` as a Python int, numpy's integers included; else ``SettingsError``."""
+    if not is_integer(value) or not lo <= value <= hi:
         extra = f" ({note})" if note else ""
         allowed = f"an integer in [{lo}, {hi}]{extra}"
         raise SettingsError(f"train {name}: got {value!r}; allowed: {allowed}")
+    return int(value)
 
 
 def _resume(

@@ -1,6 +1,7 @@
 import json
 
 import gymnasium as gym
+import numpy as np
 import pytest
 import torch
 
@@ -126,6 +127,22 @@ def test_the_training_script_refuses_bad_settings_before_training(
     assert code == 2 and "error: " in err and named in err
     assert "Traceback" not in err
     assert not (tmp_path / "sub").exists()  # nothing written
+
+
+def test_train_takes_numpy_counts_and_records_them_as_numbers(tmp_path):
+    # Counts often come out of numpy (np.arange); the record must still be plain JSON.
+    out = tmp_path / "n.pt"
+    train(
+        out,
+        norm="right",
+        agents=np.int64(2),
+        episodes=np.int64(1),
+        seed=np.int64(3),
+        algo_kwargs=TINY,
+        env_kwargs=SMALL_ENV,
+    )
+    record = json.loads(out.with_suffix(".json").read_text())
+    assert (record["agents"], record["seed"], record["episodes"]) == (2, 3, 1)
 
 
 @pytest.mark.parametrize(
