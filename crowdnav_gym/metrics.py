@@ -17,14 +17,15 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
 from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM, joint_states
 from crowdnav_gym.norms import NORM_KINDS, violations
-from crowdnav_gym.world import Trajectory
+from crowdnav_gym.world import Trajectory, World
 
 #: A trajectory counts as following a norm kind after this long in its penalty set (s).
 VIOLATION_TIME = 0.5
@@ -44,9 +45,58 @@ class CaseMetrics:
     right_violations: dict[str, int]
 
 
+#: The fields of :class:`CaseMetrics`, as ``dataclasses.asdict`` (and so ``evaluate``'s
+#: ``"cases"`` records) writes them.
+CASE_FIELDS = tuple(f.name for f in fields(CaseMetrics))
+
+
+def _trajectory_hint(obj: Any) -> str:
+    """What to pass instead of ``obj``, for the things most often passed by mistake."""
+    if obj is None:
+        return "; a finished episode's record, e.g. env.unwrapped.trajectory()"
+    owner = getattr(obj, "__self__", None)
+    if callable(obj) and getattr(obj, "__name__", "") == "trajectory":
+        # The method itself, not its result (the call's parentheses left off).
+        if isinstance(owner, World):
+            return "; got the method world.trajectory itself: call it: world.trajectory()"
+        return (
+            "; got the method env.unwrapped.trajectory itself: call it: env.unwrapped.trajectory()"
+        )
+    if isinstance(obj, World):
+        return "; got the world: pass world.trajectory()"
+    try:
+        inner = getattr(obj, "trajectory", None)
+        unwrapped = getattr(obj, "unwrapped", None)
+    except Exception:  # a property that raises: no hint, the type is named anyway
+        return ""
+    if isinstance(inner, Trajectory):
+        return "; got a record that holds one: pass its .trajectory (e.g. rollout.trajectory)"
+    if unwrapped is not None and callable(getattr(unwrapped, "trajectory", None)):
+        return "; got an env: pass its episode's record, env.unwrapped.trajectory()"
+    return ""
+
+
+def check_trajectory(traj: Any, where: str) -> Trajectory:
+    """``traj`` if it is a :class:`Trajectory`; a ``TypeError`` that starts with ``where``
+    and says what to pass otherwise (an env, a rollout, the uncalled method...): they
+    would fail later on a missing attribute, far from the mistake."""
+    if isinstance(traj, Trajectory):
+        return traj
+    raise TypeError(
+        f"{where}: traj is {type(traj).__name__} {_short_repr(traj)}; allowed: a "
+        f"crowdnav_gym.world.Trajectory{_trajectory_hint(traj)}"
+    )
+
+
+def _short_repr(obj: Any, limit: int = 80) -> str:
+    text = repr(obj)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def extra_time(traj: Trajectory) -> float:
     """Mean over agents of t_g - |p0 - p_g| / v_pref (s); NaN if any agent did not
     arrive."""
+    check_trajectory(traj, "extra_time")
     if not traj.reached.all():
         return float("nan")
     straight = np.hypot(*(traj.case.goal - traj.case.start).T) / traj.case.v_pref
@@ -55,6 +105,7 @@ def extra_time(traj: Trajectory) -> float:
 
 def min_separation(traj: Trajectory) -> float:
     """Least surface gap (m) between two agents present at the same recorded time."""
+    check_trajectory(traj, "min_separation")
     n = traj.position.shape[1]
     if n < 2:
         return float("inf")
@@ -73,6 +124,10 @@ def norm_violation_times(traj: Trajectory, norm: str) -> dict[str, np.ndarray]:
     judged on the joint state with the closest neighbour at every recorded time, built
     from the recorded (true) velocities: the evaluator's view, not the agents' windowed
     one (:attr:`crowdnav_gym.config.CrowdNavConfig.velocity_window`)."""
+    check_trajectory(traj, "norm_violation_times")
+    # Checked before any step: norms.violations refuses it only once a step is judged.
+    if not isinstance(norm, str) or norm not in ("left", "right"):
+        raise ValueError(f"norm_violation_times: norm {norm!r}; allowed: 'left' | 'right'")
     steps, n = traj.active.shape
     case = traj.case
     totals = {kind: np.zeros(n) for kind in NORM_KINDS}
@@ -103,9 +158,23 @@ def passing_side(traj: Trajectory) -> str:
     left (in agent 0's goal frame) at their closest approach while both were in the
     scene, else ``"left"``. (An agent that has arrived stays where it stopped; the other
     may later walk over that point.)"""
+    check_trajectory(traj, "passing_side")
+    n = traj.position.shape[1]
+    if n < 2:
+        # Indexing agent 1 would fail with a bare IndexError.
+        raise ValueError(
+            f"passing_side: a trajectory of {n} agent; allowed: at least 2 agents "
+            "(the side on which agent 0 passes agent 1)"
+        )
     p = traj.position
     rel = p[:, 1] - p[:, 0]
     both = traj.active[:, 0] & traj.active[:, 1]
+    if not both.any():
+        # argmin over nothing but inf would pick step 0 and name a side at random.
+        raise ValueError(
+            "passing_side: agents 0 and 1 are never in the scene together; allowed: a "
+            "trajectory in which both are active at some recorded time"
+        )
     t = int(np.argmin(np.where(both, np.hypot(rel[:, 0], rel[:, 1]), np.inf)))
     g = traj.case.goal[0] - traj.case.start[0]
     lateral = g[0] * rel[t, 1] - g[1] * rel[t, 0]  # cross product: > 0 means left
@@ -114,6 +183,7 @@ def passing_side(traj: Trajectory) -> str:
 
 def case_metrics(traj: Trajectory) -> CaseMetrics:
     """All metrics of one finished case."""
+    check_trajectory(traj, "case_metrics")
     collision = bool(traj.collided.any())
     success = bool(traj.reached.all())
     left, right = norm_violation_times(traj, "left"), norm_violation_times(traj, "right")
@@ -128,10 +198,61 @@ def case_metrics(traj: Trajectory) -> CaseMetrics:
     )
 
 
-def summarize(cases: Sequence[CaseMetrics]) -> dict[str, float | dict[str, list[float]]]:
+def as_case_metrics(item: Any, where: str = "summarize") -> CaseMetrics:
+    """``item`` as a :class:`CaseMetrics`: one already, or its ``dataclasses.asdict``
+    form (what ``agents.evaluation.evaluate`` returns under ``"cases"``, also after a
+    JSON round trip); a ``TypeError`` / ``ValueError`` that starts with ``where`` and
+    says what is wrong otherwise."""
+    if isinstance(item, CaseMetrics):
+        m = item
+    elif isinstance(item, Mapping):
+        missing = [k for k in CASE_FIELDS if k not in item]
+        unknown = sorted(str(k) for k in item if k not in CASE_FIELDS)
+        if missing or unknown:
+            raise ValueError(
+                f"{where}: a dict with missing fields {missing} and unknown fields "
+                f"{unknown}; allowed: CaseMetrics or a dict of exactly its fields "
+                f"{list(CASE_FIELDS)} (dataclasses.asdict, evaluate(...)['cases'])"
+            )
+        m = CaseMetrics(**{k: item[k] for k in CASE_FIELDS})
+    else:
+        raise TypeError(
+            f"{where}: got {type(item).__name__} {_short_repr(item)}; allowed: CaseMetrics "
+            "(metrics.case_metrics(traj)) or its dict (evaluate(...)['cases'] items)"
+        )
+    for key in ("left_violations", "right_violations"):
+        counts = getattr(m, key)
+        if not isinstance(counts, Mapping) or any(k not in counts for k in NORM_KINDS):
+            raise ValueError(
+                f"{where}: {key} {_short_repr(counts)}; allowed: a dict of counts with "
+                f"keys {list(NORM_KINDS)}"
+            )
+    return m
+
+
+def summarize(
+    cases: Iterable[CaseMetrics | Mapping[str, Any]],
+) -> dict[str, float | dict[str, list[float]]]:
     """Table 1 figures over a test set: extra time avg / 75th / 90th percentile (s),
     minimum separation 10th percentile / average (m), norm preference [left, right] (%)
-    per kind, and success / collision / time-out rates (%)."""
+    per kind, and success / collision / time-out rates (%).
+
+    ``cases``: :class:`CaseMetrics`, or their dicts as ``evaluate`` returns them (its
+    ``["cases"]``), so that a saved evaluation can be summarised again."""
+    if isinstance(cases, Mapping):
+        # Iterating a dict would walk its keys: refused with what to pass instead.
+        hint = (
+            "evaluate()'s whole result: pass its ['cases'] (or read its ['summary'])"
+            if "cases" in cases
+            else "one dict: pass a list of per-case metrics"
+        )
+        raise TypeError(f"summarize: cases is {hint}")
+    if isinstance(cases, (CaseMetrics, str, bytes)) or not isinstance(cases, Iterable):
+        raise TypeError(
+            f"summarize: cases is {type(cases).__name__} {_short_repr(cases)}; allowed: a "
+            "list of CaseMetrics or of their dicts (evaluate(...)['cases'])"
+        )
+    cases = [as_case_metrics(c, f"summarize: cases[{i}]") for i, c in enumerate(cases)]
     n = len(cases)
     te = np.array([c.extra_time for c in cases if c.success])
     sep = np.array([c.min_separation for c in cases if not c.collision])

@@ -7,17 +7,23 @@ circles at labelled times, stars at the goals, one colour per agent.
 
 from __future__ import annotations
 
+import math
+import os
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
 matplotlib.use("Agg", force=False)
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.axes import Axes  # noqa: E402
 from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 from matplotlib.patches import Circle, Polygon  # noqa: E402
 
+from crowdnav_gym.config import is_number  # noqa: E402
+from crowdnav_gym.metrics import check_trajectory  # noqa: E402
 from crowdnav_gym.world import Trajectory, World  # noqa: E402
 
 COLORS = plt.get_cmap("tab10").colors
@@ -38,10 +44,84 @@ def _extent(points: np.ndarray, margin: float = 1.0) -> tuple[float, float, floa
 OBSTACLE_COLOR = "0.35"
 
 
-def draw_obstacles(ax, polygons) -> None:
+#: Agg's limit: an image must be under 2**16 pixels in each direction.
+MAX_SIZE_PX = 2**16 - 1
+
+
+def _check_ax(ax: Any, where: str) -> None:
+    # Anything else fails later on a missing attribute ('int' has no 'figure').
+    if not isinstance(ax, Axes):
+        raise TypeError(
+            f"{where}: ax is {type(ax).__name__} {ax!r}; allowed: a matplotlib Axes "
+            "(e.g. fig.add_subplot(1, 1, 1))"
+        )
+
+
+def _check_polygons(polygons: Any, where: str) -> list[np.ndarray]:
+    """``polygons`` as float arrays of (k, 2) finite vertices, k >= 2 (m)."""
+    if isinstance(polygons, (str, bytes)) or not hasattr(polygons, "__iter__"):
+        raise TypeError(
+            f"{where}: polygons is {type(polygons).__name__} {polygons!r}; allowed: a "
+            "sequence of polygons, each of >= 2 (x, y) vertices (m), e.g. case.obstacles"
+        )
+    out = []
+    for k, poly in enumerate(polygons):
+        try:
+            v = np.asarray(poly, dtype=np.float64)
+        except (TypeError, ValueError):
+            v = None
+        if v is None or v.ndim != 2 or v.shape[0] < 2 or v.shape[1] != 2:
+            raise ValueError(f"{where}: polygons[{k}] {poly!r}; allowed: >= 2 (x, y) vertices (m)")
+        if not np.isfinite(v).all():
+            raise ValueError(f"{where}: polygons[{k}] contains NaN or inf; allowed: finite m")
+        out.append(v)
+    return out
+
+
+def _check_path(path: Any, where: str) -> None:
+    """Refuse before drawing a ``path`` that ``Figure.savefig`` would get wrong: a
+    folder (it would write ``folder.png`` beside it), ``""`` (a hidden ``.png``), a
+    missing or non-folder parent (PIL's bare FileNotFoundError) or a non-path (``'int'
+    object has no attribute 'write'``). A binary file object is passed on as it is."""
+    if hasattr(path, "write"):
+        return
+    if not isinstance(path, (str, bytes, os.PathLike)):
+        raise TypeError(
+            f"{where}: path is {type(path).__name__} {path!r}; allowed: None, a file path "
+            "(str, bytes or pathlib.Path, e.g. 'episode.png') or a binary file object"
+        )
+    text = os.fspath(path)
+    if isinstance(text, bytes):
+        text = os.fsdecode(text)
+    if text == "":
+        raise ValueError(f"{where}: path ''; allowed: a file path such as 'episode.png'")
+    target = Path(text)
+    if target.is_dir():
+        raise ValueError(
+            f"{where}: path {text!r} is a folder; allowed: a file path, e.g. "
+            f"{str(target / 'episode.png')!r}"
+        )
+    if not target.suffix:
+        # savefig adds its default format's suffix to a path without one.
+        target = target.with_name(target.name + "." + plt.rcParams["savefig.format"])
+        if target.is_dir():
+            raise ValueError(
+                f"{where}: path {text!r} would be saved as {str(target)!r}, a folder; "
+                "allowed: a file path with a suffix, e.g. 'episode.png'"
+            )
+    parent = target.parent
+    if not parent.is_dir():
+        why = "is a file, not a folder" if parent.exists() else "does not exist"
+        raise ValueError(
+            f"{where}: path {text!r}: its folder {str(parent)!r} {why}; allowed: a path in "
+            "an existing folder (make it first, e.g. Path(path).parent.mkdir(parents=True))"
+        )
+
+
+def draw_obstacles(ax: Axes, polygons: Any) -> None:
     """Static obstacles: wall segments as thick lines, polygons filled grey."""
-    for poly in polygons:
-        v = np.asarray(poly, dtype=np.float64)
+    _check_ax(ax, "draw_obstacles")
+    for v in _check_polygons(polygons, "draw_obstacles"):
         if len(v) == 2:
             ax.plot(v[:, 0], v[:, 1], color=OBSTACLE_COLOR, lw=3, solid_capstyle="butt")
         else:
@@ -57,6 +137,13 @@ class FrameRenderer:
     """Draws a :class:`World` into an RGB array (H, W, 3) of uint8."""
 
     def __init__(self, size_px: int = 480) -> None:
+        # matplotlib takes 0, NaN or a negative size here and fails only at the first
+        # draw ("cannot convert float NaN to integer", "figure size must be positive").
+        if not is_number(size_px) or not (math.isfinite(size_px) and 1 <= size_px <= MAX_SIZE_PX):
+            raise ValueError(
+                f"FrameRenderer: size_px {size_px!r}; allowed: a number of pixels in "
+                f"[1, {MAX_SIZE_PX}]"
+            )
         self.fig = Figure(figsize=(size_px / 96, size_px / 96), dpi=96)
         self.canvas = FigureCanvasAgg(self.fig)
         self.ax = self.fig.add_axes((0.06, 0.06, 0.9, 0.9))
@@ -64,6 +151,16 @@ class FrameRenderer:
         self._case_id: int | None = None
 
     def draw(self, world: World) -> np.ndarray:
+        if not isinstance(world, World):
+            hint = (
+                ": pass env.unwrapped.world, or call env.render()"
+                if hasattr(world, "unwrapped")
+                else ""
+            )
+            raise TypeError(
+                f"FrameRenderer.draw: world is {type(world).__name__}; allowed: a "
+                f"crowdnav_gym.world.World{hint}"
+            )
         if self._case_id != id(world.case):
             pts = np.concatenate(
                 [world.case.start, world.case.goal, _obstacle_points(world.case.obstacles)]
@@ -113,7 +210,27 @@ def plot_trajectory(
 ):
     """Draw a finished episode like the paper's figures; save as PNG when ``path`` is
     given. Circles mark each agent every ``label_every`` seconds, with the time printed
-    on agent 0's circles; stars mark goals. Returns the matplotlib Figure."""
+    on agent 0's circles; stars mark goals. Returns the matplotlib Figure.
+
+    Bad input is refused before anything is drawn (``TypeError`` / ``ValueError`` naming
+    the argument): ``traj`` that is not a Trajectory (e.g. the uncalled method
+    ``env.unwrapped.trajectory``), ``label_every`` that is not a finite number > 0, an
+    ``ax`` that is not an Axes, and a ``path`` that is a folder, empty, in a folder
+    that does not exist, or neither a path nor a file object."""
+    check_trajectory(traj, "plot_trajectory")
+    if not is_number(label_every):
+        raise TypeError(
+            f"plot_trajectory: label_every {label_every!r}; allowed: a finite number > 0 (s)"
+        )
+    if not (math.isfinite(label_every) and label_every > 0):
+        # NaN and inf would fail in int(round(...)); <= 0 would silently label every step.
+        raise ValueError(
+            f"plot_trajectory: label_every {label_every!r}; allowed: a finite number > 0 (s)"
+        )
+    if ax is not None:
+        _check_ax(ax, "plot_trajectory")
+    if path is not None:
+        _check_path(path, "plot_trajectory")
     if ax is None:
         fig = Figure(figsize=(5, 5), dpi=110)
         FigureCanvasAgg(fig)

@@ -76,6 +76,7 @@ class Case:
             raise ValueError(
                 f"case field 'v_pref': {arrays['v_pref']}; allowed: (0, {MAX_SPEED}] m/s"
             )
+        _check_physical(arrays["start"], arrays["goal"], arrays["radius"])
         for key, a in arrays.items():
             object.__setattr__(self, key, a)
         if self.obstacles:
@@ -89,6 +90,10 @@ class Case:
                     "vertices (m) within +-1000 m"
                 ) from None
             object.__setattr__(self, "obstacles", polys)
+            # Here, not in the world: the world builds its scene as this dataclass with
+            # config.obstacles added (dataclasses.replace), which runs this check again
+            # on the whole scene.
+            _check_clear_of_obstacles(self.start, self.goal, self.radius, polys)
 
     @property
     def num_agents(self) -> int:
@@ -107,6 +112,92 @@ class Case:
             name=self.name + "-reflected",
             obstacles=obstacles,
         )
+
+
+#: Slack (m) of the overlap test: starts exactly in contact (gap 0, which the world does
+#: not count as a collision) must not be refused for a rounding error in their distance.
+CONTACT_SLACK = 1e-9
+
+
+def _fmt(p: np.ndarray) -> str:
+    return f"({p[0]:.6g}, {p[1]:.6g})"
+
+
+def overlapping_pair(start: np.ndarray, radius: np.ndarray) -> tuple[int, int, float] | None:
+    """The two agents (i < j) whose discs at ``start`` overlap most, with their centre
+    distance (m); None when no two overlap (touching is allowed)."""
+    n = len(start)
+    if n < 2:
+        return None
+    d = np.hypot(start[:, None, 0] - start[None, :, 0], start[:, None, 1] - start[None, :, 1])
+    gap = d - radius[:, None] - radius[None, :]
+    np.fill_diagonal(gap, np.inf)
+    i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
+    if gap[i, j] >= -CONTACT_SLACK:
+        return None
+    i, j = min(int(i), int(j)), max(int(i), int(j))
+    return i, j, float(d[i, j])
+
+
+def _check_physical(start: np.ndarray, goal: np.ndarray, radius: np.ndarray) -> None:
+    """Refuse a case that cannot be run as a scene: two agents that start overlapping
+    (the first step ends in a collision nobody caused) or an agent whose goal is its
+    start (it arrives at once, with +1 and an extra time that measures nothing)."""
+    pair = overlapping_pair(start, radius)
+    if pair is not None:
+        i, j, d = pair
+        raise ValueError(
+            f"case field 'start': agents {i} and {j} start overlapping, at {_fmt(start[i])} "
+            f"and {_fmt(start[j])} ({d:.6g} m apart, radii {radius[i]:.6g} + "
+            f"{radius[j]:.6g} m); allowed: starts at least the sum of the two radii apart"
+        )
+    # No code path builds such agents on purpose: the 'static' crowd keeps its goals and
+    # stands still; the generators keep min_travel (random) or go to the antipode.
+    same = np.flatnonzero(np.all(goal == start, axis=1))
+    if same.size:
+        i = int(same[0])
+        raise ValueError(
+            f"case field 'goal': agent {i}'s goal {_fmt(goal[i])} is its start; allowed: "
+            "a goal away from the start (an agent already at its goal would arrive at once)"
+        )
+
+
+def obstacle_conflicts(
+    start: np.ndarray, goal: np.ndarray, radius: np.ndarray, polygons: tuple
+) -> list[tuple[str, int, int]]:
+    """Every (field, agent, obstacle) where agent's start disc overlaps obstacle polygon
+    k (it would start in collision) or its goal lies inside solid polygon k (it could
+    never be reached); empty when the scene is clear."""
+    from crowdnav_gym.maps import clearance, inside_solid
+
+    out = []
+    for k, poly in enumerate(polygons):
+        one = (poly,)
+        for i in np.flatnonzero(clearance(start, one) < radius - CONTACT_SLACK):
+            out.append(("start", int(i), k))
+        for i in np.flatnonzero(inside_solid(goal, one)):
+            out.append(("goal", int(i), k))
+    return out
+
+
+def _check_clear_of_obstacles(
+    start: np.ndarray, goal: np.ndarray, radius: np.ndarray, polygons: tuple
+) -> None:
+    bad = obstacle_conflicts(start, goal, radius, polygons)
+    if not bad:
+        return
+    key, i, k = min(bad, key=lambda b: (b[1], b[0] != "start", b[2]))
+    where = start[i] if key == "start" else goal[i]
+    what = (
+        f"its disc (radius {radius[i]:.6g} m) overlaps"
+        if key == "start"
+        else "it lies inside solid"
+    )
+    raise ValueError(
+        f"case field {key!r}: agent {i}'s {key} {_fmt(where)}: {what} obstacle {k} "
+        f"{polygons[k]} (numbered over the case's obstacles, then config.obstacles); "
+        f"allowed: starts whose discs clear every obstacle, goals outside solid polygons"
+    )
 
 
 def straight_line_conflicts(case: Case, margin: float = MIN_SPACING) -> np.ndarray:
@@ -227,10 +318,19 @@ def _random_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConf
     def draw(r: float) -> tuple[np.ndarray, np.ndarray]:
         return rng.uniform(-half, half, size=2), rng.uniform(-half, half, size=2)
 
+    avoid = config.obstacles
+
     def far_enough(s: np.ndarray, g: np.ndarray, r: float) -> bool:
-        return bool(np.hypot(*(g - s)) >= config.min_travel)
+        if not np.hypot(*(g - s)) >= config.min_travel:
+            return False
+        # The world adds config.obstacles to this case, and the case refuses an agent
+        # that starts on one or is bound into one: redrawn here instead. Without
+        # obstacles no draw is refused more than before, so the cases are unchanged.
+        return not avoid or not obstacle_conflicts(s[None], g[None], np.array([r]), avoid)
 
     where = f"in area_size={config.area_size} m with min_travel={config.min_travel} m"
+    if avoid:
+        where += " clear of config.obstacles"
     starts, goals, radius, v_pref = place_agents(rng, num_agents, config, draw, far_enough, where)
     return Case(starts, goals, radius, v_pref, name="random")
 
@@ -323,13 +423,59 @@ def circle(
     rng: np.random.Generator | None = None,
 ) -> Case:
     """Agents evenly spaced on a circle of ``radius_m`` (m), each bound for the
-    antipodal point. ``noise`` (m) jitters the starts (needs ``rng``)."""
+    antipodal point. ``noise`` (m) jitters the starts (needs ``rng``). ``ValueError``
+    when the agents do not fit on the circle without overlapping."""
+    _check_count("circle", num_agents)
+    _check_length("circle", "radius_m", radius_m)
+    _check_length("circle", "agent_radius", agent_radius)
     angles = 2.0 * math.pi * np.arange(num_agents) / num_agents + math.pi
     start = radius_m * np.stack([np.cos(angles), np.sin(angles)], axis=1)
     goal = -start
-    start = start + _jitter(noise, rng, start.shape)
     r = np.full(num_agents, agent_radius)
+    if overlapping_pair(start, r) is not None:
+        # Said in the circle's own terms: the case's check would name two agents only.
+        fit = _circle_capacity(radius_m, agent_radius)
+        need = agent_radius / math.sin(math.pi / num_agents)
+        raise ValueError(
+            f"circle: num_agents={num_agents} agents of radius {agent_radius:g} m do not "
+            f"fit on a circle of radius_m={radius_m:g} m (config circle_radius, for "
+            f"scenario 'circle') without overlapping at the start; allowed: num_agents <= "
+            f"{fit} for this radius, or radius_m >= {need:.4g} m for {num_agents} agents"
+        )
+    start = start + _jitter(noise, rng, start.shape)
+    if noise > 0.0 and (pair := overlapping_pair(start, r)) is not None:
+        raise ValueError(
+            f"circle: noise={noise:g} m moved the starts of agents {pair[0]} and {pair[1]} "
+            f"into contact (radius_m={radius_m:g} m, num_agents={num_agents}); allowed: "
+            "a smaller noise, a larger radius_m or fewer agents"
+        )
     return Case(start, goal, r, np.full(num_agents, v_pref), name="circle")
+
+
+def _circle_capacity(radius_m: float, agent_radius: float) -> int:
+    """Most agents of ``agent_radius`` that :func:`circle` fits on ``radius_m`` (m)."""
+    if agent_radius > radius_m:
+        return 1
+    n = max(2, int(math.pi / math.asin(agent_radius / radius_m)) + 1)
+    # The formula's rounding decides the last agent; the layout itself is the test.
+    while n > 1:
+        angles = 2.0 * math.pi * np.arange(n) / n + math.pi
+        start = radius_m * np.stack([np.cos(angles), np.sin(angles)], axis=1)
+        if overlapping_pair(start, np.full(n, agent_radius)) is None:
+            return n
+        n -= 1
+    return 1
+
+
+def _check_count(where: str, num_agents: object) -> None:
+    # numpy's arange would take 2.5 or "3" and build a scene of the wrong size.
+    if not is_integer(num_agents) or num_agents < 1:
+        raise ValueError(f"{where}: num_agents {num_agents!r}; allowed: an integer >= 1")
+
+
+def _check_length(where: str, name: str, value: object) -> None:
+    if not is_number(value) or not math.isfinite(value) or value <= 0:
+        raise ValueError(f"{where}: {name} {value!r}; allowed: a finite number > 0 (m)")
 
 
 def swap(
@@ -342,7 +488,10 @@ def swap(
     rng: np.random.Generator | None = None,
 ) -> Case:
     """Two columns facing each other ``distance`` (m) apart swap sides; agents of a
-    column are ``spacing`` (m) apart along y. Even agents start on the left."""
+    column are ``spacing`` (m) apart along y. Even agents start on the left.
+    ``ValueError`` when the columns or their agents would start overlapping."""
+    _check_count("swap", num_agents)
+    _check_length("swap", "agent_radius", agent_radius)
     h = distance / 2.0
     left = np.arange(num_agents) % 2 == 0
     rows = np.arange(num_agents) // 2
@@ -351,8 +500,15 @@ def swap(
     x = np.where(left, -h, h)
     start = np.stack([x, y], axis=1)
     goal = np.stack([-x, y], axis=1)
-    start = start + _jitter(noise, rng, start.shape)
     r = np.full(num_agents, agent_radius)
+    if overlapping_pair(start, r) is not None:
+        raise ValueError(
+            f"swap: distance={distance:g} m and spacing={spacing:g} m put the starts of "
+            f"{num_agents} agents of radius {agent_radius:g} m in overlap; allowed: "
+            f"distance >= {2 * agent_radius:g} m (2 x agent_radius) and, with 3 or more "
+            f"agents, spacing >= {2 * agent_radius:g} m"
+        )
+    start = start + _jitter(noise, rng, start.shape)
     return Case(start, goal, r, np.full(num_agents, v_pref), name="swap")
 
 
