@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.scenarios import Case, place_agents
+from crowdnav_gym.scenarios import Case, obstacle_conflicts, place_agents
 
 Polygons = tuple[tuple[tuple[float, float], ...], ...]
 
@@ -137,10 +137,17 @@ def map_case(rng: np.random.Generator, name: str, num_agents: int, config: Crowd
     polys = scenario_map(name, config)
     half = config.area_size / 2.0
 
+    extra = config.obstacles
+
     def accept(s: np.ndarray, g: np.ndarray, r: float) -> bool:
         if np.hypot(*(g - s)) < min(config.min_travel, half):
             return False
-        return bool(clearance(np.stack([s, g]), polys).min() >= r + WALL_CLEARANCE)
+        if clearance(np.stack([s, g]), polys).min() < r + WALL_CLEARANCE:
+            return False
+        # The world adds config.obstacles to the map's walls, and the case refuses an
+        # agent that starts on one or is bound into one: redrawn here instead. Without
+        # them no draw is refused more than before, so the cases are unchanged.
+        return not extra or not obstacle_conflicts(s[None], g[None], np.array([r]), extra)
 
     starts, goals, radius, v_pref = place_agents(
         rng,

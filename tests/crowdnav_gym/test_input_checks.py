@@ -372,3 +372,19 @@ def test_draw_obstacles_checks_its_arguments() -> None:
         draw_obstacles(ax, [[(0, 0), (float("nan"), 1)]])
     draw_obstacles(ax, [maps.box(0, 0, 1, 1), maps.segment((2, 0), (2, 1))])
     assert len(ax.patches) == 1 and len(ax.lines) == 1
+
+
+def test_map_scenarios_draw_their_agents_clear_of_config_obstacles() -> None:
+    """A map scenario with extra obstacles redraws agents that would start on one or be
+    bound into one; before, the case refused them at reset on some seeds."""
+    import gymnasium as gym
+
+    from crowdnav_gym.maps import box, clearance, inside_solid
+
+    extra = (box(0.0, 2.0, 3.0, 3.0),)
+    env = gym.make("CrowdNav-v0", num_agents=4, scenario="doorway", obstacles=extra)
+    for seed in range(40):
+        env.reset(seed=seed)
+        case = env.unwrapped.world.case
+        assert np.all(clearance(case.start, extra) >= case.radius)
+        assert not inside_solid(case.goal, extra).any()
