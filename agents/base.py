@@ -15,7 +15,17 @@ import numpy as np
 
 from crowdnav_gym.actions import to_world, unit_actions
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.joint_state import goal_frames, world_joint_states
+from crowdnav_gym.joint_state import (
+    BON,
+    DG,
+    EGO_DIM,
+    OR,
+    OTHER_DIM,
+    VPREF,
+    R,
+    goal_frames,
+    world_joint_states,
+)
 from crowdnav_gym.world import World
 
 
@@ -99,4 +109,45 @@ class Policy(ABC):
             )
         if not np.isfinite(obs).all():
             raise ValueError(f"{self.name}: observation contains NaN or inf")
+        check_joint_state_fields(self.name, obs, self.config.num_slots)
         return obs, single
+
+
+def check_joint_state_fields(name: str, obs: np.ndarray, num_slots: int) -> None:
+    """A ``ValueError`` naming the observation, block and field of joint states (B, D)
+    that no live agent has: an ego block with radius or v_pref <= 0 or d_g < 0, a b~on
+    other than 0 or 1, or a real neighbour (b~on = 1) with radius <= 0. A value network
+    would score such a state without complaint, and ORCA would report only ``radius: got
+    [0.0]``; either way the caller would not learn the observation is at fault. Virtual
+    neighbours (b~on = 0) copy the closest one and are not read as agents."""
+    for index, field, allowed in (
+        (R, "radius r", "> 0 m"),
+        (VPREF, "v_pref", "> 0 m/s"),
+        (DG, "d_g", ">= 0 m"),
+    ):
+        bad = np.flatnonzero(obs[:, index] < 0.0 if index == DG else obs[:, index] <= 0.0)
+        if len(bad):
+            b = int(bad[0])
+            raise ValueError(
+                f"{name}: observation {b}'s ego block has {field} (entry {index}) "
+                f"{float(obs[b, index])!r}; allowed: {allowed} (a live agent's joint state, "
+                "as the env observes it)"
+            )
+    nb = obs[:, EGO_DIM:].reshape(len(obs), num_slots, OTHER_DIM)
+    flag = nb[:, :, BON]
+    bad = np.argwhere((flag != 0.0) & (flag != 1.0))
+    if len(bad):
+        b, slot = (int(i) for i in bad[0])
+        raise ValueError(
+            f"{name}: observation {b}'s neighbour block {slot} has b~on (entry "
+            f"{EGO_DIM + OTHER_DIM * slot + BON}) {float(flag[b, slot])!r}; allowed: 1 (a real "
+            "neighbour) or 0 (a virtual one)"
+        )
+    bad = np.argwhere((flag == 1.0) & (nb[:, :, OR] <= 0.0))
+    if len(bad):
+        b, slot = (int(i) for i in bad[0])
+        raise ValueError(
+            f"{name}: observation {b}'s neighbour block {slot} (b~on = 1) has radius r~ "
+            f"(entry {EGO_DIM + OTHER_DIM * slot + OR}) {float(nb[b, slot, OR])!r}; allowed: "
+            "> 0 m for a real neighbour"
+        )

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from agents.base import Policy
+from agents.base import Policy, check_joint_state_fields
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.crowd import Crowd
 from crowdnav_gym.joint_state import (
@@ -66,7 +66,8 @@ class ORCAPolicy(Policy):
     def goal_frame_velocities(self, obs: np.ndarray) -> np.ndarray:
         """ORCA's new velocity (B, 2) of each observing agent, in its goal frame (m/s)."""
         k = self.config.num_slots
-        _check_orca_observations(obs, k)
+        # act() checks its input; act_batch, called directly, may not have been.
+        check_joint_state_fields(self.name, obs, k)
         out = np.zeros((len(obs), 2))
         for b, js in enumerate(obs):
             nb = js[EGO_DIM:].reshape(k, OTHER_DIM)
@@ -88,28 +89,3 @@ class ORCAPolicy(Policy):
         # The candidate velocity nearest to ORCA's choice.
         d = np.linalg.norm(self.unit_actions[None, :, :] - vel[:, None, :], axis=-1)
         return d.argmin(axis=1)
-
-
-def _check_orca_observations(obs: np.ndarray, num_slots: int) -> None:
-    """A ``ValueError`` naming the observation, block and field where ORCA cannot act:
-    an ego block with radius or v_pref <= 0, or a real neighbour (b_on = 1) with radius
-    <= 0. ORCA's own check would report only ``radius: got [0.0]``, which does not say
-    the observation is at fault. Virtual neighbours (b_on = 0) are never read."""
-    for index, field, unit in ((R, "radius r", "m"), (VPREF, "v_pref", "m/s")):
-        bad = np.flatnonzero(obs[:, index] <= 0.0)
-        if len(bad):
-            b = int(bad[0])
-            raise ValueError(
-                f"orca: observation {b}'s ego block has {field} (entry {index}) "
-                f"{float(obs[b, index])!r}; allowed: > 0 {unit} (a live agent's joint state, as "
-                "the env observes it)"
-            )
-    nb = obs[:, EGO_DIM:].reshape(len(obs), num_slots, OTHER_DIM)
-    bad = np.argwhere((nb[:, :, BON] > 0.5) & (nb[:, :, OR] <= 0.0))
-    if len(bad):
-        b, slot = (int(i) for i in bad[0])
-        raise ValueError(
-            f"orca: observation {b}'s neighbour block {slot} (b_on = 1) has radius r~ "
-            f"(entry {EGO_DIM + OTHER_DIM * slot + OR}) {float(nb[b, slot, OR])!r}; allowed: > 0 m "
-            "for a real neighbour"
-        )

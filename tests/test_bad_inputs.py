@@ -255,3 +255,26 @@ def test_orca_names_the_observation_field_at_fault() -> None:
     with pytest.raises(ValueError, match="neighbour block 0 .*radius.*allowed: > 0"):
         policy.act(np.stack([good, bad]))
     assert isinstance(policy.act(good), int)
+
+
+@pytest.mark.parametrize(
+    ("entry", "value", "match"),
+    [
+        (1, 0.0, "ego block has v_pref"),  # v_pref
+        (0, -1.0, "ego block has d_g"),  # d_g
+        (6 + 7, 0.5, "neighbour block 0 has b~on .* 0.5; allowed: 1 .* or 0"),
+    ],
+)
+@pytest.mark.parametrize("name", ["cadrl", "sa-cadrl-right"])
+def test_value_policies_refuse_joint_states_no_live_agent_has(
+    name: str, entry: int, value: float, match: str
+) -> None:
+    """A value network would score these without complaint, and act on nonsense."""
+    env = gym.make("CrowdNav-v0", num_agents=2)
+    obs, _ = env.reset(seed=1)
+    policy = agents.load_policy(name)
+    bad = obs.astype(np.float64)
+    bad[entry] = value
+    with pytest.raises(ValueError, match=f"{name}: observation 0's {match}"):
+        policy.act(bad)
+    assert isinstance(policy.act(obs), int)

@@ -76,6 +76,7 @@ def test_predict_refuses_non_numeric_observations(model):
 def test_predict_still_takes_what_it_took(model):
     obs = np.zeros(DIM, dtype=np.float32)
     obs[:2] = 3.0, 1.0  # 3 m to go at 1 m/s
+    obs[5] = 0.3  # radius (m): a live agent's
     single, _ = model.predict(obs)
     assert single.shape == ()
     assert model.predict(list(obs))[0] == single
