@@ -120,6 +120,8 @@ def check_joint_state_fields(name: str, obs: np.ndarray, num_slots: int) -> None
     would score such a state without complaint, and ORCA would report only ``radius: got
     [0.0]``; either way the caller would not learn the observation is at fault. Virtual
     neighbours (b~on = 0) copy the closest one and are not read as agents."""
+    if _fields_ok(obs, num_slots):
+        return
     for index, field, allowed in (
         (R, "radius r", "> 0 m"),
         (VPREF, "v_pref", "> 0 m/s"),
@@ -151,3 +153,26 @@ def check_joint_state_fields(name: str, obs: np.ndarray, num_slots: int) -> None
             f"(entry {EGO_DIM + OTHER_DIM * slot + OR}) {float(nb[b, slot, OR])!r}; allowed: "
             "> 0 m for a real neighbour"
         )
+
+
+def _fields_ok(obs: np.ndarray, num_slots: int) -> bool:
+    """Whether every joint state passes :func:`check_joint_state_fields`, tested first as
+    cheaply as the query's size allows: its messages' searches cost more than a
+    compiled query's lookahead, and valid input never needs them."""
+    if len(obs) <= 16:  # single queries and small batches: Python comparisons
+        for row in obs.tolist():
+            if not (row[R] > 0.0 and row[VPREF] > 0.0 and row[DG] >= 0.0):
+                return False
+            for k in range(EGO_DIM, EGO_DIM + OTHER_DIM * num_slots, OTHER_DIM):
+                flag = row[k + BON]
+                if not (flag == 0.0 or (flag == 1.0 and row[k + OR] > 0.0)):
+                    return False
+        return True
+    flag = obs[:, EGO_DIM + BON :: OTHER_DIM]
+    ok = (flag == 0.0) | ((flag == 1.0) & (obs[:, EGO_DIM + OR :: OTHER_DIM] > 0.0))
+    return bool(
+        ok.all()
+        and (obs[:, R] > 0.0).all()
+        and (obs[:, VPREF] > 0.0).all()
+        and (obs[:, DG] >= 0.0).all()
+    )

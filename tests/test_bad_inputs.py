@@ -10,6 +10,7 @@ gives (equal configs, the same repr and JSON), since settings often come out of 
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -278,3 +279,17 @@ def test_value_policies_refuse_joint_states_no_live_agent_has(
     with pytest.raises(ValueError, match=f"{name}: observation 0's {match}"):
         policy.act(bad)
     assert isinstance(policy.act(obs), int)
+
+
+@pytest.mark.parametrize("batch", [3, 40])  # the small-batch and the vectorised test
+def test_a_bad_row_in_a_batch_is_named(batch: int) -> None:
+    env = gym.make("CrowdNav-v0", num_agents=2)
+    obs, _ = env.reset(seed=2)
+    rows = np.repeat(obs[None].astype(np.float64), batch, 0)
+    policy = agents.load_policy("sa-cadrl-none")
+    assert policy.act(rows).shape == (batch,)
+    for entry, value, match in ((1, -0.5, "v_pref"), (6 + 7, 2.0, "b~on"), (6 + 4, 0.0, "r~")):
+        bad = rows.copy()
+        bad[batch - 2, entry] = value
+        with pytest.raises(ValueError, match=f"observation {batch - 2}'s .*{re.escape(match)}"):
+            policy.act(bad)
