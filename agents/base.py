@@ -137,22 +137,30 @@ def check_joint_state_fields(name: str, obs: np.ndarray, num_slots: int) -> None
             )
     nb = obs[:, EGO_DIM:].reshape(len(obs), num_slots, OTHER_DIM)
     flag = nb[:, :, BON]
-    bad = np.argwhere((flag != 0.0) & (flag != 1.0))
-    if len(bad):
-        b, slot = (int(i) for i in bad[0])
-        raise ValueError(
-            f"{name}: observation {b}'s neighbour block {slot} has b~on (entry "
-            f"{EGO_DIM + OTHER_DIM * slot + BON}) {float(flag[b, slot])!r}; allowed: 1 (a real "
-            "neighbour) or 0 (a virtual one)"
-        )
-    bad = np.argwhere((flag == 1.0) & (nb[:, :, OR] <= 0.0))
-    if len(bad):
-        b, slot = (int(i) for i in bad[0])
-        raise ValueError(
-            f"{name}: observation {b}'s neighbour block {slot} (b~on = 1) has radius r~ "
-            f"(entry {EGO_DIM + OTHER_DIM * slot + OR}) {float(nb[b, slot, OR])!r}; allowed: "
-            "> 0 m for a real neighbour"
-        )
+    for bad_rows, note, field, index, allowed in (
+        (
+            (flag != 0.0) & (flag != 1.0),
+            "",
+            "b~on",
+            BON,
+            "1 (a real neighbour) or 0 (a virtual one)",
+        ),
+        (
+            (flag == 1.0) & (nb[:, :, OR] <= 0.0),
+            " (b~on = 1)",
+            "radius r~",
+            OR,
+            "> 0 m for a real neighbour",
+        ),
+    ):
+        bad = np.argwhere(bad_rows)
+        if len(bad):
+            b, slot = (int(i) for i in bad[0])
+            raise ValueError(
+                f"{name}: observation {b}'s neighbour block {slot}{note} has {field} (entry "
+                f"{EGO_DIM + OTHER_DIM * slot + index}) {float(nb[b, slot, index])!r}; "
+                f"allowed: {allowed}"
+            )
 
 
 def _fields_ok(obs: np.ndarray, num_slots: int) -> bool:
