@@ -140,7 +140,7 @@ def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
         _fail(name, value, " | ".join(repr(c) for c in choices))
 
 
-def _check_crowd(crowd: Any) -> None:
+def check_crowd(crowd: Any) -> None:
     """A crowd name, or an instance of the :class:`crowdnav_gym.crowd.Crowd` protocol:
     ``velocities()`` required, ``reset()`` optional (called only where present)."""
     allowed = " | ".join(repr(c) for c in CROWDS) + (
@@ -365,7 +365,7 @@ class CrowdNavConfig:
             _fail("action_speeds", speeds, "a non-empty tuple of speed fractions in (0, 1]")
         _check_int("action_headings", self.action_headings, 1, 360)
         _check_number("action_heading_span", self.action_heading_span, 0.0, math.pi)
-        _check_crowd(self.crowd)
+        check_crowd(self.crowd)
         if not isinstance(self.robot_visible, bool):
             _fail("robot_visible", self.robot_visible, "True or False")
         _check_choice("vehicle", self.vehicle, VEHICLES)

@@ -13,6 +13,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from crowdnav_gym.config import check_crowd
 from crowdnav_gym.world import World
 
 
@@ -63,18 +64,7 @@ def make_crowd(spec: object) -> Crowd:
     """A crowd from a name (``"orca" | "noncooperative" | "static"``) or an object;
     ``ValueError`` for a class (not an instance) or an object without ``velocities``."""
     if not isinstance(spec, str):
-        if isinstance(spec, type):
-            # Its velocities() is unbound: the first call would fail on a missing argument.
-            raise ValueError(
-                f"crowd {spec!r}: a class; allowed: an instance of it ({spec.__name__}()) "
-                "or a name 'orca' | 'noncooperative' | 'static'"
-            )
-        if not callable(getattr(spec, "velocities", None)):
-            raise ValueError(
-                f"crowd {spec!r}: no velocities(world, agents); allowed: 'orca' | "
-                "'noncooperative' | 'static' or an object with velocities() "
-                "(reset(world, rng) optional)"
-            )
+        check_crowd(spec)  # the config's own test of a crowd object
         return spec  # type: ignore[return-value]
     if spec == "noncooperative":
         return NonCooperative()

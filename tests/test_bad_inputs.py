@@ -227,7 +227,7 @@ def test_a_crowd_without_reset_drives_a_rollout() -> None:
 def test_a_crowd_class_is_refused_with_a_clear_message() -> None:
     with pytest.raises(ValueError, match="config field 'crowd'.*instance.*Static\\(\\)"):
         gym.make("CrowdNav-v0", crowd=Static)
-    with pytest.raises(ValueError, match="a class; allowed: an instance"):
+    with pytest.raises(ValueError, match="crowd'.*allowed: an instance, not the class itself"):
         make_crowd(Static)
 
 
