@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM, joint_states
-from crowdnav_gym.norms import NORM_KINDS, violations
+from crowdnav_gym.norms import NORM_KINDS, SIDES, violations
 from crowdnav_gym.world import Trajectory, World
 
 #: A trajectory counts as following a norm kind after this long in its penalty set (s).
@@ -126,8 +126,9 @@ def norm_violation_times(traj: Trajectory, norm: str) -> dict[str, np.ndarray]:
     one (:attr:`crowdnav_gym.config.CrowdNavConfig.velocity_window`)."""
     check_trajectory(traj, "norm_violation_times")
     # Checked before any step: norms.violations refuses it only once a step is judged.
-    if not isinstance(norm, str) or norm not in ("left", "right"):
-        raise ValueError(f"norm_violation_times: norm {norm!r}; allowed: 'left' | 'right'")
+    if not isinstance(norm, str) or norm not in SIDES:
+        allowed = " | ".join(map(repr, sorted(SIDES)))
+        raise ValueError(f"norm_violation_times: norm {norm!r}; allowed: {allowed}")
     steps, n = traj.active.shape
     case = traj.case
     totals = {kind: np.zeros(n) for kind in NORM_KINDS}
