@@ -589,7 +589,28 @@ def test_set(
         mixed_case(rng, num_agents, config, interacting, symmetric_fraction)
         for _ in range(num_cases)
     ]
-    return cases + [c.reflected() for c in cases]
+    cases += [c.reflected() for c in cases]
+    if config.obstacles:
+        _check_set_clear_of(cases, config.obstacles, num_cases)
+    return cases
+
+
+def _check_set_clear_of(cases: list[Case], obstacles: tuple, num_cases: int) -> None:
+    """Refuse a test set that the world would refuse case by case, part way through an
+    evaluation: config.obstacles are not reflected with the cases (nor avoided by the
+    symmetric ones), so only obstacles symmetric about the x-axis, or clear of the
+    cases, suit a left-right balanced set."""
+    for i, case in enumerate(cases):
+        bad = obstacle_conflicts(case.start, case.goal, case.radius, obstacles)
+        if bad:
+            field, agent, k = bad[0]
+            which = f"the reflection of case {i - num_cases}" if i >= num_cases else f"case {i}"
+            raise ValueError(
+                f"test_set: {which} ({case.name}) puts agent {agent}'s {field} on "
+                f"config.obstacles[{k}]; the obstacles are not reflected with the cases, "
+                "nor avoided by the symmetric ones; allowed: obstacles symmetric about the "
+                "x-axis or clear of every case, or a config without obstacles"
+            )
 
 
 def mixed_case(

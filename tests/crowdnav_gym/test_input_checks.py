@@ -388,3 +388,17 @@ def test_map_scenarios_draw_their_agents_clear_of_config_obstacles() -> None:
         case = env.unwrapped.world.case
         assert np.all(clearance(case.start, extra) >= case.radius)
         assert not inside_solid(case.goal, extra).any()
+
+
+def test_a_test_set_names_the_case_that_config_obstacles_would_block() -> None:
+    """Refused when the set is drawn, not by the world part way through an evaluation."""
+    from crowdnav_gym.maps import box
+    from crowdnav_gym.scenarios import test_set
+
+    lopsided = CrowdNavConfig(num_agents=2, obstacles=(box(0.0, 3.0, 4.0, 2.0),))
+    with pytest.raises(ValueError, match=r"test_set: .*config\.obstacles\[0\].*not reflected"):
+        test_set(40, 2, 4039, lopsided)
+    # An obstacle symmetric about the x-axis suits a balanced set.
+    level = CrowdNavConfig(num_agents=2, obstacles=(box(0.0, 0.0, 0.6, 0.6),))
+    cases = test_set(40, 2, 4039, level)
+    assert len(cases) == 80
