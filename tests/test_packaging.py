@@ -1,0 +1,90 @@
+"""The wheel a user installs: what `pip install` puts on their machine must hold the
+shipped weights and find them from there, not from a checkout beside it."""
+
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+import setuptools
+
+import agents
+
+ROOT = Path(__file__).resolve().parents[1]
+#: What a checkout holds that the wheel is not built from.
+NOT_SOURCE = (
+    ".git",
+    ".venv",
+    "outputs",
+    "build",
+    "dist",
+    "runs",
+    "*.egg-info",
+    "__pycache__",
+    "*.so",
+)
+
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    """A wheel built from a copy of the checkout, so the build leaves nothing in it."""
+    tmp = tmp_path_factory.mktemp("wheel")
+    src = tmp / "src"
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(*NOT_SOURCE))
+    cmd = [sys.executable, "-m", "pip", "wheel", "-q", "--no-deps"]
+    # Offline and quicker with this environment's setuptools, where it is new enough for
+    # pyproject's build requirement; else pip fetches one.
+    if int(setuptools.__version__.split(".")[0]) >= 77:
+        cmd.append("--no-build-isolation")
+    _run([*cmd, "-w", str(tmp / "dist"), str(src)])
+    (built,) = (tmp / "dist").glob("crowdnav_gym-*.whl")
+    return built
+
+
+def _run(cmd: list[str], **kwargs) -> str:
+    """``cmd``'s standard output; a failure shows its standard error."""
+    done = subprocess.run(cmd, capture_output=True, text=True, **kwargs)
+    assert done.returncode == 0, f"{cmd[:4]} failed:\n{done.stderr[-3000:]}"
+    return done.stdout
+
+
+def _learned_policies() -> list[str]:
+    return [name for name in agents.POLICY_NAMES if name != "orca"]
+
+
+@pytest.mark.slow
+def test_the_wheel_ships_every_policys_weights_and_record_and_the_type_markers(wheel):
+    names = set(zipfile.ZipFile(wheel).namelist())
+    for name in _learned_policies():
+        assert f"agents/weights/{name}.pt" in names
+        assert f"agents/weights/{name}.json" in names
+    assert {"crowdnav_gym/py.typed", "agents/py.typed"} <= names
+    assert "crowdnav_gym/env.py" in names and "agents/sb3/__init__.py" in names
+    # Scripts and tests stay in the checkout.
+    assert not any(n.startswith(("tests/", "benchmarks/", "examples/")) for n in names)
+
+
+@pytest.mark.slow
+def test_an_installed_wheel_loads_its_own_weights_away_from_the_checkout(wheel, tmp_path):
+    target = tmp_path / "site"
+    pip = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target", str(target)]
+    _run([*pip, str(wheel)])
+    probe = (
+        "import agents, gymnasium as gym, crowdnav_gym\n"
+        "print(agents.__file__)\n"
+        "print(agents.weights_path('sa-cadrl-right'))\n"
+        "env = gym.make('CrowdNav-v0', num_agents=2, norm='right')\n"
+        "obs, _ = env.reset(seed=0)\n"
+        "policy = agents.load_policy('sa-cadrl-right', env.unwrapped.config)\n"
+        "print(env.action_space.contains(int(policy.act(obs))))\n"
+    )
+    # Run from elsewhere, with the installed copy first on the path: the checkout's
+    # packages must not be what is found.
+    env = {**os.environ, "PYTHONPATH": str(target)}
+    out = _run([sys.executable, "-c", probe], cwd=tmp_path, env=env).split("\n")
+    assert out[0].startswith(str(target))
+    assert out[1].startswith(str(target)) and Path(out[1]).is_file()
+    assert out[2] == "True"
