@@ -40,6 +40,13 @@ from crowdnav_gym.crowd import make_crowd
 from crowdnav_gym.scenarios import Case
 
 
+def _check_seed(seed: Any) -> None:
+    if seed is not None and not (
+        isinstance(seed, (int, np.integer)) and 0 <= seed < 2**32 and seed is not True
+    ):
+        raise ValueError(f"VLearning seed: got {seed!r}; allowed: None or [0, 2**32 - 1]")
+
+
 def validation_cases(config: CrowdNavConfig, num_random: int = 10, seed: int = 12345) -> list[Case]:
     """The fixed validation set: the symmetric canonical cases (passing, crossing,
     overtaking, a 4-agent swap) and ``num_random`` random cases with their reflections."""
@@ -119,10 +126,7 @@ class VLearning(BaseAlgorithm):
         if not callable(learning_rate):
             # SB3's schedule takes Python numbers only (np.float32 fails its assert).
             learning_rate = check_learning_rate(learning_rate)
-        if seed is not None and not (
-            isinstance(seed, (int, np.integer)) and 0 <= seed < 2**32 and seed is not True
-        ):
-            raise ValueError(f"VLearning seed: got {seed!r}; allowed: None or [0, 2**32 - 1]")
+        _check_seed(seed)
         fixed = {
             "mirror_prob": mirror_prob,
             "mirror_both": mirror_both,
@@ -214,6 +218,19 @@ class VLearning(BaseAlgorithm):
             raise ValueError(f"max_agents {n}; allowed: >= 2 (Algorithm 1 draws p ~ U(2, n))")
         self.max_agents = n
         self._make_buffers()
+
+    def set_random_seed(self, seed: int | None = None) -> None:
+        """SB3's seeding (python, numpy, torch, the action space and the env), and the
+        generator that draws Algorithm 1's training cases, exploration and batches, so
+        that a seed set after construction governs the training that follows as one
+        given to the constructor does (the initial weights, made at construction,
+        stay). The model records it as its ``seed``."""
+        _check_seed(seed)
+        super().set_random_seed(seed)
+        if seed is not None:
+            self.seed = seed
+            if hasattr(self, "rng"):  # not yet during _setup_model, which makes it next
+                self.rng = np.random.default_rng(seed)
 
     def _make_buffers(self) -> None:
         dim = self.config.obs_dim

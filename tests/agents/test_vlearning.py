@@ -163,6 +163,63 @@ def test_tiny_v_learning_run_learns(tmp_path):
     assert again.initialised and again.num_timesteps == 6
 
 
+def _trained_weights(seed: int, torch_threads: int | None = None, reseed=None) -> dict:
+    """The value network after a tiny run of Algorithm 1 from ``seed`` (and
+    ``set_random_seed(reseed)`` before it, if given)."""
+    if torch_threads is not None:
+        torch.set_num_threads(torch_threads)
+    env = brisk_env(norm="right", time_limit=12.0)
+    model = VLearning(
+        "ValueNetPolicy",
+        env,
+        seed=seed,
+        cases_per_episode=2,
+        init_cases=2,
+        init_epochs=1,
+        eval_interval=100,
+        gradient_steps=1,
+        num_validation_cases=1,
+    )
+    if reseed is not None:
+        model.set_random_seed(reseed)
+        assert model.seed == reseed
+    model.learn(4)
+    return {k: v.clone() for k, v in model.policy.value_net.state_dict().items()}
+
+
+def _same(a: dict, b: dict) -> bool:
+    return all(torch.equal(a[k], b[k]) for k in a)
+
+
+@pytest.mark.slow
+def test_the_same_seed_trains_the_same_network_bit_for_bit():
+    """Training cases, exploration, batches and initial weights all come from the seed:
+    two runs from one seed end with equal weights, also on one torch thread against the
+    default, and another seed ends elsewhere."""
+    threads = torch.get_num_threads()
+    try:
+        first, again = _trained_weights(0), _trained_weights(0)
+        one_thread = _trained_weights(0, torch_threads=1)
+    finally:
+        torch.set_num_threads(threads)
+    assert _same(first, again) and _same(first, one_thread)
+    assert not _same(first, _trained_weights(1))
+
+
+@pytest.mark.slow
+def test_set_random_seed_governs_the_training_that_follows():
+    """SB3's ``set_random_seed`` after construction reseeds Algorithm 1's own draws too:
+    it changes what is learnt, and the same call gives the same run."""
+    plain = _trained_weights(0)
+    reseeded = _trained_weights(0, reseed=7)
+    assert not _same(plain, reseeded)
+    assert _same(reseeded, _trained_weights(0, reseed=7))
+    # Reseeding with the constructor's own seed replays the run from it.
+    assert _same(plain, _trained_weights(0, reseed=0))
+    with pytest.raises(ValueError, match="seed: got -3; allowed"):
+        tiny_model(brisk_env()).set_random_seed(-3)
+
+
 def test_n_step_targets_swap_the_tail_for_the_target_network():
     cfg = CrowdNavConfig(num_agents=1, num_slots=1)
     case = scenarios.Case([[0.0, 0.0]], [[5.0, 0.0]], [0.3], [1.0])
