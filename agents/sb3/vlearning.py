@@ -336,6 +336,21 @@ class VLearning(BaseAlgorithm):
         return ["policy", "policy.optimizer"], []
 
     def set_env(self, env: Any, force_reset: bool = True) -> None:
+        """SB3's ``set_env``, for an env with the model's config only: Algorithm 1 runs its
+        episodes in the world of the config the model was built or loaded with, so another
+        env's (more agents, another norm) would not be what it trains on. ``ValueError``
+        naming the settings that differ; ``VLearning.load(path, env=env)`` takes the
+        env's config for a saved model."""
+        if hasattr(self, "config"):
+            ours, theirs = self.config.to_dict(), crowdnav_config(env).to_dict()
+            differ = [k for k in ours if ours[k] != theirs.get(k)]
+            if differ:
+                shown = ", ".join(f"{k} {theirs.get(k)!r} (model: {ours[k]!r})" for k in differ)
+                raise ValueError(
+                    f"VLearning.set_env: the env's config differs from the model's in {shown}; "
+                    "allowed: an env with the model's config. To go on under another config, "
+                    "save the model and VLearning.load(path, env=env)"
+                )
         super().set_env(env, force_reset)
         if not hasattr(self, "experience"):
             self.config = self.policy.config

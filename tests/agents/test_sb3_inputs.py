@@ -19,6 +19,7 @@ from test_vlearning import brisk_env, tiny_model
 
 import agents
 from agents.sb3 import VLearning
+from agents.sb3.model_files import crowdnav_config
 
 WEIGHTS = Path(agents.__file__).parent / "weights" / "sa-cadrl-right.pt"
 DIM = 6 + 8 * 1  # brisk_env's joint state: one neighbour slot
@@ -239,3 +240,27 @@ def test_sb3_load_still_works_every_way(model, saved):
         from_file,
     ):
         assert np.array_equal(loaded.predict(obs)[0], expected)
+
+
+def test_set_env_takes_an_env_of_the_models_config_and_refuses_another_by_name(saved):
+    model = quick_model()
+    model.set_env(brisk_env(time_limit=8.0))  # the same config: learns on
+    model.learn(1)
+    assert model.num_timesteps == 1
+    with pytest.raises(
+        ValueError, match=r"differs from the model's in norm 'right' \(model: 'none'\)"
+    ):
+        model.set_env(brisk_env(time_limit=8.0, norm="right"))
+    with pytest.raises(ValueError, match=r"time_limit 12.0 \(model: 8.0\).*VLearning.load\(path"):
+        model.set_env(brisk_env(time_limit=12.0))
+    # Refused before SB3 takes it: the model keeps its env and trains where it did.
+    assert crowdnav_config(model.get_env()) == model.config
+    # A saved model goes on under another env's config through load, which takes it.
+    other = brisk_env(time_limit=12.0)
+    loaded = VLearning.load(saved, env=other)
+    assert loaded.config == crowdnav_config(other) and loaded.config.time_limit == 12.0
+    # Loaded without an env, a model sets one of its saved config.
+    bare = VLearning.load(saved)
+    bare.set_env(brisk_env(time_limit=8.0))
+    with pytest.raises(ValueError, match="time_limit 12.0"):
+        bare.set_env(brisk_env(time_limit=12.0))
