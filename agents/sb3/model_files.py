@@ -11,10 +11,11 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.save_util import load_from_zip_file
-from stable_baselines3.common.vec_env import VecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
 
 from agents.sb3.policies import ValueNetPolicy
 from agents.weights_io import FORMAT as WEIGHTS_FORMAT
@@ -48,7 +49,38 @@ def crowdnav_config(env: Any) -> CrowdNavConfig:
             f"VLearning needs a CrowdNav env ({' | '.join(ENV_IDS)}, e.g. "
             f"gym.make('CrowdNav-v0', ...)); got {env_name(env)}"
         )
+    _check_raw_observations(env)
     return config
+
+
+def _check_raw_observations(env: Any) -> None:
+    """``ValueError`` for a wrapper that transforms the observations (VecNormalize,
+    NormalizeObservation, any ObservationWrapper): the value network and its lookahead
+    read the joint state in metres, seconds and radians, and ``predict`` on transformed
+    ones would choose wrong actions without a sign. Algorithm 1's own episodes do not go
+    through the env, so training would not show it either. The wrappers of a
+    SubprocVecEnv's envs live in other processes and are not seen here."""
+    found = None
+    inner = env
+    while isinstance(inner, VecEnvWrapper):
+        if isinstance(inner, VecNormalize) and inner.norm_obs:
+            found = "VecNormalize (norm_obs=True)"
+            break
+        inner = inner.venv
+    if found is None:
+        w = inner.envs[0] if isinstance(inner, DummyVecEnv) else inner
+        while isinstance(w, gym.Wrapper):
+            if isinstance(w, gym.ObservationWrapper):
+                found = type(w).__name__
+                break
+            w = w.env
+    if found is not None:
+        raise ValueError(
+            f"VLearning: the env's observations pass through {found}; allowed: the joint "
+            "state as CrowdNav makes it (the value network and its lookahead read it in "
+            "metres and seconds), so no observation wrapper or VecNormalize(norm_obs=True); "
+            "reward-only wrappers such as VecNormalize(norm_obs=False) are fine"
+        )
 
 
 def _first_line(error: BaseException, limit: int = 120) -> str:

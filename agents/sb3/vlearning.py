@@ -341,8 +341,9 @@ class VLearning(BaseAlgorithm):
         env's (more agents, another norm) would not be what it trains on. ``ValueError``
         naming the settings that differ; ``VLearning.load(path, env=env)`` takes the
         env's config for a saved model."""
+        env_config = crowdnav_config(env)
         if hasattr(self, "config"):
-            ours, theirs = self.config.to_dict(), crowdnav_config(env).to_dict()
+            ours, theirs = self.config.to_dict(), env_config.to_dict()
             differ = [k for k in ours if ours[k] != theirs.get(k)]
             if differ:
                 shown = ", ".join(f"{k} {theirs.get(k)!r} (model: {ours[k]!r})" for k in differ)

@@ -264,3 +264,35 @@ def test_set_env_takes_an_env_of_the_models_config_and_refuses_another_by_name(s
     bare.set_env(brisk_env(time_limit=8.0))
     with pytest.raises(ValueError, match="time_limit 12.0"):
         bare.set_env(brisk_env(time_limit=12.0))
+
+
+def test_an_env_whose_observations_are_transformed_is_refused_by_wrapper(saved):
+    """predict on normalised joint states would choose wrong actions without a sign, and
+    training, whose episodes do not go through the env, would not show it."""
+    from gymnasium.wrappers import NormalizeObservation
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    def vec():
+        return DummyVecEnv([lambda: Monitor(brisk_env(time_limit=8.0))])
+
+    for env, name in (
+        (VecNormalize(vec()), r"VecNormalize \(norm_obs=True\)"),
+        (NormalizeObservation(brisk_env(time_limit=8.0)), "NormalizeObservation"),
+        (
+            DummyVecEnv([lambda: NormalizeObservation(brisk_env(time_limit=8.0))]),
+            "NormalizeObs\\w+",
+        ),
+    ):
+        with pytest.raises(ValueError, match=f"observations pass through {name}; allowed"):
+            VLearning("ValueNetPolicy", env, init_cases=0)
+        with pytest.raises(ValueError, match=f"pass through {name}"):
+            VLearning.load(saved, env=env)
+        with pytest.raises(ValueError, match=f"pass through {name}"):
+            quick_model().set_env(env)
+    # What leaves the joint state as it is stays welcome: rewards normalised, a Monitor.
+    rewards_only = VecNormalize(vec(), norm_obs=False)
+    model = quick_model()
+    model.set_env(rewards_only)
+    model.learn(1)
+    assert model.predict(rewards_only.reset())[0].shape == (1,)
