@@ -88,7 +88,7 @@ class CrowdNavEnv(gym.Env):
     every reset, and ``reset(options={"case": case})`` sets it for one episode.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
 
     def __init__(
         self,
@@ -109,9 +109,15 @@ class CrowdNavEnv(gym.Env):
         elif config is None:
             config = CrowdNavConfig.from_kwargs(**kwargs)
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(f"render_mode {render_mode!r}; allowed: None | 'rgb_array'")
+            raise ValueError(
+                f"render_mode {render_mode!r}; allowed: None | 'human' | 'rgb_array'"
+            )
         if case is not None and not isinstance(case, Case):
             raise ValueError(f"case: {type(case).__name__}; allowed: crowdnav_gym.Case")
+        if render_mode == "human":
+            from crowdnav_gym.render import check_can_show
+
+            check_can_show()  # at once, not at the first frame
         self.config = config
         self.render_mode = render_mode
         self.fixed_case = case
@@ -133,6 +139,7 @@ class CrowdNavEnv(gym.Env):
         self._edges_of: tuple[tuple, np.ndarray] | None = None
         self.world: World | None = None
         self._renderer = None
+        self._window: Any = None
 
     # -- Gymnasium API -------------------------------------------------------------
     def reset(
@@ -149,6 +156,8 @@ class CrowdNavEnv(gym.Env):
         # reset is optional in the Crowd protocol: a velocities-only object is a crowd too.
         reset_crowd(self.crowd, self.world, self.np_random)
         obs = self._observe()
+        if self.render_mode == "human":
+            self.render()
         return obs, self._info(obs, None, 0.0, 0.0, None)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -183,21 +192,37 @@ class CrowdNavEnv(gym.Env):
         )
         info = self._info(obs, kind, r_col, r_norm, event)
         info["min_gap"] = float(events.min_gap[0])
+        if self.render_mode == "human":
+            self.render()
         return obs, r_col + r_norm, terminated, truncated, info
 
     def render(self) -> np.ndarray | None:
-        if self.render_mode != "rgb_array" or self.world is None:
+        """The scene as an RGB array (H, W, 3) of uint8 for ``render_mode="rgb_array"``;
+        for ``"human"``, shown in a matplotlib window (at each reset and step too, at the
+        env's ``render_fps``) and None; None without a render mode."""
+        if self.render_mode is None or self.world is None:
             return None
         if self._renderer is None:
             from crowdnav_gym.render import FrameRenderer
 
             self._renderer = FrameRenderer()
-        return self._renderer.draw(self.world)
+        frame = self._renderer.draw(self.world)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            from crowdnav_gym.render import HumanWindow
+
+            self._window = HumanWindow(self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
 
     def close(self) -> None:
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if self._window is not None:
+            self._window.close()
+            self._window = None
 
     # -- helpers -------------------------------------------------------------------
     def action_velocity(self, action: Any) -> np.ndarray:

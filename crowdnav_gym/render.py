@@ -1,8 +1,11 @@
-"""Pictures with matplotlib's Agg backend only: no display, no pygame.
+"""Pictures with matplotlib, no pygame.
 
 ``FrameRenderer`` draws the live scene for ``render_mode="rgb_array"``;
 ``plot_trajectory`` draws a finished episode as the paper's trajectory figures do:
-circles at labelled times, stars at the goals, one colour per agent.
+circles at labelled times, stars at the goals, one colour per agent. Both draw on their
+own Agg canvases, so they need no display and leave pyplot's backend, and the user's
+figures, as they are. ``HumanWindow`` shows the frames in a pyplot window for
+``render_mode="human"``, on a machine with a display.
 """
 
 from __future__ import annotations
@@ -13,20 +16,17 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.patches import Circle, Polygon
 
-matplotlib.use("Agg", force=False)
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-from matplotlib.patches import Circle, Polygon  # noqa: E402
+from crowdnav_gym.config import is_number
+from crowdnav_gym.metrics import check_trajectory
+from crowdnav_gym.world import Trajectory, World
 
-from crowdnav_gym.config import is_number  # noqa: E402
-from crowdnav_gym.metrics import check_trajectory  # noqa: E402
-from crowdnav_gym.world import Trajectory, World  # noqa: E402
-
-COLORS = plt.get_cmap("tab10").colors
+COLORS = matplotlib.colormaps["tab10"].colors
 
 
 def _color(i: int) -> tuple[float, float, float]:
@@ -103,7 +103,7 @@ def _check_path(path: Any, where: str) -> None:
         )
     if not target.suffix:
         # savefig adds its default format's suffix to a path without one.
-        target = target.with_name(target.name + "." + plt.rcParams["savefig.format"])
+        target = target.with_name(target.name + "." + matplotlib.rcParams["savefig.format"])
         if target.is_dir():
             raise ValueError(
                 f"{where}: path {text!r} would be saved as {str(target)!r}, a folder; "
@@ -198,6 +198,62 @@ class FrameRenderer:
 
     def close(self) -> None:
         self.fig.clear()
+
+
+def _non_interactive_backends() -> set[str]:
+    try:
+        from matplotlib.backends import BackendFilter, backend_registry
+
+        names = backend_registry.list_builtin(BackendFilter.NON_INTERACTIVE)
+    except ImportError:  # matplotlib < 3.9
+        from matplotlib import rcsetup
+
+        names = rcsetup.non_interactive_bk
+    return {name.lower() for name in names}
+
+
+def check_can_show() -> None:
+    """``RuntimeError`` where pyplot's backend cannot open a window (Agg, the fallback
+    on a machine without a display), naming it and what to use instead."""
+    import matplotlib.pyplot as plt
+
+    backend = str(plt.get_backend())
+    if backend.lower() in _non_interactive_backends():
+        raise RuntimeError(
+            f"render_mode='human' shows the scene in a matplotlib window, which "
+            f"matplotlib's backend {backend!r} cannot open (no display?); allowed here: "
+            "render_mode='rgb_array' (frames as arrays) or None, or on a machine with a "
+            "display an interactive backend, e.g. MPLBACKEND=TkAgg or QtAgg"
+        )
+
+
+class HumanWindow:
+    """Shows frames in a pyplot window at ``fps`` frames per second: the env's
+    ``render_mode="human"``. ``RuntimeError`` at once where pyplot's backend cannot open
+    a window (:func:`check_can_show`), rather than frames drawn where nobody sees them."""
+
+    def __init__(self, fps: float) -> None:
+        check_can_show()
+        import matplotlib.pyplot as plt
+
+        self._plt = plt
+        self.interval = 1.0 / fps
+        self.fig = plt.figure("CrowdNav")
+        self.ax = self.fig.add_axes((0.0, 0.0, 1.0, 1.0))
+        self.ax.set_axis_off()
+        self.image: Any = None
+
+    def show(self, frame: np.ndarray) -> None:
+        if self.image is None:
+            self.image = self.ax.imshow(frame)
+            self._plt.show(block=False)
+        else:
+            self.image.set_data(frame)
+        # Draws, and runs the window's event loop for one env step's time: real time.
+        self._plt.pause(self.interval)
+
+    def close(self) -> None:
+        self._plt.close(self.fig)
 
 
 def plot_trajectory(

@@ -166,8 +166,8 @@ def test_step_out_of_order_raises():
 
 
 def test_bad_render_mode_and_bad_kwargs():
-    with pytest.raises(ValueError, match="render_mode"):
-        CrowdNavEnv(render_mode="human")
+    with pytest.raises(ValueError, match="render_mode 'video'; allowed: None | 'human' | 'rgb_a"):
+        CrowdNavEnv(render_mode="video")
     with pytest.raises(ValueError, match="unknown config field"):
         gym.make("CrowdNav-v0", agents=3)
 
