@@ -112,10 +112,9 @@ def load_policy(
         if trained is not None and trained != norm:
             # Its values price the other norm's penalties: scored with this one, its
             # lookahead would mix two conventions.
-            named = "cadrl or sa-cadrl-none" if trained == "none" else f"sa-cadrl-{trained}"
             raise ValueError(
                 f"{path}: trained with norm {trained!r}; policy {name!r} acts with norm "
-                f"{norm!r}; load it as {named}"
+                f"{norm!r}; {_policy_for(net, trained)}"
             )
         check_slots(net, config.num_slots, path)
         config = _with_trained_reward(config, meta, path)
@@ -133,6 +132,20 @@ def load_policy(
             raise ValueError(f"load_policy({name!r}): lookahead_reward is invalid: {err}") from err
     cls = CADRLPolicy if name == "cadrl" else SACADRLPolicy
     return cls(net, config, name=name, norm_window=norm_window)
+
+
+def _policy_for(net: object, trained: str) -> str:
+    """Which policy name loads a network of ``net``'s kind trained with norm ``trained``."""
+    from agents.networks import CADRLValueNet
+
+    if not isinstance(net, CADRLValueNet):
+        return f"load it as sa-cadrl-{trained}"
+    if trained == "none":
+        return "load it as cadrl"
+    return (
+        "no policy loads a CADRL network trained with a norm (cadrl acts with norm 'none'; "
+        "the norm policies need the symmetric network): train it with --norm none"
+    )
 
 
 def _reward_fields(part: object, what: str) -> dict:

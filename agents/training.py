@@ -17,7 +17,7 @@ from stable_baselines3.common.save_util import load_from_zip_file
 
 from agents.lookahead import check_norm_window
 from agents.paths import file_in_the_way
-from agents.sb3.policies import NETWORKS
+from agents.sb3.policies import LEGACY_LOOKAHEAD, NETWORKS
 from agents.sb3.vlearning import SETTING_RANGES, VLearning, check_learning_rate
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from agents.weights_io import save_network
@@ -65,7 +65,7 @@ def git_commit() -> str:
 
 def train(
     out: str | Path,
-    norm: str = "right",
+    norm: str | None = None,
     agents: int = 4,
     episodes: int = 1000,
     seed: int = 0,
@@ -83,6 +83,8 @@ def train(
 ) -> dict[str, Any]:
     """Train (or resume) a value network and write ``out`` (weights), ``out`` with
     ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint).
+    ``norm`` defaults to ``"right"`` for the symmetric network and ``"none"`` for CADRL,
+    which takes no other.
 
     Raises :class:`SettingsError` before any training for a setting out of range (of
     this function, the env's config or :class:`VLearning`) and for a checkpoint that
@@ -112,6 +114,16 @@ def train(
     threads = _check_int("threads", threads, 1, 1024)
     if network not in NETWORKS:
         raise SettingsError(f"train network {network!r}; allowed: {' | '.join(NETWORKS)}")
+    if norm is None:
+        norm = "none" if network == "cadrl" else "right"
+    elif network == "cadrl" and norm != "none":
+        # No policy could load it: load_policy("cadrl") acts without a norm, and the
+        # norm policies need the symmetric network.
+        raise SettingsError(
+            f"train norm {norm!r} with network 'cadrl': CADRL has no norm "
+            "(load_policy('cadrl') acts with norm 'none'); allowed: norm 'none' with "
+            "network 'cadrl', or network 'symmetric' for SA-CADRL with a norm"
+        )
     acting = {"comfort_distance": LOOKAHEAD_COMFORT_DISTANCE}
     if lookahead_norm_penalty is not None:
         if norm == "none":
@@ -275,6 +287,40 @@ def _check_int(name: str, value: Any, lo: int, hi: int, note: str = "") -> int:
     return int(value)
 
 
+def _refuse_other_settings(
+    ckpt: Path,
+    saved: CrowdNavConfig | None,
+    trained_with: dict[str, Any],
+    asked: CrowdNavConfig,
+    policy_kwargs: dict[str, Any],
+    restart: str,
+) -> None:
+    """``SettingsError`` naming each setting the checkpoint was trained with otherwise
+    than asked: the network first, then the norm, agent and slot counts, the reward and
+    the lookahead."""
+    differ = [
+        f"{key} {trained_with.get(key)!r} (asked: {value!r})"
+        for key, value in sorted(policy_kwargs.items(), key=lambda kv: kv[0] != "network")
+        if trained_with.get(key) != value
+    ]
+    if saved is not None:
+        differ += [
+            f"{field} {getattr(saved, field)!r} (asked: {getattr(asked, field)!r})"
+            for field in _CHECKPOINT_FIXED
+            if getattr(saved, field) != getattr(asked, field)
+        ]
+        differ += [
+            f"{field} {value!r} (asked: {asked.reward()[field]!r})"
+            for field, value in saved.reward().items()
+            if asked.reward()[field] != value
+        ]
+    if differ:
+        raise SettingsError(
+            f"checkpoint {ckpt} was trained with {', '.join(differ)}; resume it with its own "
+            f"settings, or {restart}"
+        )
+
+
 def _resume(
     ckpt: Path, env: Any, policy_kwargs: dict[str, Any], algo_kwargs: dict[str, Any]
 ) -> VLearning:
@@ -287,32 +333,19 @@ def _resume(
         data, _, _ = load_from_zip_file(ckpt, device="cpu")
         saved = data.get("env_config")
         saved = None if saved is None else CrowdNavConfig.from_kwargs(**saved)
-        model = VLearning.load(ckpt, env=env)
+        trained_with = dict(data.get("policy_kwargs") or {})
+        if "horizon_distance" not in trained_with:
+            # Saved before per-agent horizons: it loads with the fixed one it had.
+            trained_with = {**LEGACY_LOOKAHEAD, **trained_with}
     except Exception as e:  # a truncated or foreign zip fails in many ways deep inside
         raise SettingsError(f"checkpoint {ckpt} cannot be resumed ({e}); {restart}") from e
-    asked = env.unwrapped.config
-    differ = []
-    if saved is not None:
-        differ += [
-            f"{field} {getattr(saved, field)!r} (asked: {getattr(asked, field)!r})"
-            for field in _CHECKPOINT_FIXED
-            if getattr(saved, field) != getattr(asked, field)
-        ]
-        differ += [
-            f"{field} {value!r} (asked: {asked.reward()[field]!r})"
-            for field, value in saved.reward().items()
-            if asked.reward()[field] != value
-        ]
-    differ += [
-        f"{key} {model.policy_kwargs.get(key)!r} (asked: {value!r})"
-        for key, value in policy_kwargs.items()
-        if model.policy_kwargs.get(key) != value
-    ]
-    if differ:
-        raise SettingsError(
-            f"checkpoint {ckpt} was trained with {', '.join(differ)}; resume it with its own "
-            f"settings, or {restart}"
-        )
+    # Compared in the command's terms before loading, whose own refusal of another slot
+    # count would name the slots, not the network or agent count behind them.
+    _refuse_other_settings(ckpt, saved, trained_with, env.unwrapped.config, policy_kwargs, restart)
+    try:
+        model = VLearning.load(ckpt, env=env)
+    except Exception as e:
+        raise SettingsError(f"checkpoint {ckpt} cannot be resumed ({e}); {restart}") from e
     lr = algo_kwargs.pop("learning_rate", None)
     # The rest were used up at the start (e.g. init_cases) or shape the buffers: a
     # resumed run may repeat them, not change them.

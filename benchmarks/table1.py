@@ -64,6 +64,12 @@ PAPER = {
     (4, "sa-cadrl-left"): "0.49 / 0.69 / 1.00 | 0.155 / 0.178 | 83 / 17 | 67 / 33 | 73 / 27",
     (4, "sa-cadrl-right"): "0.46 / 1.63 / 1.02 | 0.155 / 0.180 | 12 / 88 | 29 / 71 | 30 / 70",
 }
+#: Cells of the paper's table that cannot be as printed, with why: quoted as printed all
+#: the same, and the note printed under the paper's table where the row is shown.
+PAPER_NOTES = {
+    (4, "sa-cadrl-right"): "the paper prints SA-CADRL(rh)'s 4-agent 75th percentile as "
+    "1.63 s, above its 90th (1.02 s); most likely 0.63 s",
+}
 #: The paper's cells for an agent count it has no figures for (it has 2 and 4): one "-"
 #: per column, so that the markdown row has as many cells as its header.
 NO_PAPER = " | ".join(["-"] * 5)
@@ -163,8 +169,9 @@ def main() -> None:
         for config in configs.values():
             load_policy_or_usage_error(ap, f"--weights {name}", name, config, path)
     out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
-    results, rows, paper_rows, split_rows = {}, [], [], []
+    results, rows, paper_rows, split_rows, paper_notes = {}, [], [], [], []
     start = time.perf_counter()
+    print(TABLE_HEADER, flush=True)  # the rows follow as they are measured
     for n, config in configs.items():
         cases = scenarios.test_set(
             args.cases,
@@ -195,6 +202,8 @@ def main() -> None:
             rows.append(markdown_row(label, n, res["summary"]))
             split_rows.append(_norm_split_row(label, n, res, cases))
             paper_rows.append(f"| {n} | {LABELS[name]} | {PAPER.get((n, name), NO_PAPER)} |")
+            if (n, name) in PAPER_NOTES:
+                paper_notes.append(f"- {n} agents, {LABELS[name]}: {PAPER_NOTES[(n, name)]}.")
             print(rows[-1], flush=True)
     seconds = time.perf_counter() - start
     md = "\n".join(
@@ -217,6 +226,7 @@ def main() -> None:
             "| agents | method | extra time (s) | min sep (m) | passing | crossing | overtaking |",
             "|---|---|---|---|---|---|---|",
             *paper_rows,
+            *([""] + paper_notes if paper_notes else []),
         ]
     )
     (out / "table1.md").write_text(md + "\n")

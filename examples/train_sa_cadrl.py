@@ -22,7 +22,13 @@ from agents.training import SettingsError, train
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--norm", choices=["none", "left", "right"], default="right")
+    ap.add_argument(
+        "--norm",
+        choices=["none", "left", "right"],
+        default=None,
+        help="the norm R_norm induces (default right; none for --network cadrl, which "
+        "takes no other)",
+    )
     ap.add_argument("--agents", type=int, default=4, help="n of p ~ U(2, n) (default 4)")
     ap.add_argument("--episodes", type=int, default=1000)
     ap.add_argument("--seed", type=int, default=0)

@@ -29,6 +29,24 @@ def test_the_demo_runs_every_shipped_policy_and_writes_its_picture(tmp_path, mon
 
 
 @pytest.mark.slow
+def test_table1_notes_the_papers_impossible_cell_under_its_table(tmp_path, monkeypatch, capsys):
+    args = ["--cases", "1", "--agents", "4", "--processes", "1", "--out", str(tmp_path)]
+    out = _run(
+        "benchmarks/table1.py",
+        *args,
+        "--policies",
+        "sa-cadrl-right",
+        monkeypatch=monkeypatch,
+        capsys=capsys,
+    )
+    md = (tmp_path / "table1.md").read_text()
+    assert "| 4 | SA-CADRL(rh) | 0.46 / 1.63 / 1.02 |" in md  # quoted as printed
+    assert "75th percentile as 1.63 s, above its 90th (1.02 s)" in md.split("Paper (")[1]
+    # The live rows come under their header, before the whole table is printed again.
+    assert out.index("| agents | method | extra time") < out.index("| 4 | SA-CADRL(rh) |")
+
+
+@pytest.mark.slow
 def test_table1_writes_its_json_and_markdown_beside_the_papers(tmp_path, monkeypatch, capsys):
     args = ["--cases", "2", "--agents", "2", "--processes", "1", "--out", str(tmp_path)]
     args += ["--policies", "orca", "sa-cadrl-right"]

@@ -217,3 +217,46 @@ def test_a_checkpoint_resumes_only_as_it_was_trained(tmp_path):
     # Its own settings, and a fine-tuning change, resume it.
     again = train(out, norm="right", **{**base, "episodes": 2})
     assert again["resumed_at_episode"] == 1 and again["episodes"] == 2
+
+
+def test_cadrl_trains_without_a_norm_by_default_and_loads_as_cadrl(tmp_path):
+    """`--network cadrl --agents 2`, as the README writes it, must give weights that
+    load_policy("cadrl") takes; a norm, which no policy could load CADRL with, is refused."""
+    from agents.training import SettingsError
+
+    out = tmp_path / "cadrl.pt"
+    rec = train(out, network="cadrl", agents=2, episodes=1, algo_kwargs=TINY, env_kwargs=SMALL_ENV)
+    assert rec["norm"] == "none" and rec["network"] == "cadrl"
+    policy = agents.load_policy("cadrl", weights=out)
+    obs = gym.make("CrowdNav-v0", num_agents=2).reset(seed=0)[0]
+    assert 0 <= policy.act(obs) < policy.unit_actions.shape[0]
+    with pytest.raises(SettingsError, match="norm 'right' with network 'cadrl': CADRL has no n"):
+        train(tmp_path / "other.pt", network="cadrl", norm="right", agents=2, episodes=1)
+    assert not (tmp_path / "other.pt").exists()
+    # The symmetric network keeps its default, the right-handed norm.
+    sym = train(tmp_path / "sym.pt", agents=2, episodes=1, algo_kwargs=TINY, env_kwargs=SMALL_ENV)
+    assert sym["norm"] == "right"
+
+
+def test_a_cadrl_file_trained_with_a_norm_is_not_pointed_at_a_policy_that_cannot_load_it(
+    tmp_path,
+):
+    from agents.networks import CADRLValueNet
+    from agents.weights_io import save_network
+
+    path = tmp_path / "cadrl-right.pt"
+    save_network(CADRLValueNet(), path, {"norm": "right"})
+    with pytest.raises(ValueError, match="no policy loads a CADRL network trained with a norm"):
+        agents.load_policy("cadrl", weights=path)
+
+
+def test_resuming_with_another_network_or_agent_count_names_them_not_the_slots(tmp_path):
+    from agents.training import SettingsError
+
+    out = tmp_path / "net.pt"
+    base = {"episodes": 1, "algo_kwargs": TINY, "env_kwargs": SMALL_ENV}
+    train(out, agents=3, **base)
+    with pytest.raises(SettingsError, match=r"with network 'symmetric' \(asked: 'cadrl'\), "):
+        train(out, network="cadrl", agents=3, **{**base, "episodes": 2})
+    with pytest.raises(SettingsError, match=r"num_agents 3 \(asked: 4\), num_slots 2 \(asked: 3\)"):
+        train(out, agents=4, **{**base, "episodes": 2})
