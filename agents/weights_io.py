@@ -45,6 +45,15 @@ def _json_roundtrip(value: Any, what: str) -> Any:
         raise ValueError(f"{what} must be JSON-serialisable (no NaN/inf): {err}") from err
 
 
+def _new_file_mode() -> int:
+    """The mode ``open(path, "w")`` gives a new file: 0o666 less the process's umask."""
+    if os.name != "posix":
+        return 0o666
+    mask = os.umask(0)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
 def save_network(net: nn.Module, path: str | os.PathLike, metadata: dict | None = None) -> Path:
     """Write ``net`` (a :data:`NETWORK_CLASSES` network) and ``metadata`` to ``path``.
 
@@ -74,6 +83,9 @@ def save_network(net: nn.Module, path: str | os.PathLike, metadata: dict | None 
     try:
         with os.fdopen(fd, "wb") as f:
             torch.save(payload, f)
+        # mkstemp makes the file private (0600); a weight file is shared as its record
+        # and checkpoint beside it are, with the mode a plain open would give it.
+        os.chmod(tmp, _new_file_mode())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)

@@ -1,5 +1,7 @@
 import functools
 import math
+import os
+import stat
 
 import gymnasium as gym
 import numpy as np
@@ -280,6 +282,20 @@ def test_save_load_roundtrip(tmp_path, make):
     raw = torch.load(path, weights_only=True)
     assert raw["class"] == type(net).__name__
     assert not list(tmp_path.glob("sub/*.tmp"))
+
+
+@pytest.mark.skipif(os.name != "posix", reason="file modes are POSIX")
+def test_a_weight_file_gets_the_mode_a_plain_write_gives(tmp_path):
+    """Written through a private temporary file, it must not stay private (0600) while
+    its record and checkpoint beside it are readable."""
+    old = os.umask(0o022)
+    try:
+        path = save_network(CADRLValueNet(), tmp_path / "net.pt")
+        plain = tmp_path / "plain.json"
+        plain.write_text("{}")
+    finally:
+        os.umask(old)
+    assert stat.S_IMODE(path.stat().st_mode) == stat.S_IMODE(plain.stat().st_mode) == 0o644
 
 
 def test_load_missing_file(tmp_path):
