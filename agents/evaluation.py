@@ -150,7 +150,9 @@ def out_dir_or_usage_error(ap: argparse.ArgumentParser, what: str, path: str | P
     return out
 
 
-def _fmt(x: float, digits: int = 2) -> str:
+def format_cell(x: float | None, digits: int = 2) -> str:
+    """A table cell: ``x`` to ``digits`` decimals, "-" where there is no figure (None or
+    NaN, e.g. a norm share of a kind no trajectory met)."""
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
@@ -163,9 +165,12 @@ def markdown_row(label: str, agents: int, s: dict[str, Any]) -> str:
         left, right = pref[kind]
         return "-" if math.isnan(left) else f"{left:.0f} / {right:.0f}"
 
+    times = " / ".join(
+        format_cell(s[k]) for k in ("extra_time_avg", "extra_time_p75", "extra_time_p90")
+    )
+    sep = " / ".join(format_cell(s[k], 3) for k in ("min_sep_p10", "min_sep_avg"))
     return (
-        f"| {agents} | {label} | {_fmt(s['extra_time_avg'])} / {_fmt(s['extra_time_p75'])} / "
-        f"{_fmt(s['extra_time_p90'])} | {_fmt(s['min_sep_p10'], 3)} / {_fmt(s['min_sep_avg'], 3)}"
+        f"| {agents} | {label} | {times} | {sep}"
         f" | {lr('passing')} | {lr('crossing')} | {lr('overtaking')} | "
         f"{s['success_rate']:.1f} / {s['collision_rate']:.1f} / {s['timeout_rate']:.1f} |"
     )

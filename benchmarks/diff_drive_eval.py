@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from agents.cli import integer
+from agents.cli import HelpFormatter, description, integer
 from agents.evaluation import load_policy_or_usage_error
 from crowdnav_gym import CrowdNavConfig, CrowdNavEnv
 from crowdnav_gym.metrics import VIOLATION_TIME, norm_violation_times
@@ -85,15 +85,30 @@ def summary(rows: list[dict]) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
     ap.add_argument("--cases", type=integer(1, 100_000), default=20, help="cases per scenario")
-    ap.add_argument("--agents", type=integer(1, 200), default=4)
-    ap.add_argument("--seed", type=integer(0, 2**31), default=0)
+    ap.add_argument(
+        "--agents", type=integer(1, 200), default=4, help="agents per case: agent 0 and the crowd"
+    )
+    ap.add_argument(
+        "--seed", type=integer(0, 2**31), default=0, help="seed of the cases and the episodes"
+    )
     # One network or the other: --untrained would silently ignore --weights.
     net = ap.add_mutually_exclusive_group()
-    net.add_argument("--weights", default=None, help="weights file of sa-cadrl-right")
-    net.add_argument("--untrained", action="store_true", help="a fresh, untrained network")
-    ap.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS)
+    net.add_argument(
+        "--weights", default=None, help="weight file of sa-cadrl-right; default: the shipped one"
+    )
+    net.add_argument(
+        "--untrained", action="store_true", help="agent 0 runs a fresh, untrained network"
+    )
+    ap.add_argument(
+        "--scenarios",
+        nargs="+",
+        default=list(SCENARIOS),
+        choices=SCENARIOS,
+        metavar="SCENARIO",
+        help="scenarios to run, in this order",
+    )
     args = ap.parse_args()
     # A scenario named twice would run (and print) twice; once each, in the order given.
     args.scenarios = list(dict.fromkeys(args.scenarios))

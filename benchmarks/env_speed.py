@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from agents.cli import integer
+from agents.cli import HelpFormatter, description, integer
 from crowdnav_gym import CrowdNavEnv
 
 STRAIGHT_FULL_SPEED = 40
@@ -36,8 +36,13 @@ def steps_per_second(num_agents: int, crowd: str, steps: int, repeats: int = 3) 
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=integer(1, 10**9), default=20000)
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
+    ap.add_argument(
+        "--steps",
+        type=integer(1, 10**9),
+        default=20000,
+        help="env steps per timed run; the ORCA crowd runs a quarter of them",
+    )
     args = ap.parse_args()
     try:
         import torch

@@ -27,10 +27,11 @@ import time
 from pathlib import Path
 
 import agents
-from agents.cli import integer, number
+from agents.cli import HelpFormatter, description, integer, number
 from agents.evaluation import (
     TABLE_HEADER,
     evaluate,
+    format_cell,
     load_policy_or_usage_error,
     markdown_row,
     out_dir_or_usage_error,
@@ -65,7 +66,8 @@ def meets_targets(shares: dict[str, float]) -> bool:
 def sweep_row(q: float, window: float | None, summary: dict, orca_time: float, policy: str):
     shares = norm_side_shares(summary, policy)
     te = summary["extra_time_avg"]
-    kinds = " / ".join(f"{shares[k]:.0f}" for k in ("passing", "crossing", "overtaking"))
+    # "-" where no trajectory of a kind met either side (a NaN share), as in Table 1 rows.
+    kinds = " / ".join(format_cell(shares[k], 0) for k in ("passing", "crossing", "overtaking"))
     return (
         f"| {q:g} | {'whole horizon' if window is None else f'{window:g}'} | {te:.3f} | "
         f"{te - orca_time:+.3f} | {kinds} | {'met' if meets_targets(shares) else 'missed'} | "
@@ -74,16 +76,18 @@ def sweep_row(q: float, window: float | None, summary: dict, orca_time: float, p
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--policy", choices=NORM_POLICIES, default="sa-cadrl-right")
-    ap.add_argument("--agents", type=integer(2, 200), default=2)
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
+    ap.add_argument(
+        "--policy", choices=NORM_POLICIES, default="sa-cadrl-right", help="norm policy to sweep"
+    )
+    ap.add_argument("--agents", type=integer(2, 200), default=2, help="agents per case")
     ap.add_argument(
         "--norm-penalties",
         type=number(-100.0, 0.0),
         nargs="+",
         default=[0.0, -0.05, -0.1, -0.25],
         metavar="Q",
-        help="the lookahead's q_n values to sweep (0: no R_norm in the lookahead)",
+        help="the lookahead's q_n values to sweep; 0: no R_norm in the lookahead",
     )
     ap.add_argument(
         "--windows",
@@ -94,14 +98,28 @@ def main() -> None:
         help="R_norm windows (s) to sweep; default: the one the weight file records",
     )
     ap.add_argument(
-        "--cases", type=integer(1, 100_000), default=200, help="random cases (plus reflections)"
+        "--cases",
+        type=integer(1, 100_000),
+        default=200,
+        help="random test cases, each also run reflected in the x-axis",
     )
     ap.add_argument(
-        "--seed", type=integer(0, 2**31), default=None, help="default 4037 + agents (gate set)"
+        "--seed",
+        type=integer(0, 2**31),
+        default=None,
+        help="seed of the test set and the episodes; default: 4037 + --agents (the gate set)",
     )
-    ap.add_argument("--processes", type=integer(1, 256), default=2)
-    ap.add_argument("--weights", default=None, help="weight file instead of the shipped one")
-    ap.add_argument("--out", default="outputs/norm_tradeoff")
+    ap.add_argument(
+        "--processes", type=integer(1, 256), default=2, help="worker processes for the episodes"
+    )
+    ap.add_argument(
+        "--weights", default=None, help="weight file for --policy; default: the shipped one"
+    )
+    ap.add_argument(
+        "--out",
+        default="outputs/norm_tradeoff",
+        help="folder for norm_tradeoff.json and .md, made if missing",
+    )
     args = ap.parse_args()
     if args.weights is None and not agents.weights_path(args.policy).exists():
         ap.error(f"{args.policy}: no shipped weights; pass --weights PATH")

@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from agents.cli import integer
+from agents.cli import HelpFormatter, description, integer
 from crowdnav_gym.orca import ORCAParams, ORCASimulator
 
 RADIUS = 0.3  # m
@@ -128,14 +128,26 @@ def timed(runners: list, steps: int) -> list[list[float]]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
+    ap.add_argument("--steps", type=integer(1, 10**7), default=200, help="ORCA steps per run")
     ap.add_argument(
-        "--steps", type=integer(1, 10**7), default=200, help="steps per run (default 200)"
+        "--reps", type=integer(1, 10**5), default=3, help="runs per size, each a new scene"
     )
-    ap.add_argument("--reps", type=integer(1, 10**5), default=3, help="runs per size (default 3)")
-    ap.add_argument("--sizes", type=integer(1, 10_000), nargs="+", default=[4, 10, 50, 200])
-    ap.add_argument("--seed", type=integer(0, 2**31), default=0)
-    ap.add_argument("--scene", choices=sorted(SCENES), default="circle")
+    ap.add_argument(
+        "--sizes",
+        type=integer(1, 10_000),
+        nargs="+",
+        default=[4, 10, 50, 200],
+        help="agent counts to time",
+    )
+    ap.add_argument("--seed", type=integer(0, 2**31), default=0, help="seed of the scenes")
+    ap.add_argument(
+        "--scene",
+        choices=sorted(SCENES),
+        default="circle",
+        help="circle: a noisy circle, each agent bound for its antipode; square: random "
+        "starts and goals in a square of 4 m^2 per agent",
+    )
     args = ap.parse_args()
     try:
         import pyrvo  # noqa: F401

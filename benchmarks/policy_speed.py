@@ -30,7 +30,7 @@ import torch
 
 import agents
 import agents.lookahead
-from agents.cli import integer
+from agents.cli import HelpFormatter, description, integer
 from agents.rollout import simulate
 from crowdnav_gym import CrowdNavEnv, scenarios
 from crowdnav_gym.config import CrowdNavConfig
@@ -81,11 +81,24 @@ def mean_ms(policy, states: np.ndarray, clock) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=integer(10, 10**7), default=2000)
-    ap.add_argument("--clock", choices=sorted(CLOCKS), default="wall")
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
     ap.add_argument(
-        "--rounds", type=integer(1, 1000), default=5, help="interleaved rounds per cell (best)"
+        "--repeats",
+        type=integer(10, 10**7),
+        default=2000,
+        help="timed calls of one query per policy, shared among the rounds (ORCA: a tenth)",
+    )
+    ap.add_argument(
+        "--clock",
+        choices=sorted(CLOCKS),
+        default="wall",
+        help="wall: wall-clock time; thread: this thread's CPU time (steadier on a shared machine)",
+    )
+    ap.add_argument(
+        "--rounds",
+        type=integer(1, 1000),
+        default=5,
+        help="rounds that visit every row in turn; each cell keeps its best",
     )
     args = ap.parse_args()
     clock = CLOCKS[args.clock]

@@ -30,7 +30,7 @@ import time
 from pathlib import Path
 
 import agents
-from agents.cli import integer, number
+from agents.cli import HelpFormatter, description, integer, number
 from agents.evaluation import (
     TABLE_HEADER,
     evaluate,
@@ -117,14 +117,28 @@ def _weights(ap: argparse.ArgumentParser, pairs: list[str]) -> dict[str, str]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
     ap.add_argument(
-        "--cases", type=integer(1, 100_000), default=200, help="random cases (plus reflections)"
+        "--cases",
+        type=integer(1, 100_000),
+        default=200,
+        help="random test cases per agent count, each also run reflected in the x-axis",
     )
-    ap.add_argument("--agents", type=integer(2, 200), nargs="+", default=[2, 4])
-    ap.add_argument("--processes", type=integer(1, 256), default=2)
-    ap.add_argument("--seed", type=integer(0, 2**31), default=2017)
-    ap.add_argument("--out", default="outputs/table1")
+    ap.add_argument(
+        "--agents", type=integer(2, 200), nargs="+", default=[2, 4], help="agent counts to run"
+    )
+    ap.add_argument(
+        "--processes", type=integer(1, 256), default=2, help="worker processes for the episodes"
+    )
+    ap.add_argument(
+        "--seed",
+        type=integer(0, 2**31),
+        default=2017,
+        help="seed of the episodes; each agent count's test set is drawn with seed + agents",
+    )
+    ap.add_argument(
+        "--out", default="outputs/table1", help="folder for table1.json and .md, made if missing"
+    )
     ap.add_argument(
         "--plain",
         action="store_true",
@@ -135,7 +149,7 @@ def main() -> None:
         "--symmetric-fraction",
         type=number(0.0, 1.0),
         default=scenarios.LAB_SYMMETRIC_FRACTION,
-        help="share of random symmetric cases (default: the lab's generator's 0.3)",
+        help="share of random symmetric cases; the default is the lab's generator's",
     )
     ap.add_argument(
         "--policies",
@@ -143,7 +157,7 @@ def main() -> None:
         choices=agents.POLICY_NAMES,
         default=list(agents.POLICY_NAMES),
         metavar="NAME",
-        help=f"rows to run (default all: {', '.join(agents.POLICY_NAMES)})",
+        help="rows to run, by policy name",
     )
     ap.add_argument(
         "--weights",

@@ -31,7 +31,7 @@ import numpy as np
 import torch
 
 import crowdnav_gym  # noqa: F401  (registers CrowdNav-v0)
-from agents.cli import integer
+from agents.cli import HelpFormatter, description, integer
 from agents.sb3 import VLearning
 
 #: The most agents the run can train with: its network has a neighbour slot for each
@@ -82,10 +82,17 @@ class _Timed:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--episodes", type=integer(1, 10**7), default=300)
-    ap.add_argument("--eval-interval", type=integer(1, 10**7), default=25)
-    ap.add_argument("--norm", choices=sorted(SIDES), default="right")
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
+    ap.add_argument(
+        "--episodes", type=integer(1, 10**7), default=300, help="Algorithm 1 episodes to train"
+    )
+    ap.add_argument(
+        "--eval-interval",
+        type=integer(1, 10**7),
+        default=25,
+        help="episodes between validations; at most --episodes",
+    )
+    ap.add_argument("--norm", choices=sorted(SIDES), default="right", help="the norm to learn")
     ap.add_argument(
         "--agents",
         type=integer(2, MAX_AGENTS),
@@ -93,7 +100,7 @@ def main() -> None:
         help=f"agents per scene, 2 to {MAX_AGENTS} (the network has one neighbour slot "
         f"per other agent, and a config allows at most {MAX_AGENTS - 1})",
     )
-    ap.add_argument("--seed", type=integer(0, 2**31), default=0)
+    ap.add_argument("--seed", type=integer(0, 2**31), default=0, help="seed of the run")
     args = ap.parse_args()
     if args.episodes < args.eval_interval or args.eval_interval < 1:
         ap.error("--episodes must be at least --eval-interval, which must be >= 1")

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 
-from agents.cli import integer
+from agents.cli import HelpFormatter, description, integer
 from crowdnav_gym import CrowdNavEnv
 
 STRAIGHT = 40
@@ -40,9 +40,9 @@ def steps_per_second(steps: int, repeats: int = 2, **kwargs) -> float:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--steps", type=integer(1, 10**9), default=2000)
-    ap.add_argument("--agents", type=integer(1, 200), default=4)
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
+    ap.add_argument("--steps", type=integer(1, 10**9), default=2000, help="env steps per timed run")
+    ap.add_argument("--agents", type=integer(1, 200), default=4, help="agents per scene")
     args = ap.parse_args()
     rows = [
         ("holonomic", "random", "orca"),

@@ -109,9 +109,7 @@ class CrowdNavEnv(gym.Env):
         elif config is None:
             config = CrowdNavConfig.from_kwargs(**kwargs)
         if render_mode not in (None, *self.metadata["render_modes"]):
-            raise ValueError(
-                f"render_mode {render_mode!r}; allowed: None | 'human' | 'rgb_array'"
-            )
+            raise ValueError(f"render_mode {render_mode!r}; allowed: None | 'human' | 'rgb_array'")
         if case is not None and not isinstance(case, Case):
             raise ValueError(f"case: {type(case).__name__}; allowed: crowdnav_gym.Case")
         if render_mode == "human":

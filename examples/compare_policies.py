@@ -21,7 +21,7 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Circle
 
 import agents
-from agents.cli import integer
+from agents.cli import HelpFormatter, description, integer
 from agents.orca import ORCAPolicy
 from agents.rollout import simulate
 from crowdnav_gym import metrics, scenarios
@@ -93,9 +93,13 @@ def animate(traj: Trajectory, path: Path, fps: int = 10) -> None:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="outputs/compare")
-    ap.add_argument("--random", type=integer(0, 1000), default=3)
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
+    ap.add_argument(
+        "--out", default="outputs/compare", help="folder for the PNGs and the GIF, made if missing"
+    )
+    ap.add_argument(
+        "--random", type=integer(0, 1000), default=3, help="number of random 4-agent cases"
+    )
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

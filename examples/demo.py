@@ -17,6 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 import agents
+from agents.cli import HelpFormatter, description
 from agents.orca import ORCAPolicy
 from agents.rollout import simulate
 from crowdnav_gym import metrics, scenarios
@@ -37,8 +38,8 @@ def available_policies(config: CrowdNavConfig) -> list[agents.Policy]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="outputs")
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
+    ap.add_argument("--out", default="outputs", help="folder for demo.png, made if missing")
     args = ap.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

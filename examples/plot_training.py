@@ -1,6 +1,6 @@
 """Plot the training curves kept in weight records (``agents/weights/*.json``).
 
-    python examples/plot_training.py [records ...] [--out agents/weights/training.png]
+    python examples/plot_training.py [records ...] [--out outputs/training.png]
 
 One panel per record: validation success and collision rates, and the right-handed
 share of passing, crossing and overtaking, against Algorithm 1 episodes.
@@ -17,24 +17,44 @@ from typing import Any
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from agents.cli import HelpFormatter, description
+
 WEIGHTS = Path(__file__).resolve().parents[1] / "agents" / "weights"
+#: The picture written unless ``--out`` names another: not the shipped figure in
+#: agents/weights, which git tracks. Its folder is made if missing.
+OUT = "outputs/training.png"
 
 
 KINDS = ("passing", "crossing", "overtaking")
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("records", nargs="*", type=Path, help="the .json records of training runs")
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
+    ap.add_argument(
+        "records",
+        nargs="*",
+        type=Path,
+        help="the .json records of training runs; default: the shipped agents/weights/*.json",
+    )
     # A string, not a Path: Path("") is the current folder, and the message should
     # name what was typed.
-    ap.add_argument("--out", default=str(WEIGHTS / "training.png"), help="picture to write")
+    ap.add_argument(
+        "--out",
+        default=OUT,
+        help="picture to write, in an existing folder (the default's is made if missing); "
+        "--out agents/weights/training.png (from the repo root) regenerates the shipped figure",
+    )
     args = ap.parse_args()
     records = args.records or sorted(WEIGHTS.glob("*.json"))
     if not records:
         raise SystemExit("no training records found")
     # Everything is read and checked before anything is drawn or written.
     curves = [read_curve(path, ap) for path in records]
+    if args.out == OUT:
+        try:
+            Path(OUT).parent.mkdir(parents=True, exist_ok=True)
+        except OSError:
+            pass  # check_out names what is in the way
     out = check_out(args.out, ap)
     fig = Figure(figsize=(4.2 * len(records), 3.4), dpi=90)
     FigureCanvasAgg(fig)

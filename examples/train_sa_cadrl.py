@@ -16,58 +16,109 @@ from __future__ import annotations
 import argparse
 import json
 
-from agents.cli import number
+from agents.cli import HelpFormatter, description, number
 from agents.training import SettingsError, train
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
     ap.add_argument(
         "--norm",
         choices=["none", "left", "right"],
         default=None,
-        help="the norm R_norm induces (default right; none for --network cadrl, which "
+        help="the norm R_norm induces (default: right; none for --network cadrl, which "
         "takes no other)",
     )
-    ap.add_argument("--agents", type=int, default=4, help="n of p ~ U(2, n) (default 4)")
-    ap.add_argument("--episodes", type=int, default=1000)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--network", choices=["symmetric", "cadrl"], default="symmetric")
+    ap.add_argument(
+        "--agents",
+        type=int,
+        default=4,
+        help="most agents per training case, n (each case has p ~ U(2, n)); the symmetric "
+        "network gets n - 1 neighbour slots",
+    )
+    ap.add_argument(
+        "--episodes",
+        type=int,
+        default=1000,
+        help="Algorithm 1 episodes in all; a resumed run trains the rest",
+    )
+    ap.add_argument("--seed", type=int, default=0, help="random seed of the run")
+    ap.add_argument(
+        "--network",
+        choices=["symmetric", "cadrl"],
+        default="symmetric",
+        help="symmetric: SA-CADRL's multiagent network; cadrl: the two-agent CADRL network "
+        "(minimax over neighbours, no norm)",
+    )
     ap.add_argument(
         "--out",
         required=True,
         help="weight file to write, e.g. runs/m.pt; its record and checkpoint go beside "
         "it as runs/m.json and runs/m.zip, so not a .json or .zip",
     )
-    ap.add_argument("--checkpoint-every", type=int, default=25)
-    ap.add_argument("--tensorboard", default=None, help="TensorBoard log folder (made if missing)")
-    ap.add_argument("--progress-bar", action="store_true")
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--eval-interval", type=int, default=25)
-    ap.add_argument("--cases-per-episode", type=int, default=5)
-    ap.add_argument("--init-cases", type=int, default=200)
-    ap.add_argument("--learning-rate", type=float, default=1e-3)
-    ap.add_argument("--eps-start", type=float, default=0.5)
-    ap.add_argument("--eps-end", type=float, default=0.05)
+    ap.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=25,
+        help="episodes between checkpoints; 0: only at the end",
+    )
+    ap.add_argument(
+        "--tensorboard",
+        default=None,
+        help="TensorBoard log folder (made if missing); default: no logs",
+    )
+    ap.add_argument("--progress-bar", action="store_true", help="show a progress bar of episodes")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads")
+    ap.add_argument(
+        "--eval-interval",
+        type=int,
+        default=25,
+        help="episodes between validations, each also syncing the target network",
+    )
+    ap.add_argument(
+        "--cases-per-episode", type=int, default=5, help="random cases rolled out per episode"
+    )
+    ap.add_argument(
+        "--init-cases",
+        type=int,
+        default=200,
+        help="ORCA cases for the initial regression; 0 skips it",
+    )
+    ap.add_argument("--learning-rate", type=float, default=1e-3, help="RMSprop learning rate")
+    ap.add_argument(
+        "--eps-start",
+        type=float,
+        default=0.5,
+        help="exploration epsilon at the start, falling linearly to --eps-end at half the run",
+    )
+    ap.add_argument(
+        "--eps-end", type=float, default=0.05, help="exploration epsilon from half the run on"
+    )
     ap.add_argument(
         "--horizon",
         type=number(0.0, 10.0, lo_open=True, unit="s"),
         default=None,
-        help="longest lookahead (s); default 4",
+        help="longest lookahead (s); default: 4",
     )
     ap.add_argument(
         "--horizon-distance",
         type=number(0.0, 100.0, unit="m"),
         default=None,
-        help="lookahead distance at v_pref (m); default 2; 0 for a fixed --horizon",
+        help="lookahead distance at v_pref (m); default: 2; 0 for a fixed --horizon",
     )
     ap.add_argument(
         "--penalty-interval",
         type=float,
         default=None,
-        help="env penalty_interval (s): proximity and norm penalties per this",
+        help="the env's penalty_interval (s): proximity and norm penalties are paid per "
+        "this; default: 0.5",
     )
-    ap.add_argument("--norm-penalty", type=float, default=None, help="env q_n (<= 0)")
+    ap.add_argument(
+        "--norm-penalty",
+        type=float,
+        default=None,
+        help="the env's q_n (<= 0), the norm penalty the network learns; default: -0.25",
+    )
     ap.add_argument(
         "--lookahead-norm-penalty",
         type=float,
@@ -82,10 +133,22 @@ def main() -> None:
         help="seconds at the start of the lookahead horizon over which the written "
         "policy charges R_norm (recorded; default the whole horizon); the shipped lh/rh: 0.5",
     )
-    ap.add_argument("--n-step", type=int, default=None, help="n-step value targets")
-    ap.add_argument("--gradient-steps", type=int, default=10, help="RMSprop updates/episode")
-    ap.add_argument("--batch-size", type=int, default=256, help="pairs per RMSprop update")
-    ap.add_argument("--bad-fraction", type=float, default=0.2, help="share of E_b per batch")
+    ap.add_argument(
+        "--n-step",
+        type=int,
+        default=None,
+        help="value targets from n-step returns; default: whole returns",
+    )
+    ap.add_argument("--gradient-steps", type=int, default=10, help="RMSprop updates per episode")
+    ap.add_argument(
+        "--batch-size", type=int, default=256, help="state-value pairs per RMSprop update"
+    )
+    ap.add_argument(
+        "--bad-fraction",
+        type=float,
+        default=0.2,
+        help="share of each batch drawn from E_b, the experience of collisions",
+    )
     ap.add_argument(
         "--mirror-both",
         action="store_true",
@@ -95,7 +158,7 @@ def main() -> None:
         "--interacting-fraction",
         type=float,
         default=0.0,
-        help="share of interacting training cases",
+        help="share of training cases drawn as interacting ones (every agent must avoid someone)",
     )
     ap.add_argument(
         "--symmetric-fraction",
