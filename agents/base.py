@@ -35,6 +35,11 @@ class Policy(ABC):
     name: str = "policy"
     #: whether ``act_batch`` takes ``action_mask`` (value policies do)
     supports_action_mask: bool = False
+    #: whether, driving a crowd (:meth:`velocities`), its agents avoid static obstacles:
+    #: a policy chooses from joint states, which hold none, so by default not, and the
+    #: env and rollouts refuse it in scenes with obstacles
+    #: (:func:`crowdnav_gym.crowd.reset_crowd`)
+    sees_obstacles: bool = False
 
     def __init__(self, config: CrowdNavConfig | None = None) -> None:
         self.config = config or CrowdNavConfig()

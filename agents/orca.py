@@ -55,13 +55,31 @@ class ORCAPolicy(Policy):
     ) -> None:
         super().__init__(config)
         self.params = params or ORCAParams(safety_margin=BASELINE_MARGIN)
+        self.perturb, self.backend = perturb, backend
         self.crowd: Crowd = ORCACrowd(self.params, perturb=perturb, backend=backend)
+        self._polygons: tuple = ()
+
+    #: Driving a crowd it runs ORCA on the world itself, with the world's obstacles.
+    sees_obstacles = True
 
     def reset(self, world: World, rng: np.random.Generator) -> None:
-        self.crowd.reset(world, rng)
+        self._crowd_for(world).reset(world, rng)
 
     def velocities(self, world: World, agents: np.ndarray) -> np.ndarray:
-        return self.crowd.velocities(world, agents)
+        return self._crowd_for(world).velocities(world, agents)
+
+    def _crowd_for(self, world: World) -> Crowd:
+        """The ORCA crowd with ``world``'s static obstacles (rebuilt when they change),
+        so that its agents avoid walls as the env's own ORCA crowd does."""
+        if world.polygons != self._polygons:
+            self.crowd = ORCACrowd(
+                self.params,
+                perturb=self.perturb,
+                backend=self.backend,
+                obstacles=list(world.polygons) or None,
+            )
+            self._polygons = world.polygons
+        return self.crowd
 
     def goal_frame_velocities(self, obs: np.ndarray) -> np.ndarray:
         """ORCA's new velocity (B, 2) of each observing agent, in its goal frame (m/s)."""

@@ -22,7 +22,10 @@ class Crowd(Protocol):
     """Batched behaviour of a set of agents.
 
     ``reset`` is optional: an object with ``velocities`` alone drives a crowd (the env
-    calls ``reset`` only where it exists). ``isinstance(obj, Crowd)`` checks both."""
+    calls ``reset`` only where it exists). ``isinstance(obj, Crowd)`` checks both.
+    A crowd whose velocities take no account of static obstacles says so with a class
+    attribute ``sees_obstacles = False``; it is then refused in scenes with obstacles
+    (:func:`reset_crowd`), where its agents would walk through the walls."""
 
     def reset(self, world: World, rng: np.random.Generator) -> None:
         """Called once per episode, after the world is built (optional: for objects that
@@ -54,7 +57,18 @@ class Static:
 
 def reset_crowd(crowd: Any, world: World, rng: np.random.Generator) -> None:
     """``crowd.reset(world, rng)`` where the crowd has a ``reset``: the protocol makes it
-    optional, for crowds that keep no per-episode state."""
+    optional, for crowds that keep no per-episode state. First, ``ValueError`` for a
+    crowd with ``sees_obstacles = False`` in a world with static obstacles: nothing
+    stops its agents at a wall, nor counts them as colliding with one."""
+    if world.polygons and not getattr(crowd, "sees_obstacles", True):
+        name = getattr(crowd, "name", None) or type(crowd).__name__
+        raise ValueError(
+            f"crowd {name!r} does not see static obstacles, and this scene has "
+            f"{len(world.polygons)}: its agents would walk through the walls; allowed in "
+            "scenes with obstacles: crowd='orca' (the default), agents.load_policy('orca'), "
+            "'noncooperative' (on the shortest way round them) or 'static'. A value policy "
+            "drives agent 0 there, with info['action_mask']"
+        )
     reset = getattr(crowd, "reset", None)
     if reset is not None:
         reset(world, rng)
