@@ -8,7 +8,7 @@ import numpy as np
 
 from agents.base import Policy
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.crowd import Crowd, reset_crowd
+from crowdnav_gym.crowd import Crowd, crowd_velocities, reset_crowd
 from crowdnav_gym.joint_state import world_joint_states
 from crowdnav_gym.scenarios import Case
 from crowdnav_gym.world import Trajectory, World
@@ -84,7 +84,7 @@ def simulate(
         ep.record_states()
     while ep.running:
         idx = np.flatnonzero(ep.world.active)
-        ep.advance(idx, crowd.velocities(ep.world, idx), record_states)
+        ep.advance(idx, crowd_velocities(crowd, ep.world, idx), record_states)
     return ep.rollout(record_states)
 
 

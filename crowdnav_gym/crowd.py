@@ -55,6 +55,31 @@ class Static:
         return np.zeros((len(agents), 2))
 
 
+def crowd_velocities(crowd: Any, world: World, agents: np.ndarray) -> np.ndarray:
+    """``crowd.velocities(world, agents)``, checked: ``ValueError`` naming the crowd for
+    anything but finite numbers of shape (len(agents), 2), which the world would
+    otherwise broadcast (one row for every agent) or fail on deep inside numpy."""
+    out = crowd.velocities(world, agents)
+    try:
+        # None would become a NaN scalar, and be reported as a shape.
+        vel = None if out is None else np.asarray(out, dtype=np.float64)
+    except (TypeError, ValueError):
+        vel = None
+    want = (len(agents), 2)
+    if vel is None or vel.shape != want or not np.isfinite(vel).all():
+        name = getattr(crowd, "name", None) or type(crowd).__name__
+        got = (
+            f"shape {vel.shape}"
+            if vel is not None and vel.shape != want
+            else ("non-finite values" if vel is not None else type(out).__name__)
+        )
+        raise ValueError(
+            f"crowd {name!r}: velocities(world, agents) returned {got}; allowed: finite "
+            f"velocities (m/s) of shape (len(agents), 2) = {want}"
+        )
+    return vel
+
+
 def reset_crowd(crowd: Any, world: World, rng: np.random.Generator) -> None:
     """``crowd.reset(world, rng)`` where the crowd has a ``reset``: the protocol makes it
     optional, for crowds that keep no per-episode state. First, ``ValueError`` for a

@@ -38,7 +38,7 @@ from gymnasium import spaces
 
 from crowdnav_gym import actions as act
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.crowd import Crowd, make_crowd, reset_crowd
+from crowdnav_gym.crowd import Crowd, crowd_velocities, make_crowd, reset_crowd
 from crowdnav_gym.joint_state import (
     BON,
     DG,
@@ -168,7 +168,7 @@ class CrowdNavEnv(gym.Env):
         vel[0] = self.action_velocity(action)
         others = np.flatnonzero(w.active[1:]) + 1
         if len(others):
-            vel[others] = self.crowd.velocities(w, others)
+            vel[others] = crowd_velocities(self.crowd, w, others)
         events = w.step(vel)
         js = world_joint_states(w, _AGENT0)[0] if not w.polygons else self._joint_state()
         obs = js.astype(np.float32)

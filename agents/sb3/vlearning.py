@@ -213,6 +213,15 @@ class VLearning(BaseAlgorithm):
         )
         self.policy = self.policy.to(self.device)
         self.config = self.policy.config
+        if self.policy.network == "cadrl" and self.config.num_slots != 1:
+            # Its experience would be joint states with every slot, which the two-agent
+            # network cannot take: the first fit would fail deep inside torch.
+            raise ValueError(
+                f"VLearning with network 'cadrl': CADRL learns from two-agent joint states; "
+                f"the env has num_slots {self.config.num_slots}; allowed: num_slots=1 "
+                "(the trained policy acts among more neighbours by minimax, "
+                "agents.load_policy('cadrl', weights=...))"
+            )
         n = self.max_agents or self.config.num_agents
         if n < 2:
             raise ValueError(f"max_agents {n}; allowed: >= 2 (Algorithm 1 draws p ~ U(2, n))")
@@ -409,6 +418,9 @@ class VLearning(BaseAlgorithm):
         return float(loss.item())
 
     def _train_step(self) -> float:
+        # The optimizer follows the schedule, as in SB3's algorithms: a callable
+        # learning_rate, or a rate set on a loaded model, takes effect here.
+        self._update_learning_rate(self.policy.optimizer)
         losses = []
         n_bad = int(round(self.batch_size * self.bad_fraction)) if len(self.bad_experience) else 0
         for _ in range(self.gradient_steps):
@@ -422,6 +434,7 @@ class VLearning(BaseAlgorithm):
     def initialise(self) -> None:
         """Line 1: regression of V on n-agent ORCA trajectories (10 % held out)."""
         self.initialised = True
+        self._update_learning_rate(self.policy.optimizer)
         if self.init_cases == 0:
             self.policy.sync_target()
             return

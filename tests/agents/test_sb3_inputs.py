@@ -296,3 +296,12 @@ def test_an_env_whose_observations_are_transformed_is_refused_by_wrapper(saved):
     model.set_env(rewards_only)
     model.learn(1)
     assert model.predict(rewards_only.reset())[0].shape == (1,)
+
+
+def test_cadrl_training_needs_two_agent_joint_states_and_says_so_at_construction():
+    env = gym.make("CrowdNav-v0", num_agents=2)  # the default num_slots, 3
+    with pytest.raises(ValueError, match="CADRL learns from two-agent joint states; the env h"):
+        VLearning("ValueNetPolicy", env, policy_kwargs={"network": "cadrl"})
+    model = quick_model(policy_kwargs={"network": "cadrl"})  # brisk_env: one slot
+    model.learn(1)
+    assert model.num_timesteps == 1

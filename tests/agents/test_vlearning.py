@@ -361,3 +361,27 @@ def test_a_logger_set_by_the_user_is_kept(tmp_path):
     assert model.logger is mine
     rows = (tmp_path / "mine" / "progress.csv").read_text().splitlines()
     assert "train/loss" in rows[0] and len(rows) == 3
+
+
+@pytest.mark.slow
+def test_the_optimizer_follows_the_learning_rate_schedule_and_a_rate_set_at_load(tmp_path):
+    env = brisk_env(norm="right", time_limit=12.0)
+    model = VLearning(
+        "ValueNetPolicy",
+        env,
+        seed=0,
+        learning_rate=lambda progress: 1e-3 * progress,  # 1e-3 falling to 0
+        cases_per_episode=1,
+        init_cases=2,
+        init_epochs=1,
+        eval_interval=100,
+        gradient_steps=1,
+        num_validation_cases=1,
+    )
+    model.learn(4)
+    # At the last episode 1/4 of the run remains: the schedule's rate then.
+    assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(2.5e-4)
+    model.save(tmp_path / "m.zip")
+    again = VLearning.load(tmp_path / "m.zip", env=env, learning_rate=1e-5)
+    again.learn(1, reset_num_timesteps=False)
+    assert again.policy.optimizer.param_groups[0]["lr"] == pytest.approx(1e-5)

@@ -402,3 +402,36 @@ def test_a_test_set_names_the_case_that_config_obstacles_would_block() -> None:
     level = CrowdNavConfig(num_agents=2, obstacles=(box(0.0, 0.0, 0.6, 0.6),))
     cases = test_set(40, 2, 4039, level)
     assert len(cases) == 80
+
+
+class _Crowd:
+    """A custom crowd returning whatever it is given."""
+
+    name = "mine"
+
+    def __init__(self, out):
+        self.out = out
+
+    def velocities(self, world, agents):
+        return self.out(len(agents))
+
+
+@pytest.mark.parametrize(
+    "out, got",
+    [
+        (lambda k: np.array([[0.5, 0.0]]), r"shape \(1, 2\)"),  # was broadcast to everyone
+        (lambda k: np.zeros((k, 3)), r"shape \(3, 3\)"),  # was a bare numpy shape mismatch
+        (lambda k: None, "NoneType"),  # was "contains NaN or inf"
+        (lambda k: np.full((k, 2), np.nan), "non-finite values"),
+    ],
+)
+def test_a_custom_crowds_velocities_are_checked_by_name(out, got):
+    env = gym.make("CrowdNav-v0", num_agents=4, crowd=_Crowd(out))
+    env.reset(seed=0)
+    with pytest.raises(
+        ValueError, match=rf"crowd 'mine': velocities\(world, agents\) returned {got}"
+    ):
+        env.step(0)
+    env = gym.make("CrowdNav-v0", num_agents=4, crowd=_Crowd(lambda k: np.zeros((k, 2))))
+    env.reset(seed=0)
+    env.step(0)  # the right shape drives the crowd
