@@ -183,8 +183,20 @@ def passing_side(traj: Trajectory) -> str:
 
 
 def case_metrics(traj: Trajectory) -> CaseMetrics:
-    """All metrics of one finished case."""
+    """All metrics of one finished case: every agent arrived, collided or ran out of
+    time. ``ValueError`` for a trajectory that ends before its time limit with agents
+    still on their way, such as an env episode (``env.unwrapped.trajectory()``), which
+    ends when agent 0 is done: its other agents would count as timed out."""
     check_trajectory(traj, "case_metrics")
+    going = np.flatnonzero(traj.active[-1] & ~traj.reached & ~traj.collided)
+    limit = traj.time_limit
+    if going.size and limit is not None and traj.time[-1] < limit - 1e-9:
+        raise ValueError(
+            f"case_metrics: the trajectory ends at t = {traj.time[-1]:.6g} s, before its "
+            f"time limit ({limit:.6g} s), with agents {going.tolist()} still on their way "
+            "(an env episode ends when agent 0 is done); allowed: a case run to its end, "
+            "e.g. agents.rollout.simulate(case, crowd, config).trajectory"
+        )
     collision = bool(traj.collided.any())
     success = bool(traj.reached.all())
     left, right = norm_violation_times(traj, "left"), norm_violation_times(traj, "right")

@@ -32,6 +32,7 @@ Units: positions and radii in m, velocities and speeds in m/s, times in s.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
@@ -594,9 +595,12 @@ class ORCACrowd:
         self.backend = backend
         self.obstacles = _prepare_obstacles(obstacles)
         self._rng = np.random.default_rng(0)
+        # Each world's generator, so that one crowd object shared by several envs (one
+        # crowd= for a vector of them) draws each env's noise from that env's seed.
+        self._rngs: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
     def reset(self, world: Any, rng: np.random.Generator) -> None:
-        self._rng = rng
+        self._rngs[world] = rng
 
     def velocities(self, world: Any, agents: np.ndarray) -> np.ndarray:
         agents = np.asarray(agents, dtype=np.intp)
@@ -607,7 +611,8 @@ class ORCACrowd:
         movers = np.isin(agents, members)
         pref = world.preferred_velocities(members)
         if self.perturb > 0.0:
-            pref = pref + self._rng.normal(0.0, self.perturb, size=pref.shape)
+            rng = self._rngs.get(world, self._rng)
+            pref = pref + rng.normal(0.0, self.perturb, size=pref.shape)
         hide = not world.config.robot_visible
         where = np.searchsorted(members, agents[movers])
         if self.backend == "numpy":

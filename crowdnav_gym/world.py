@@ -55,6 +55,8 @@ class Trajectory:
     collided: np.ndarray  # (n,) bool
     time_to_goal: np.ndarray  # (n,) s, NaN where the goal was not reached
     dt: float
+    #: The world's time limit (s); None where unknown (a hand-built trajectory).
+    time_limit: float | None = None
 
 
 class World:
@@ -247,6 +249,7 @@ class World:
             collided=self.collided.copy(),
             time_to_goal=self.time_to_goal.copy(),
             dt=self.dt,
+            time_limit=self.time_limit,
         )
 
 

@@ -3,6 +3,7 @@ the env's own ORCA crowd does; value policies, whose joint states hold no obstac
 refused rather than let walk through them."""
 
 import gymnasium as gym
+import numpy as np
 import pytest
 
 import agents
@@ -61,3 +62,21 @@ def test_rollouts_refuse_a_value_policy_among_obstacles_and_take_orca():
     traj = simulate(case, agents.load_policy("orca", config), config).trajectory
     assert traj.reached.all() and not traj.collided.any()
     assert (clearance(traj.position[:, 0], (wall,)) >= 0.3 - 1e-6).all()
+
+
+def test_one_noisy_crowd_object_shared_by_a_vector_of_envs_keeps_each_envs_seed():
+    """gym.make_vec passes one crowd= object to every env: each env's ORCA noise must
+    still come from its own seed, as when it runs alone."""
+    import agents.orca
+
+    def run(env, steps=30):
+        out = [env.reset(seed=0)[0]]
+        out += [env.step(45)[0] for _ in range(steps)]
+        return np.array(out)
+
+    alone = run(gym.make("CrowdNav-v0", crowd=agents.orca.ORCAPolicy(perturb=0.2)))
+    shared = agents.orca.ORCAPolicy(perturb=0.2)
+    vec = gym.make_vec("CrowdNav-v0", num_envs=2, vectorization_mode="sync", crowd=shared)
+    first = [vec.reset(seed=0)[0][0]]
+    first += [vec.step(np.array([45, 45]))[0][0] for _ in range(30)]
+    assert np.array_equal(np.array(first), alone)

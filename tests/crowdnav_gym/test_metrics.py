@@ -100,3 +100,37 @@ def test_passing_side_is_judged_while_both_agents_are_in_the_scene():
     rel = tr.position[:, 1] - tr.position[:, 0]
     assert np.hypot(rel[:, 0], rel[:, 1]).min() < 0.1  # over the stopped agent
     assert metrics.passing_side(tr) == "right"  # agent 1 was on its left
+
+
+def test_an_env_episode_cut_short_by_agent_0_is_not_scored_as_time_outs():
+    """The env ends an episode when agent 0 arrives; the others, still walking, must not
+    be counted as timed out (extra time NaN) without a word."""
+    import gymnasium as gym
+
+    env = gym.make("CrowdNav-v0", num_agents=4, crowd="noncooperative")
+    env.reset(seed=1)
+    while True:  # action 40: straight for the goal at preferred speed
+        *_, term, trunc, _ = env.step(40)
+        if term or trunc:
+            break
+    traj = env.unwrapped.trajectory()
+    assert traj.reached[0] and not traj.reached[1:].all()
+    with pytest.raises(ValueError, match=r"before its time limit .* still on their way"):
+        metrics.case_metrics(traj)
+    # A case run to its end is scored; so is a one-agent episode, and a hand-built
+    # trajectory (no time limit known) as before.
+    from crowdnav_gym.world import World
+
+    world = World(env.unwrapped.config, traj.case)
+    while world.active.any() and not world.timed_out:
+        world.step(world.preferred_velocities())
+    ended = metrics.case_metrics(world.trajectory())  # straight runs: two of them collide
+    assert ended.collision and not ended.timeout
+    single = gym.make("CrowdNav-v0", num_agents=1)
+    single.reset(seed=0)
+    while True:
+        *_, term, trunc, _ = single.step(40)
+        if term or trunc:
+            break
+    assert metrics.case_metrics(single.unwrapped.trajectory()).success
+    assert metrics.case_metrics(hand_built(4)).timeout
