@@ -12,7 +12,7 @@ import argparse
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Iterable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
@@ -50,7 +50,7 @@ def _run(args: tuple[int, Case, int]) -> tuple[int, metrics.CaseMetrics]:
 
 def evaluate(
     policy: str | Policy,
-    cases: Sequence[Case],
+    cases: Iterable[Case],
     config: CrowdNavConfig | None = None,
     processes: int = 1,
     seed: int = 0,
@@ -70,6 +70,12 @@ def evaluate(
         )
     if options and not isinstance(policy, str):
         raise ValueError("evaluate: policy_options apply to a policy given by name")
+    if isinstance(cases, (str, bytes)) or not isinstance(cases, Iterable):
+        raise TypeError(
+            f"evaluate: cases is {type(cases).__name__}; allowed: test cases "
+            "(crowdnav_gym.Case), e.g. scenarios.test_set(n, agents, seed)"
+        )
+    cases = list(cases)  # a generator is taken too, and read once
     if len(cases) == 0:
         raise ValueError("evaluate: no cases; allowed: one or more test cases")
     if not is_integer(processes) or processes < 1:

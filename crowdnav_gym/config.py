@@ -14,6 +14,9 @@ from typing import Any
 
 import numpy as np
 
+#: Every case coordinate (m) lies within +-MAX_COORD (crowdnav_gym.scenarios.Case).
+MAX_COORD = 1e3
+
 NORMS = ("none", "left", "right")
 PROXIMITY_PENALTIES = ("monotone", "literal")
 ACTION_TYPES = ("discrete", "continuous")
@@ -175,10 +178,10 @@ class CrowdNavConfig:
         scenario: ``"random"`` (the paper's random test cases), or one of the canonical
             cases ``"passing" | "crossing" | "overtaking" | "circle" | "swap"``.
         area_size: side of the square in which random starts and goals are drawn (m,
-            default 10).
+            default 10, at most 2000: cases lie within +-1000 m).
         min_travel: least start-to-goal distance of a random agent (m, default 4).
         circle_radius: radius of the ``"circle"`` scenario and half-length of the
-            canonical cases (m, default 4).
+            canonical cases (m, default 4, at most 500).
         scenario_noise: std of the Gaussian jitter added to canonical starts (m,
             default 0); ORCA deadlocks for good on exactly symmetric starts.
         radius_range: agent radius range of random cases (m, default (0.2, 0.5), paper).
@@ -335,9 +338,11 @@ class CrowdNavConfig:
         _check_choice("scenario", self.scenario, SCENARIOS)
         if self.scenario in ("passing", "crossing", "overtaking") and self.num_agents != 2:
             _fail("num_agents", self.num_agents, f"2 for scenario {self.scenario!r}")
-        _check_number("area_size", self.area_size, 1.0, 1e4)
+        # Case coordinates stay within +-MAX_COORD m: a larger area or circle would be
+        # refused at every reset, naming the case's starts rather than this field.
+        _check_number("area_size", self.area_size, 1.0, 2 * MAX_COORD)
         _check_number("min_travel", self.min_travel, 0.0, self.area_size * math.sqrt(2))
-        _check_number("circle_radius", self.circle_radius, 0.5, 1e4)
+        _check_number("circle_radius", self.circle_radius, 0.5, MAX_COORD / 2)
         _check_number("scenario_noise", self.scenario_noise, 0.0, 10.0)
         _check_range("radius_range", self.radius_range, 0.01, 5.0)
         _check_range("v_pref_range", self.v_pref_range, 0.01, 20.0)

@@ -268,7 +268,9 @@ def summarize(
     cases = [as_case_metrics(c, f"summarize: cases[{i}]") for i, c in enumerate(cases)]
     n = len(cases)
     te = np.array([c.extra_time for c in cases if c.success])
+    # A case of one agent has no separation (inf): no pair to separate.
     sep = np.array([c.min_separation for c in cases if not c.collision])
+    sep = sep[np.isfinite(sep)]
     out: dict = {
         "cases": n,
         "success_rate": 100.0 * sum(c.success for c in cases) / max(n, 1),

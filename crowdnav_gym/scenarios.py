@@ -15,6 +15,7 @@ import numpy as np
 
 from crowdnav_gym.config import (
     MAP_SCENARIOS,
+    MAX_COORD,
     CrowdNavConfig,
     is_integer,
     is_number,
@@ -24,9 +25,8 @@ from crowdnav_gym.config import (
 #: Least surface gap between any two starts, and any two goals, of a generated case (m):
 #: the paper's desired minimum separation, so no case starts in collision or in contact.
 MIN_SPACING = 0.2
-#: Largest coordinate (m) and preferred speed (m/s) a case may hold: keeps every
-#: joint-state entry inside the env's declared observation space.
-MAX_COORD = 1e3
+#: Largest preferred speed (m/s) a case may hold, as MAX_COORD (m) is the largest
+#: coordinate: keeps every joint-state entry inside the env's declared observation space.
 MAX_SPEED = 100.0
 
 

@@ -1,5 +1,6 @@
 import math
 
+import numpy as np
 import pytest
 
 import agents
@@ -86,3 +87,16 @@ def test_policy_options_reach_the_policy_and_bad_ones_are_refused():
     # Refused in the caller's process before any worker starts, by the option's name.
     with pytest.raises(ValueError, match="norm_window"):
         evaluate("sa-cadrl-right", cases, cfg, processes=2, policy_options={"norm_window": -1})
+
+
+def test_evaluate_takes_a_generator_of_cases_and_one_agent_cases_have_no_separation():
+    from crowdnav_gym import Case
+
+    lone = Case([[0.0, 0.0]], [[3.0, 0.0]], [0.3], [1.0])
+    res = evaluate("orca", (c for c in [lone, lone]), CrowdNavConfig(num_agents=1))
+    s = res["summary"]
+    assert s["cases"] == 2 and s["success_rate"] == 100.0
+    # No pair to separate: both figures are missing alike (was p10 NaN, average inf).
+    assert np.isnan(s["min_sep_p10"]) and np.isnan(s["min_sep_avg"])
+    with pytest.raises(TypeError, match="evaluate: cases is int; allowed: test cases"):
+        evaluate("orca", 3)

@@ -73,3 +73,16 @@ def test_config_is_frozen():
     with pytest.raises(AttributeError):
         c.dt = 0.2  # type: ignore[misc]
     assert c.replace(dt=0.2).dt == 0.2
+
+
+def test_areas_and_circles_beyond_the_case_coordinates_are_refused_by_field():
+    """They used to be taken and then fail at every reset, naming the case's starts."""
+    import gymnasium as gym
+
+    import crowdnav_gym  # noqa: F401
+
+    for field, ok, bad in (("area_size", 2000.0, 2500.0), ("circle_radius", 500.0, 5000.0)):
+        with pytest.raises(ValueError, match=rf"config field '{field}': got {bad}; allowed"):
+            CrowdNavConfig(**{field: bad})
+        scenario = "random" if field == "area_size" else "circle"
+        gym.make("CrowdNav-v0", scenario=scenario, **{field: ok}).reset(seed=0)

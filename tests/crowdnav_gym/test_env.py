@@ -1,3 +1,5 @@
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -220,3 +222,12 @@ def test_observed_neighbour_velocity_is_the_mean_over_the_window(window):
     seen = np.hypot(*obs[EGO_DIM + np.array([OVX, OVY])])
     assert seen == pytest.approx(np.hypot(*world.vel[1]) / window, rel=1e-6)
     assert np.hypot(*obs[[VX, VY]]) == pytest.approx(np.hypot(*world.vel[0]), rel=1e-6)
+
+
+def test_reset_info_has_the_keys_of_a_steps_info():
+    env = gym.make("CrowdNav-v0", num_agents=3)
+    _, first = env.reset(seed=0)
+    *_, later = env.step(STRAIGHT)
+    assert set(first) == set(later)
+    assert first["min_gap"] > 0 and math.isfinite(first["min_gap"])
+    assert gym.make("CrowdNav-v0", num_agents=1).reset(seed=0)[1]["min_gap"] == math.inf
