@@ -311,9 +311,16 @@ class CrowdNavEnv(gym.Env):
         return self._ray_angles.copy(), free
 
     def action_mask(self) -> np.ndarray:
-        """(A,) bool: discrete actions agent 0 could hold for ``obstacle_time_horizon``
-        seconds (or up to ``planning_horizon``) without touching a static obstacle.
-        Every action is allowed without obstacles; stopping always is."""
+        """(A,) bool: the candidate actions (:mod:`crowdnav_gym.actions`) agent 0 could
+        hold for ``obstacle_time_horizon`` seconds (or up to ``planning_horizon``)
+        without touching a static obstacle, each judged as a straight run from where the
+        agent is. Every action is allowed without obstacles; stopping always is.
+
+        For the differential-drive vehicle this is the holonomic test: it does not
+        follow the vehicle's turn toward the direction, nor its braking distance
+        (0.72 m from 1.2 m/s at 1 m/s^2), so a vehicle that keeps to the mask can still
+        touch a wall (the README's "Differential drive" section has the measured
+        rate)."""
         from crowdnav_gym.raycast import disc_free_range
 
         w = self.world
@@ -372,8 +379,9 @@ class CrowdNavEnv(gym.Env):
             if w.polygons:
                 info["subgoal"] = w.subgoals(_AGENT0)[0][0].copy()
                 info["ray_angles"], info["free_range"] = self.feasible_directions()
-                if self.config.action_type == "discrete":
-                    info["action_mask"] = self.action_mask()
+                # Over the candidate actions, which policies choose among in a
+                # continuous env too (policy.act(obs, action_mask=...)).
+                info["action_mask"] = self.action_mask()
         return info
 
     def trajectory(self) -> Trajectory:

@@ -189,3 +189,13 @@ def test_holonomic_open_world_keeps_its_plain_path():
     w = env.unwrapped.world
     assert w.vehicle is None and w.navigator is None and w.polygons == ()
     assert "action_mask" not in info and "free_range" not in info
+
+
+def test_a_continuous_env_among_obstacles_gives_the_action_mask_too():
+    env = gym.make("CrowdNav-v0", scenario="doorway", action_type="continuous")
+    _, info = env.reset(seed=1)
+    mask = info["action_mask"]
+    assert mask.dtype == bool and mask.shape == (len(env.unwrapped._unit_actions),)
+    assert np.array_equal(mask, env.unwrapped.action_mask())
+    *_, info = env.step(np.zeros(2, dtype=np.float32))
+    assert "action_mask" in info
