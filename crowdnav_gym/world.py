@@ -87,6 +87,8 @@ class World:
         self._eye = np.eye(n, dtype=bool)
         #: static obstacle polygons of the scene (m); () for none
         self.polygons = case.obstacles
+        if self.polygons:
+            _check_goals_reachable(case, config.goal_tolerance)
         self.vehicle = None
         self.navigator = None
         self._subgoal_cache: tuple[int, np.ndarray, np.ndarray] | None = None
@@ -250,6 +252,25 @@ class World:
             time_to_goal=self.time_to_goal.copy(),
             dt=self.dt,
             time_limit=self.time_limit,
+        )
+
+
+def _check_goals_reachable(case: Case, tolerance: float) -> None:
+    """``ValueError`` for a goal an agent's disc cannot come within ``tolerance`` (m) of
+    without touching an obstacle: the case could only end in a time-out or a collision.
+    (A goal inside a solid polygon is refused by the case itself.)"""
+    from crowdnav_gym.maps import clearance
+    from crowdnav_gym.scenarios import CONTACT_SLACK
+
+    room = clearance(case.goal, case.obstacles)
+    short = np.flatnonzero(room < case.radius - tolerance - CONTACT_SLACK)
+    if short.size:
+        i = int(short[0])
+        raise ValueError(
+            f"case field 'goal': agent {i}'s goal {case.goal[i].tolist()} is "
+            f"{room[i]:.6g} m from an obstacle, so its disc (radius {case.radius[i]:.6g} m) "
+            f"cannot come within the goal tolerance ({tolerance:.6g} m) of it; allowed: goals "
+            "at least radius - goal_tolerance from every obstacle"
         )
 
 

@@ -199,3 +199,18 @@ def test_a_continuous_env_among_obstacles_gives_the_action_mask_too():
     assert np.array_equal(mask, env.unwrapped.action_mask())
     *_, info = env.step(np.zeros(2, dtype=np.float32))
     assert "action_mask" in info
+
+
+def test_a_goal_the_disc_cannot_reach_beside_a_wall_is_refused_by_name():
+    """Its episode could only time out, or end against the wall."""
+    from crowdnav_gym import Case
+
+    wall = maps.segment((6.1, -2.0), (6.1, 2.0))
+    near = Case([[0.0, 0.0]], [[6.0, 0.0]], [0.3], [1.0], obstacles=(wall,))
+    env = gym.make("CrowdNav-v0", num_agents=1)
+    with pytest.raises(ValueError, match=r"agent 0's goal \[6.0, 0.0\] is 0.1 m from an obst"):
+        env.reset(options={"case": near})
+    # Within the tolerance of the radius it is reachable: the disc touches the goal's
+    # tolerance circle before the wall.
+    ok = Case([[0.0, 0.0]], [[5.9, 0.0]], [0.3], [1.0], obstacles=(wall,))
+    env.reset(options={"case": ok})
