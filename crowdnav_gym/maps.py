@@ -147,7 +147,9 @@ def map_case(rng: np.random.Generator, name: str, num_agents: int, config: Crowd
         # The world adds config.obstacles to the map's walls, and the case refuses an
         # agent that starts on one or is bound into one: redrawn here instead. Without
         # them no draw is refused more than before, so the cases are unchanged.
-        return not extra or not obstacle_conflicts(s[None], g[None], np.array([r]), extra)
+        return not extra or not obstacle_conflicts(
+            s[None], g[None], np.array([r]), extra, config.goal_tolerance
+        )
 
     starts, goals, radius, v_pref = place_agents(
         rng,

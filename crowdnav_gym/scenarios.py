@@ -163,11 +163,17 @@ def _check_physical(start: np.ndarray, goal: np.ndarray, radius: np.ndarray) -> 
 
 
 def obstacle_conflicts(
-    start: np.ndarray, goal: np.ndarray, radius: np.ndarray, polygons: tuple
+    start: np.ndarray,
+    goal: np.ndarray,
+    radius: np.ndarray,
+    polygons: tuple,
+    goal_tolerance: float | None = None,
 ) -> list[tuple[str, int, int]]:
     """Every (field, agent, obstacle) where agent's start disc overlaps obstacle polygon
     k (it would start in collision) or its goal lies inside solid polygon k (it could
-    never be reached); empty when the scene is clear."""
+    never be reached); with ``goal_tolerance`` (m), also where the goal is too near
+    polygon k for the disc to come within that tolerance of it (the world's test);
+    empty when the scene is clear."""
     from crowdnav_gym.maps import clearance, inside_solid
 
     out = []
@@ -175,7 +181,11 @@ def obstacle_conflicts(
         one = (poly,)
         for i in np.flatnonzero(clearance(start, one) < radius - CONTACT_SLACK):
             out.append(("start", int(i), k))
-        for i in np.flatnonzero(inside_solid(goal, one)):
+        unreachable = inside_solid(goal, one)
+        if goal_tolerance is not None:
+            near = clearance(goal, one) < radius - goal_tolerance - CONTACT_SLACK
+            unreachable = unreachable | near
+        for i in np.flatnonzero(unreachable):
             out.append(("goal", int(i), k))
     return out
 
@@ -326,7 +336,9 @@ def _random_case(rng: np.random.Generator, num_agents: int, config: CrowdNavConf
         # The world adds config.obstacles to this case, and the case refuses an agent
         # that starts on one or is bound into one: redrawn here instead. Without
         # obstacles no draw is refused more than before, so the cases are unchanged.
-        return not avoid or not obstacle_conflicts(s[None], g[None], np.array([r]), avoid)
+        return not avoid or not obstacle_conflicts(
+            s[None], g[None], np.array([r]), avoid, config.goal_tolerance
+        )
 
     where = f"in area_size={config.area_size} m with min_travel={config.min_travel} m"
     if avoid:
@@ -591,17 +603,19 @@ def test_set(
     ]
     cases += [c.reflected() for c in cases]
     if config.obstacles:
-        _check_set_clear_of(cases, config.obstacles, num_cases)
+        _check_set_clear_of(cases, config.obstacles, num_cases, config.goal_tolerance)
     return cases
 
 
-def _check_set_clear_of(cases: list[Case], obstacles: tuple, num_cases: int) -> None:
+def _check_set_clear_of(
+    cases: list[Case], obstacles: tuple, num_cases: int, tolerance: float
+) -> None:
     """Refuse a test set that the world would refuse case by case, part way through an
     evaluation: config.obstacles are not reflected with the cases (nor avoided by the
     symmetric ones), so only obstacles symmetric about the x-axis, or clear of the
     cases, suit a left-right balanced set."""
     for i, case in enumerate(cases):
-        bad = obstacle_conflicts(case.start, case.goal, case.radius, obstacles)
+        bad = obstacle_conflicts(case.start, case.goal, case.radius, obstacles, tolerance)
         if bad:
             field, agent, k = bad[0]
             which = f"the reflection of case {i - num_cases}" if i >= num_cases else f"case {i}"
