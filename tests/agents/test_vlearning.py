@@ -107,8 +107,8 @@ def brisk_env(**kw):
     return small_env(area_size=6.0, min_travel=3.0, v_pref_range=(0.8, 1.2), **kw)
 
 
-def tiny_model(env, **settings):
-    """VLearning at its smallest, with ``settings`` overriding."""
+def tiny_model(env, seed=0, **settings):
+    """VLearning at its smallest, from ``seed``, with ``settings`` overriding."""
     smallest = {
         "cases_per_episode": 1,
         "init_cases": 2,
@@ -117,7 +117,7 @@ def tiny_model(env, **settings):
         "gradient_steps": 1,
         "num_validation_cases": 1,
     }
-    return VLearning("ValueNetPolicy", env, seed=0, **{**smallest, **settings})
+    return VLearning("ValueNetPolicy", env, seed=seed, **{**smallest, **settings})
 
 
 @pytest.mark.slow
@@ -169,17 +169,7 @@ def _trained_weights(seed: int, torch_threads: int | None = None, reseed=None) -
     if torch_threads is not None:
         torch.set_num_threads(torch_threads)
     env = brisk_env(norm="right", time_limit=12.0)
-    model = VLearning(
-        "ValueNetPolicy",
-        env,
-        seed=seed,
-        cases_per_episode=2,
-        init_cases=2,
-        init_epochs=1,
-        eval_interval=100,
-        gradient_steps=1,
-        num_validation_cases=1,
-    )
+    model = tiny_model(env, seed=seed, cases_per_episode=2)
     if reseed is not None:
         model.set_random_seed(reseed)
         assert model.seed == reseed
@@ -366,18 +356,7 @@ def test_a_logger_set_by_the_user_is_kept(tmp_path):
 @pytest.mark.slow
 def test_the_optimizer_follows_the_learning_rate_schedule_and_a_rate_set_at_load(tmp_path):
     env = brisk_env(norm="right", time_limit=12.0)
-    model = VLearning(
-        "ValueNetPolicy",
-        env,
-        seed=0,
-        learning_rate=lambda progress: 1e-3 * progress,  # 1e-3 falling to 0
-        cases_per_episode=1,
-        init_cases=2,
-        init_epochs=1,
-        eval_interval=100,
-        gradient_steps=1,
-        num_validation_cases=1,
-    )
+    model = tiny_model(env, learning_rate=lambda progress: 1e-3 * progress)  # 1e-3 to 0
     model.learn(4)
     # At the last episode 1/4 of the run remains: the schedule's rate then.
     assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(2.5e-4)
