@@ -44,6 +44,14 @@ class Case:
     obstacles: tuple = ()
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            # The fifth positional field: obstacles given there would be taken as a name.
+            hint = (
+                " (obstacles go by keyword: obstacles=...)" if isinstance(self.name, tuple) else ""
+            )
+            raise TypeError(
+                f"case field 'name': got {type(self.name).__name__}; allowed: a string{hint}"
+            )
         arrays = {}
         for key, shape in (("start", 2), ("goal", 2), ("radius", 1), ("v_pref", 1)):
             try:

@@ -435,3 +435,10 @@ def test_a_custom_crowds_velocities_are_checked_by_name(out, got):
     env = gym.make("CrowdNav-v0", num_agents=4, crowd=_Crowd(lambda k: np.zeros((k, 2))))
     env.reset(seed=0)
     env.step(0)  # the right shape drives the crowd
+
+
+def test_obstacles_given_in_the_name_field_are_refused_with_the_keyword_to_use():
+    wall = ((3.0, -0.5), (3.0, 0.5))
+    with pytest.raises(TypeError, match=r"field 'name': got tuple.*obstacles=\.\.\."):
+        Case([[0.0, 0.0]], [[6.0, 0.0]], [0.3], [1.0], (wall,))
+    assert Case([[0.0, 0.0]], [[6.0, 0.0]], [0.3], [1.0], "mine").name == "mine"
