@@ -55,7 +55,6 @@ class ORCAPolicy(Policy):
     ) -> None:
         super().__init__(config)
         self.params = params or ORCAParams(safety_margin=BASELINE_MARGIN)
-        self.perturb, self.backend = perturb, backend
         self.crowd: Crowd = ORCACrowd(self.params, perturb=perturb, backend=backend)
         self._polygons: tuple = ()
 
@@ -74,8 +73,8 @@ class ORCAPolicy(Policy):
         if world.polygons != self._polygons:
             self.crowd = ORCACrowd(
                 self.params,
-                perturb=self.perturb,
-                backend=self.backend,
+                perturb=self.crowd.perturb,
+                backend=self.crowd.backend,
                 obstacles=list(world.polygons) or None,
             )
             self._polygons = world.polygons

@@ -55,6 +55,11 @@ class Static:
         return np.zeros((len(agents), 2))
 
 
+def _name(crowd: Any) -> str:
+    """A crowd's name for messages: its ``name``, else its class's."""
+    return getattr(crowd, "name", None) or type(crowd).__name__
+
+
 def crowd_velocities(crowd: Any, world: World, agents: np.ndarray) -> np.ndarray:
     """``crowd.velocities(world, agents)``, checked: ``ValueError`` naming the crowd for
     anything but finite numbers of shape (len(agents), 2), which the world would
@@ -67,14 +72,13 @@ def crowd_velocities(crowd: Any, world: World, agents: np.ndarray) -> np.ndarray
         vel = None
     want = (len(agents), 2)
     if vel is None or vel.shape != want or not np.isfinite(vel).all():
-        name = getattr(crowd, "name", None) or type(crowd).__name__
         got = (
             f"shape {vel.shape}"
             if vel is not None and vel.shape != want
             else ("non-finite values" if vel is not None else type(out).__name__)
         )
         raise ValueError(
-            f"crowd {name!r}: velocities(world, agents) returned {got}; allowed: finite "
+            f"crowd {_name(crowd)!r}: velocities(world, agents) returned {got}; allowed: finite "
             f"velocities (m/s) of shape (len(agents), 2) = {want}"
         )
     return vel
@@ -86,9 +90,8 @@ def reset_crowd(crowd: Any, world: World, rng: np.random.Generator) -> None:
     crowd with ``sees_obstacles = False`` in a world with static obstacles: nothing
     stops its agents at a wall, nor counts them as colliding with one."""
     if world.polygons and not getattr(crowd, "sees_obstacles", True):
-        name = getattr(crowd, "name", None) or type(crowd).__name__
         raise ValueError(
-            f"crowd {name!r} does not see static obstacles, and this scene has "
+            f"crowd {_name(crowd)!r} does not see static obstacles, and this scene has "
             f"{len(world.polygons)}: its agents would walk through the walls; allowed in "
             "scenes with obstacles: crowd='orca' (the default), agents.load_policy('orca'), "
             "'noncooperative' (on the shortest way round them) or 'static'. A value policy "

@@ -157,7 +157,7 @@ class CrowdNavEnv(gym.Env):
         if self.render_mode == "human":
             self.render()
         info = self._info(obs, None, 0.0, 0.0, None)
-        info["min_gap"] = self._gap_now()  # the same keys as a step's info
+        info["min_gap"] = float(self.world.gaps()[0])  # the same keys as a step's info
         return obs, info
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -248,15 +248,6 @@ class CrowdNavEnv(gym.Env):
         return world_joint_states(self.world, _AGENT0)[0].astype(np.float32)
 
     # -- static obstacles ----------------------------------------------------------
-    def _gap_now(self) -> float:
-        """Agent 0's least surface gap (m) to the others in the scene; inf alone."""
-        w = self.world
-        others = np.flatnonzero(w.active[1:]) + 1
-        if not len(others):
-            return math.inf
-        d = np.hypot(*(w.pos[others] - w.pos[0]).T) - w.radius[others] - w.radius[0]
-        return float(d.min())
-
     def _use_map_crowd(self, polygons: tuple) -> None:
         """Give the built-in ORCA crowd this scene's obstacles (one crowd per map)."""
         if not self._orca_by_map:

@@ -170,6 +170,17 @@ def _check_physical(start: np.ndarray, goal: np.ndarray, radius: np.ndarray) -> 
         )
 
 
+def goals_too_near(
+    goal: np.ndarray, radius: np.ndarray, polygons: tuple, tolerance: float
+) -> np.ndarray:
+    """(n,) bool: goals so near ``polygons`` that the agent's disc (``radius``, m)
+    cannot come within ``tolerance`` (m) of them without touching one; the world's
+    reachability test, which the draws also keep to."""
+    from crowdnav_gym.maps import clearance
+
+    return clearance(goal, polygons) < radius - tolerance - CONTACT_SLACK
+
+
 def obstacle_conflicts(
     start: np.ndarray,
     goal: np.ndarray,
@@ -191,8 +202,7 @@ def obstacle_conflicts(
             out.append(("start", int(i), k))
         unreachable = inside_solid(goal, one)
         if goal_tolerance is not None:
-            near = clearance(goal, one) < radius - goal_tolerance - CONTACT_SLACK
-            unreachable = unreachable | near
+            unreachable = unreachable | goals_too_near(goal, radius, one, goal_tolerance)
         for i in np.flatnonzero(unreachable):
             out.append(("goal", int(i), k))
     return out

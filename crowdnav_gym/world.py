@@ -227,6 +227,11 @@ class World:
         self._record()
         return StepEvents(gap, reached_now, collided_now, hit)
 
+    def gaps(self) -> np.ndarray:
+        """Least surface gap (m) of each agent to any other active agent now (inf alone):
+        :meth:`_min_gaps` over a step with nobody moving."""
+        return self._min_gaps(np.zeros((self.n, 2)))
+
     def _min_gaps(self, v: np.ndarray) -> np.ndarray:
         """Least surface gap (m) of each agent to any other active agent over the step."""
         dp = self.pos[None, :, :] - self.pos[:, None, :]
@@ -260,15 +265,15 @@ def _check_goals_reachable(case: Case, tolerance: float) -> None:
     without touching an obstacle: the case could only end in a time-out or a collision.
     (A goal inside a solid polygon is refused by the case itself.)"""
     from crowdnav_gym.maps import clearance
-    from crowdnav_gym.scenarios import CONTACT_SLACK
+    from crowdnav_gym.scenarios import goals_too_near
 
-    room = clearance(case.goal, case.obstacles)
-    short = np.flatnonzero(room < case.radius - tolerance - CONTACT_SLACK)
+    short = np.flatnonzero(goals_too_near(case.goal, case.radius, case.obstacles, tolerance))
     if short.size:
         i = int(short[0])
+        room = clearance(case.goal[i : i + 1], case.obstacles)[0]
         raise ValueError(
             f"case field 'goal': agent {i}'s goal {case.goal[i].tolist()} is "
-            f"{room[i]:.6g} m from an obstacle, so its disc (radius {case.radius[i]:.6g} m) "
+            f"{room:.6g} m from an obstacle, so its disc (radius {case.radius[i]:.6g} m) "
             f"cannot come within the goal tolerance ({tolerance:.6g} m) of it; allowed: goals "
             "at least radius - goal_tolerance from every obstacle"
         )
