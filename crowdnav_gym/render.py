@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +47,14 @@ OBSTACLE_COLOR = "0.35"
 
 #: Agg's limit: an image must be under 2**16 pixels in each direction.
 MAX_SIZE_PX = 2**16 - 1
+
+#: Where a frame's axes start (left, bottom, right, top; fractions of the frame) before
+#: they are fitted to their labels, and stay if the frame is too small to fit them.
+#: Square, as the scene is: the equal aspect then shrinks nothing, so the labels'
+#: overhang is measured in full.
+FRAME_AXES = (0.06, 0.06, 0.96, 0.96)
+#: Room left around a frame's labels when they are fitted, in font sizes.
+FRAME_PAD = 0.4
 
 
 def _check_ax(ax: Any, where: str) -> None:
@@ -146,7 +155,8 @@ class FrameRenderer:
             )
         self.fig = Figure(figsize=(size_px / 96, size_px / 96), dpi=96)
         self.canvas = FigureCanvasAgg(self.fig)
-        self.ax = self.fig.add_axes((0.06, 0.06, 0.9, 0.9))
+        # A subplot, not add_axes: tight_layout places only subplots.
+        self.ax = self.fig.add_subplot(1, 1, 1)
         self._limits: tuple[float, float, float, float] | None = None
         self._case_id: int | None = None
 
@@ -161,7 +171,8 @@ class FrameRenderer:
                 f"FrameRenderer.draw: world is {type(world).__name__}; allowed: a "
                 f"crowdnav_gym.world.World{hint}"
             )
-        if self._case_id != id(world.case):
+        new_case = self._case_id != id(world.case)
+        if new_case:
             pts = np.concatenate(
                 [world.case.start, world.case.goal, _obstacle_points(world.case.obstacles)]
             )
@@ -192,9 +203,26 @@ class FrameRenderer:
             tail = world.pos[0] + r * np.array([c, s])
             ax.arrow(*tail, 0.6 * r * c, 0.6 * r * s, width=0.03, color="k")
         ax.set_title(f"t = {world.t:.1f} s")
+        if new_case:
+            # The tick labels change only with the limits, which are the case's.
+            self._fit_labels()
         self.canvas.draw()
         rgba = np.asarray(self.canvas.buffer_rgba())
         return rgba[..., :3].copy()
+
+    def _fit_labels(self) -> None:
+        """Place the axes so that their tick labels and title lie inside the frame.
+
+        Fixed margins cut off the labels of a scene far from the origin: "-994" is
+        wider than the margin that fits "-4". The frame keeps its size; the scene
+        shrinks to make room."""
+        left, bottom, right, top = FRAME_AXES
+        # From the same start for every case, so a frame depends on its case alone.
+        self.fig.subplots_adjust(left=left, bottom=bottom, right=right, top=top)
+        with warnings.catch_warnings():
+            # A frame too small for any labels (a few dozen pixels) keeps FRAME_AXES.
+            warnings.filterwarnings("ignore", "Tight layout not applied", UserWarning)
+            self.fig.tight_layout(pad=FRAME_PAD)
 
     def close(self) -> None:
         self.fig.clear()

@@ -14,8 +14,10 @@ import os
 from pathlib import Path
 from typing import Any
 
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import MaxNLocator
 
 from agents.cli import HelpFormatter, description
 
@@ -26,6 +28,10 @@ OUT = "outputs/training.png"
 
 
 KINDS = ("passing", "crossing", "overtaking")
+#: Curves of at most this many validations are drawn with a marker at each: a line
+#: through one point draws nothing, and a few are easier read as points. Longer curves
+#: stay plain lines, which markers would clutter.
+MARKED_UP_TO = 12
 
 
 def main() -> None:
@@ -56,28 +62,57 @@ def main() -> None:
         except OSError:
             pass  # check_out names what is in the way
     out = check_out(args.out, ap)
+    fig = build_figure(records, curves)
+    fig.savefig(out)
+    print(f"wrote {out}")
+
+
+def build_figure(records: list[Path], curves: list[list[dict[str, Any]]]) -> Figure:
+    """One panel per record, titled with its file's name, of the curves read from it."""
+    if len(records) != len(curves) or not records:
+        raise ValueError(
+            f"build_figure: {len(records)} records and {len(curves)} curves; allowed: one "
+            "curve per record, at least one"
+        )
     fig = Figure(figsize=(4.2 * len(records), 3.4), dpi=90)
     FigureCanvasAgg(fig)
     for i, (path, curve) in enumerate(zip(records, curves, strict=True)):
-        ep = [c["episode"] for c in curve]
         ax = fig.add_subplot(1, len(records), i + 1)
-        ax.plot(ep, [c["success_rate"] for c in curve], label="success %")
-        ax.plot(ep, [c["collision_rate"] for c in curve], label="collision %")
-        for kind in KINDS:
-            ax.plot(
-                ep,
-                [c["norm_preference"][kind][1] for c in curve],
-                ls="--",
-                label=f"{kind} right-handed %",
-            )
+        draw_curve(ax, curve)
         ax.set_title(path.stem)
-        ax.set_xlabel("episode")
-        ax.set_ylim(-2, 102)
         if i == 0:
             ax.legend(fontsize=6)
     fig.tight_layout()
-    fig.savefig(out)
-    print(f"wrote {out}")
+    return fig
+
+
+def draw_curve(ax: Axes, curve: list[dict[str, Any]]) -> None:
+    """The rates of the validations in ``curve`` (percent) against their episode."""
+    ep = [c["episode"] for c in curve]
+    style = {"marker": "o", "markersize": 4} if len(curve) <= MARKED_UP_TO else {}
+    ax.plot(ep, [c["success_rate"] for c in curve], label="success %", **style)
+    ax.plot(ep, [c["collision_rate"] for c in curve], label="collision %", **style)
+    for kind in KINDS:
+        ax.plot(
+            ep,
+            [c["norm_preference"][kind][1] for c in curve],
+            ls="--",
+            label=f"{kind} right-handed %",
+            **style,
+        )
+    ax.set_xlabel("episode")
+    ax.set_ylim(-2, 102)
+    # Episodes are whole: no tick at 24.5.
+    ax.xaxis.set_major_locator(MaxNLocator(nbins="auto", steps=[1, 2, 2.5, 5, 10], integer=True))
+    if not ep:
+        # Trained for less than one validation period: say so, with no made-up episodes.
+        ax.text(0.5, 0.5, "no validation yet", ha="center", va="center", transform=ax.transAxes)
+        ax.set_xticks([])
+    elif min(ep) == max(ep):
+        # matplotlib's own limits for one episode are a sliver around it (24 to 26):
+        # from the start of training instead, with the point in the middle.
+        half = max(abs(ep[0]), 1)
+        ax.set_xlim(ep[0] - half, ep[0] + half)
 
 
 def read_curve(path: Path, ap: argparse.ArgumentParser) -> list[dict[str, Any]]:
