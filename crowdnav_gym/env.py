@@ -30,7 +30,7 @@ runs exactly the code it always ran. With obstacles:
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 import numpy as np
@@ -56,6 +56,9 @@ from crowdnav_gym.norms import violations
 from crowdnav_gym.rewards import collision_reward
 from crowdnav_gym.scenarios import Case, case_from_config
 from crowdnav_gym.world import Trajectory, World
+
+if TYPE_CHECKING:  # pymunk is loaded only for scenes that need it
+    from crowdnav_gym.vehicle import DiffDriveVehicle
 
 _AGENT0 = np.zeros(1, dtype=np.intp)
 #: Bound of every joint-state entry (m, m/s); cases keep coordinates within
@@ -307,12 +310,15 @@ class CrowdNavEnv(gym.Env):
         without touching a static obstacle, each judged as a straight run from where the
         agent is. Every action is allowed without obstacles; stopping always is.
 
-        For the differential-drive vehicle this is the holonomic test: it does not
-        follow the vehicle's turn toward the direction, nor its braking distance
-        (0.72 m from 1.2 m/s at 1 m/s^2), so a vehicle that keeps to the mask can still
-        touch a wall (the README's "Differential drive" section has the measured
-        rate)."""
+        For the differential-drive vehicle the run is the vehicle's own: steering toward
+        the action's velocity for that long from its current heading, speed and turn
+        rate, within its limits, and then braking to a halt
+        (:meth:`~crowdnav_gym.vehicle.DiffDriveVehicle.stopping_paths`), so the turn and
+        the braking distance (0.72 m from 1.2 m/s at 1 m/s^2) are counted; the path
+        after one env step must be clear as well, which keeps stopping safe from every
+        state the vehicle reaches by keeping to the mask (:meth:`_vehicle_mask`)."""
         from crowdnav_gym.raycast import disc_free_range
+        from crowdnav_gym.vehicle import DiffDriveVehicle
 
         w = self.world
         n = len(self._unit_actions)
@@ -321,16 +327,53 @@ class CrowdNavEnv(gym.Env):
         goal = w.goal[0] if w.navigator is None else self._virtual_goal()
         g = goal - w.pos[0]
         theta = math.atan2(g[1], g[0]) if g @ g > 1e-18 else w.heading[0]
-        heads, inverse = np.unique(self._action_offsets, return_inverse=True)
-        free = disc_free_range(
-            w.pos[:1], w.radius[0], theta + heads, self._edges(), self.config.planning_horizon
-        )[0][inverse]
-        need = np.minimum(
-            self._action_speeds * w.v_pref[0] * self.config.obstacle_time_horizon,
-            self.config.planning_horizon,
-        )
-        mask = free >= need - 1e-9
+        speed = self._action_speeds * w.v_pref[0]
+        horizon = self.config.planning_horizon
+        if isinstance(w.vehicle, DiffDriveVehicle):
+            mask = self._vehicle_mask(w.vehicle, theta, speed)
+        else:
+            heads, inverse = np.unique(self._action_offsets, return_inverse=True)
+            free = disc_free_range(w.pos[:1], w.radius[0], theta + heads, self._edges(), horizon)
+            mask = (
+                free[0][inverse]
+                >= np.minimum(speed * self.config.obstacle_time_horizon, horizon) - 1e-9
+            )
         mask[self._action_speeds < 1e-12] = True
+        return mask
+
+    def _vehicle_mask(self, car: DiffDriveVehicle, theta: float, speed: np.ndarray) -> np.ndarray:
+        """action_mask for the differential drive: each candidate's stopping path
+        (steer toward its velocity, then brake) must stay clear of the walls, first
+        with one env step of steering and then with the holonomic test's hold.
+
+        The first makes stopping safe at every step: the halt it checks is what the stop
+        action does from the next state, so a vehicle that keeps to the mask can always
+        still stop short of a wall. Where it cannot (driven off the mask), the first is
+        skipped and the mask keeps the actions whose hold still gets away."""
+        from crowdnav_gym.raycast import paths_clear
+
+        edges = self._edges()
+        heads = theta + self._action_offsets
+        vel = np.stack([np.cos(heads), np.sin(heads)], axis=1) * speed[:, None]
+        # Held as long as the holonomic run: the time horizon, or the planning horizon's
+        # distance at the action's speed.
+        with np.errstate(divide="ignore"):
+            hold = np.minimum(
+                self.config.obstacle_time_horizon, self.config.planning_horizon / speed
+            )
+        mask = np.ones(len(speed), dtype=bool)
+        step = np.full(len(speed), self.config.dt)
+        # The stop row (speed 0) is the halt from here. If even that touches a wall (the
+        # vehicle came too fast to one, off the mask), the step test would rule out the
+        # turns that still get away, so only the hold test is left.
+        rows = ~car.surely_clear(speed, step, edges)
+        if rows.any():
+            clear = paths_clear(car.stopping_paths(vel[rows], step[rows]), car.radius, edges)
+            if clear[speed[rows] == 0.0].all():
+                mask[rows] = clear
+        rows = mask & (speed > 0.0) & ~car.surely_clear(speed, hold, edges)
+        if rows.any():
+            mask[rows] = paths_clear(car.stopping_paths(vel[rows], hold[rows]), car.radius, edges)
         return mask
 
     def _edges(self) -> np.ndarray:

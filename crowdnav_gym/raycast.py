@@ -68,6 +68,28 @@ def visible(a: np.ndarray, b: np.ndarray, edges: np.ndarray, clearance) -> np.nd
     return segment_edge_distance(a, b, edges).min(axis=1) >= np.asarray(clearance)
 
 
+def paths_clear(paths: np.ndarray, radius: float, edges: np.ndarray) -> np.ndarray:
+    """(A,) bool: no point of path ``paths[a]`` ((A, S, 2), m) brings a disc of
+    ``radius`` (m) to touch an edge (E, 4): every point farther than ``radius`` from
+    every edge. Paths sampled at the physics substeps are judged as pymunk judges the
+    body, which overlaps a wall only at a substep."""
+    a, s = paths.shape[:2]
+    points = paths.reshape(-1, 2)
+    # Only edges meeting the paths' bounding box (grown by the radius) can be touched:
+    # usually few or none, which saves the (A * S, E) distances.
+    lo, hi = points.min(axis=0) - radius, points.max(axis=0) + radius
+    near = (
+        (np.minimum(edges[:, 0], edges[:, 2]) <= hi[0])
+        & (np.maximum(edges[:, 0], edges[:, 2]) >= lo[0])
+        & (np.minimum(edges[:, 1], edges[:, 3]) <= hi[1])
+        & (np.maximum(edges[:, 1], edges[:, 3]) >= lo[1])
+    )
+    if not near.any():
+        return np.ones(a, dtype=bool)
+    gap = point_edge_distance(points, edges[near]).min(axis=1)
+    return (gap.reshape(a, s) > radius).all(axis=1)
+
+
 def disc_free_range(
     origins: np.ndarray,
     radius,

@@ -42,6 +42,7 @@ import numpy as np
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.maps import Polygons
 from crowdnav_gym.physics import ObstacleSpace, substeps_for
+from crowdnav_gym.raycast import point_edge_distance
 
 _TWO_PI = 2.0 * math.pi
 
@@ -134,6 +135,76 @@ def accelerate(
     return v_new, omega_new
 
 
+# The mask's rollouts (:meth:`DiffDriveVehicle.stopping_paths`) run the controller and
+# the acceleration model over every candidate action at once. These are the array forms
+# of track_velocity (with clip_command) and accelerate, the same arithmetic element by
+# element (a test holds them equal), kept apart because the vehicle's own loop of one
+# command at a time runs several times faster on Python floats than on 1-element arrays.
+# np.minimum / np.maximum stand in for np.clip, which costs several times more per call
+# on arrays of this size.
+
+
+def _track(
+    head: np.ndarray,
+    speed: np.ndarray,
+    on: np.ndarray | float,
+    theta: np.ndarray,
+    limits: DiffDriveLimits,
+    dt: float,
+    h: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """track_velocity's commands toward velocities of direction ``head`` (rad) and
+    ``speed`` (m/s) from headings ``theta`` (rad); ``on`` is 1 where the velocity is
+    commanded and 0 where it is the stop command (0, 0), where ``speed`` must be 0."""
+    e = (head - theta + math.pi) % _TWO_PI - math.pi
+    abs_e = np.abs(e)
+    alpha = limits.max_angular_accel
+    brake = alpha * (np.sqrt(0.25 * h * h + 2.0 * abs_e / alpha) - 0.5 * h)
+    # clip_command's turn-rate bounds, both above the controller's own rate bound.
+    bound = min(limits.max_angular_speed, 2.0 * limits.max_wheel_speed / limits.wheel_base)
+    rate = np.minimum(np.minimum(abs_e / dt, brake), bound) * on
+    top = np.minimum(limits.max_wheel_speed - rate * (limits.wheel_base / 2.0), limits.max_speed)
+    v = np.minimum(np.maximum(np.cos(e), 0.0) * speed, top)
+    return v, np.copysign(rate, e)
+
+
+def track_velocities(
+    ux: np.ndarray, uy: np.ndarray, theta: np.ndarray, limits: DiffDriveLimits, dt: float, h: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`track_velocity` for arrays of world velocities (m/s) and headings (rad):
+    the commands (v m/s, omega rad/s), element by element."""
+    speed = np.hypot(ux, uy)
+    on = (speed >= 1e-9).astype(np.float64)
+    return _track(np.arctan2(uy, ux), speed * on, on, theta, limits, dt, h)
+
+
+def accelerate_all(
+    v: np.ndarray,
+    omega: np.ndarray,
+    v_cmd: np.ndarray,
+    omega_cmd: np.ndarray,
+    h: float,
+    limits: DiffDriveLimits,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`accelerate` for arrays of states and commands, element by element."""
+    step_w = limits.max_angular_accel * h
+    step_v = limits.max_accel * h
+    omega_new = omega + np.minimum(np.maximum(omega_cmd - omega, -step_w), step_w)
+    v_new = v + np.minimum(np.maximum(v_cmd - v, -step_v), step_v)
+    half_b = limits.wheel_base / 2.0
+    over = np.abs(v_new) + np.abs(omega_new) * half_b > limits.max_wheel_speed
+    if not over.any():
+        return v_new, omega_new
+    allowed = limits.max_wheel_speed - np.abs(omega_new) * half_b
+    lowest = np.maximum(np.abs(v) - step_v, 0.0)
+    sign = np.where(v_new >= 0.0, 1.0, -1.0)
+    fits = allowed >= lowest
+    v_new = np.where(over, sign * np.where(fits, allowed, lowest), v_new)
+    top = (limits.max_wheel_speed - lowest) / half_b
+    cut = np.minimum(np.maximum(omega_new, -top), top)
+    return v_new, np.where(over & ~fits, cut, omega_new)
+
+
 class Vehicle:
     """Agent 0 in a pymunk :class:`ObstacleSpace`: ``advance`` moves it for one env step.
 
@@ -151,6 +222,7 @@ class Vehicle:
         least_substeps: int,
     ) -> None:
         self.space = ObstacleSpace(polygons, pos, heading, radius)
+        self.radius = float(radius)
         self.dt = float(dt)
         self.substeps = substeps_for(max_speed, radius, dt, least_substeps)
         self.h = self.dt / self.substeps
@@ -205,6 +277,85 @@ class DiffDriveVehicle(Vehicle):
             theta = space.angle
         self._sync()
         return space.hit
+
+    def stopping_paths(self, velocities: np.ndarray, hold: np.ndarray) -> np.ndarray:
+        """(A, S, 2) positions (m) of the vehicle, where it is and then one per substep,
+        if it steered toward each world velocity ``velocities[a]`` (m/s, (A, 2)) for
+        ``hold[a]`` s ((A,)) from its current state and then braked to a halt: the
+        controller and the limits of :meth:`advance`, the body's motion of
+        :meth:`command` (first-order, as pymunk integrates it). Rows that halt early
+        stay where they halted."""
+        lim, h = self.limits, self.h
+        vel = np.asarray(velocities, dtype=np.float64).reshape(-1, 2)
+        a = len(vel)
+        head, speed = np.arctan2(vel[:, 1], vel[:, 0]), np.hypot(vel[:, 0], vel[:, 1])
+        moving = speed >= 1e-9
+        hold_steps = np.ceil(np.asarray(hold, dtype=np.float64) / h - 1e-9)
+        x = np.full(a, self.pos[0])
+        y = np.full(a, self.pos[1])
+        theta = np.full(a, self.space.angle)
+        v = np.full(a, self.v)
+        omega = np.full(a, self.omega)
+        xs, ys = [x], [y]
+        on = moving.astype(np.float64)
+        speed = speed * on
+        first_stop = hold_steps.min(initial=0.0)
+        for k in range(int(hold_steps.max(initial=0.0))):
+            if k >= first_stop:
+                # Rows past their hold brake: the stop command, as for a zero velocity.
+                on = on * (k < hold_steps)
+                speed = speed * on
+            v_cmd, w_cmd = _track(head, speed, on, theta, lim, self.dt, h)
+            v, omega = accelerate_all(v, omega, v_cmd, w_cmd, h, lim)
+            # Velocity along the heading at the start of the substep, as command() sets.
+            x = x + v * np.cos(theta) * h
+            y = y + v * np.sin(theta) * h
+            theta = theta + omega * h
+            xs.append(x)
+            ys.append(y)
+        bx, by = self._braking(x, y, theta, v, omega)
+        return np.stack(
+            [
+                np.concatenate([np.array(xs).T, bx], axis=1),
+                np.concatenate([np.array(ys).T, by], axis=1),
+            ],
+            axis=2,
+        )
+
+    def surely_clear(self, speed: np.ndarray, hold: np.ndarray, edges: np.ndarray) -> np.ndarray:
+        """(A,) bool: rows of :meth:`stopping_paths` (commanded speeds m/s, hold times s)
+        that cannot reach any edge (E, 4), by a bound on their path length alone: the
+        vehicle is never faster than its current speed or the command (at most its top
+        speed), and braking from v covers at most v^2 / (2 a) plus one substep."""
+        if len(edges) == 0:
+            return np.ones(len(speed), dtype=bool)
+        lim, h = self.limits, self.h
+        top = np.minimum(
+            np.maximum(np.asarray(speed, dtype=np.float64), abs(self.v)), lim.max_speed
+        )
+        reach = top * (np.asarray(hold, dtype=np.float64) + top / (2.0 * lim.max_accel) + h)
+        gap = point_edge_distance(self.pos[None], edges).min() - self.radius
+        return reach < gap
+
+    def _braking(
+        self, x: np.ndarray, y: np.ndarray, theta: np.ndarray, v: np.ndarray, omega: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(A, K) x and y (m), per substep, while braking to a halt under the command
+        (0, 0) from these states. accelerate then moves v and omega toward 0 by their
+        acceleration steps and never leaves the wheel diamond (both shrink), so the
+        speeds follow in closed form and only the positions need a running sum."""
+        lim, h = self.limits, self.h
+        sv, sw = lim.max_accel * h, lim.max_angular_accel * h
+        k = np.arange(1, math.ceil(float(np.abs(v).max(initial=0.0)) / sv - 1e-9) + 1)
+        vk = np.sign(v)[:, None] * np.maximum(np.abs(v)[:, None] - k * sv, 0.0)
+        wk = np.sign(omega)[:, None] * np.maximum(np.abs(omega)[:, None] - k * sw, 0.0)
+        # The heading at the start of each substep, which the body moves along.
+        th = np.cumsum(wk * h, axis=1)
+        th = theta[:, None] + np.concatenate([np.zeros((len(x), 1)), th[:, :-1]], axis=1)
+        return (
+            x[:, None] + np.cumsum(vk * np.cos(th) * h, axis=1),
+            y[:, None] + np.cumsum(vk * np.sin(th) * h, axis=1),
+        )
 
     def command(self, v_cmd: float, omega_cmd: float, theta: float | None = None) -> bool:
         """One substep under the command (v m/s, omega rad/s), clipped to the limits;

@@ -8,9 +8,14 @@ import pytest
 
 from crowdnav_gym import CrowdNavConfig, CrowdNavEnv, maps
 from crowdnav_gym.navigation import NODE_MARGIN, Navigator
-from crowdnav_gym.raycast import disc_free_range, point_edge_distance, segment_edge_distance
+from crowdnav_gym.raycast import (
+    disc_free_range,
+    paths_clear,
+    point_edge_distance,
+    segment_edge_distance,
+)
 from crowdnav_gym.render import plot_trajectory
-from crowdnav_gym.scenarios import Case
+from crowdnav_gym.scenarios import Case, case_from_config
 
 WALL = maps.edges((maps.segment((2.0, -1.0), (2.0, 1.0)),))
 
@@ -222,3 +227,142 @@ def test_random_cases_are_drawn_with_goals_the_world_takes_beside_config_obstacl
     env = gym.make("CrowdNav-v0", num_agents=4, obstacles=(maps.segment((-3, 0), (3, 0)),))
     for seed in range(60):
         env.reset(seed=seed)
+
+
+def straight_at_the_wall_env():
+    case = Case(
+        [[0.0, 0.0]], [[8.0, 0.0]], [0.3], [1.2], obstacles=(maps.segment((3.0, -3), (3.0, 3)),)
+    )
+    return CrowdNavEnv(num_agents=1, case=case, use_subgoals=False, vehicle="diff_drive")
+
+
+def test_the_diff_drive_mask_counts_the_braking_distance():
+    """Full speed at a wall: the vehicle's mask forbids it while the straight-run test still
+    allows it (1.2 m in 1 s, then 0.72 m to brake), and that action, held for its second
+    and then braked, does hit the wall; keeping to the mask, the vehicle stops short."""
+    env = straight_at_the_wall_env()
+    offsets, speeds = env._action_offsets, env._action_speeds
+    full = int(np.flatnonzero(np.isclose(offsets, 0.0) & np.isclose(speeds, 1.0))[0])
+    stop = len(speeds) - 1
+    _, info = env.reset(seed=0)
+    taken, forbidden_at, straight_run_allows = [], None, False
+    for _ in range(80):
+        action = full if info["action_mask"][full] else stop
+        if action == stop and forbidden_at is None:
+            forbidden_at = len(taken)
+            # The straight-run test: 1.2 m of free range ahead (the ray at heading 0).
+            straight_run_allows = info["free_range"][0] >= 1.2
+        taken.append(action)
+        _, _, term, trunc, info = env.step(action)
+        assert not term, "keeping to the mask, the vehicle touched the wall"
+    assert forbidden_at is not None and straight_run_allows
+    w = env.world
+    assert w.vehicle.v == 0.0 and 3.0 - w.pos[0, 0] - 0.3 > 0.0  # halted short of it
+    # The forbidden action, held for a second and then braked, runs into the wall.
+    twin = straight_at_the_wall_env()
+    twin.reset(seed=0)
+    for action in taken[:forbidden_at]:
+        twin.step(action)
+    events = [twin.step(full)[4]["event"] for _ in range(10)]
+    while events[-1] is None and twin.world.vehicle.v != 0.0:
+        events.append(twin.step(stop)[4]["event"])
+    assert "collision" in events and twin.world.vehicle.space.hit
+
+
+@pytest.mark.parametrize("scenario", ["pillars", "corridor"])
+def test_a_diff_drive_keeping_to_the_mask_never_touches_a_wall(scenario):
+    """A driver that seeks the walls, at speed, among the feasible actions: stopping stays
+    safe (the mask checks each action's halt after one step, and then its full hold), so
+    no wall is ever touched."""
+    env = CrowdNavEnv(num_agents=3, scenario=scenario, vehicle="diff_drive")
+    rng = np.random.default_rng(1)
+    closest, fastest = np.inf, 0.0
+    for step in range(300):
+        if step % 100 == 0:  # three cases, agent 0 at the vehicle's top speed
+            c = case_from_config(rng, env.config)
+            v_pref = np.concatenate([[1.2], c.v_pref[1:]])
+            case = Case(c.start, c.goal, c.radius, v_pref, obstacles=c.obstacles)
+            _, info = env.reset(seed=step, options={"case": case})
+        w = env.world
+        mask = info["action_mask"]
+        assert mask[-1]
+        # The feasible action whose step ends nearest a wall, fast ones first.
+        fast = np.flatnonzero(mask & (env._action_speeds >= 0.75))
+        rows = fast if len(fast) else np.flatnonzero(mask)
+        ends = np.array([w.pos[0] + env.action_velocity(int(a)) * w.dt for a in rows])
+        action = int(rows[np.argmin(point_edge_distance(ends, env._edges()).min(axis=1))])
+        _, _, term, trunc, info = env.step(action)
+        assert not w.vehicle.space.hit
+        gap = point_edge_distance(w.pos[:1], env._edges()).min() - w.radius[0]
+        closest, fastest = min(closest, gap), max(fastest, w.vehicle.v)
+        if term or trunc:
+            _, info = env.reset(seed=step, options={"case": case})
+    # It did drive fast, and near the walls.
+    assert fastest > 1.0 and closest < 0.2
+
+
+def driven_off_the_mask_at_a_wall(wall_x, goal_y, steps):
+    """A continuous diff-drive env whose vehicle was driven away from its goal at top
+    speed, straight at a wall, for ``steps`` steps (ignoring the mask)."""
+    case = Case(
+        [[0.0, 0.0]],
+        [[-6.0, goal_y]],
+        [0.3],
+        [1.2],
+        obstacles=(maps.segment((wall_x, -3), (wall_x, 3)),),
+    )
+    env = CrowdNavEnv(
+        num_agents=1, case=case, use_subgoals=False, vehicle="diff_drive", action_type="continuous"
+    )
+    _, info = env.reset(seed=0)
+    for _ in range(steps):
+        _, _, term, _, info = env.step(np.array([-1.0, 0.0], dtype=np.float32))
+        assert not term
+    return env, info
+
+
+def hold_paths_clear(env, hold):
+    w = env.world
+    g = w.goal[0] - w.pos[0]
+    heads = math.atan2(g[1], g[0]) + env._action_offsets
+    speed = env._action_speeds * w.v_pref[0]
+    vel = np.stack([np.cos(heads), np.sin(heads)], axis=1) * speed[:, None]
+    return paths_clear(w.vehicle.stopping_paths(vel, np.full(len(speed), hold)), 0.3, env._edges())
+
+
+def brake_hits(env):
+    """Stop commanded until the vehicle halts: whether it touches the wall first."""
+    while env.world.vehicle.v != 0.0 and not env.world.vehicle.space.hit:
+        env.step(np.zeros(2, dtype=np.float32))
+    return env.world.vehicle.space.hit
+
+
+def test_the_diff_drive_mask_keeps_stopping_safe_one_step_ahead():
+    """0.64 m from a wall at 1.2 m/s, at an angle: braking now still stops short. An action
+    whose one-second hold would turn away in time is forbidden all the same, because after
+    its first step even braking would no longer stop short of the wall."""
+    env, info = driven_off_the_mask_at_a_wall(3.2, 3.0, 37)
+    assert info["action_mask"][-1] and env.world.vehicle.v > 1.19
+    held_clear = hold_paths_clear(env, 1.0)
+    risky = np.flatnonzero(held_clear & ~info["action_mask"])
+    assert 0 in risky
+    twin, _ = driven_off_the_mask_at_a_wall(3.2, 3.0, 37)
+    assert not brake_hits(twin)  # stopping now is safe
+    twin, _ = driven_off_the_mask_at_a_wall(3.2, 3.0, 37)
+    twin.step(twin._unit_actions[0].astype(np.float32))  # one step of action 0 ...
+    assert brake_hits(twin)  # ... and then it is not
+
+
+def test_off_the_mask_the_diff_drive_mask_still_offers_the_turns_that_get_away():
+    """Too close to brake in time: the step test is dropped rather than ruling out the
+    turns whose hold still clears the wall, and one of them, held, does clear it."""
+    env, info = driven_off_the_mask_at_a_wall(3.0, 0.5, 34)
+    twin, _ = driven_off_the_mask_at_a_wall(3.0, 0.5, 34)
+    assert brake_hits(twin)
+    mask = info["action_mask"]
+    assert np.array_equal(mask[:-1], hold_paths_clear(env, 1.0)[:-1]) and mask[:-1].any()
+    a = int(np.flatnonzero(mask[:-1])[0])
+    for _ in range(10):
+        _, _, term, _, _ = env.step(env._unit_actions[a].astype(np.float32))
+        assert not term
+    assert not brake_hits(env)

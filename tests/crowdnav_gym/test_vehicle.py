@@ -13,7 +13,10 @@ from crowdnav_gym.vehicle import (
     DiffDriveLimits,
     DiffDriveVehicle,
     HolonomicVehicle,
+    accelerate,
+    accelerate_all,
     make_vehicle,
+    track_velocities,
     track_velocity,
 )
 
@@ -161,3 +164,79 @@ def test_diff_drive_config_is_validated():
     cfg = CrowdNavConfig(obstacles=[[[0, 0], [1, 0]]])
     assert cfg.obstacles == (((0.0, 0.0), (1.0, 0.0)),)
     assert CrowdNavConfig.from_kwargs(**cfg.to_dict()) == cfg
+
+
+# -- the action mask's rollouts ---------------------------------------------------------
+def test_the_array_controller_is_the_scalar_one_element_by_element():
+    rng = np.random.default_rng(0)
+    n = 400
+    ux, uy = rng.normal(size=(2, n)) * rng.choice([0.0, 0.3, 2.0], size=(2, n))
+    theta = rng.uniform(-7.0, 7.0, n)
+    v_cmd, w_cmd = track_velocities(ux, uy, theta, LIM, DT, 0.025)
+    for i in range(n):
+        assert (v_cmd[i], w_cmd[i]) == pytest.approx(
+            track_velocity(ux[i], uy[i], theta[i], LIM, DT, 0.025), abs=1e-12
+        )
+    # States across the wheel diamond's edge, so both of accelerate's cut-backs are used.
+    half_b = LIM.wheel_base / 2
+    w = rng.uniform(-2.0, 2.0, n)
+    v = rng.choice([-1.0, 1.0], n) * (LIM.max_wheel_speed - np.abs(w) * half_b) * 0.98
+    vc, wc = rng.uniform(-1.3, 1.3, n), rng.uniform(-2.5, 2.5, n)
+    outward = slice(0, n // 2)  # commands that push across the diamond's edge
+    vc[outward] = np.sign(v[outward]) * rng.uniform(1.0, 1.3, n // 2)
+    wc[outward] = np.sign(w[outward]) * rng.uniform(1.5, 2.5, n // 2)
+    v_new, w_new = accelerate_all(v, w, vc, wc, 0.05, LIM)
+    cut = 0
+    for i in range(n):
+        want = accelerate(v[i], w[i], vc[i], wc[i], 0.05, LIM)
+        assert (v_new[i], w_new[i]) == pytest.approx(want, abs=1e-12)
+        free_v = v[i] + min(max(vc[i] - v[i], -0.05), 0.05)
+        free_w = w[i] + min(max(wc[i] - w[i], -0.2), 0.2)
+        cut += abs(free_v) + abs(free_w) * half_b > LIM.max_wheel_speed
+    assert cut > 20
+
+
+def drive_and_record(car, ux, uy, hold_steps):
+    """The vehicle's own substeps: steering toward (ux, uy) for hold_steps, then braking."""
+    out = [car.space.position]
+    for _ in range(hold_steps):
+        car.command(*track_velocity(ux, uy, car.space.angle, LIM, DT, car.h))
+        out.append(car.space.position)
+    while car.v != 0.0:
+        car.command(0.0, 0.0)
+        out.append(car.space.position)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("history", [[], [(1.0, 0.0)] * 12, [(0.0, 1.0), (-1.0, 0.2)] * 4])
+def test_stopping_paths_are_the_vehicles_own_substeps(history):
+    """From rest, at speed and mid-turn: each row steers for its own hold (including less
+    than a step and none), then brakes to a halt, exactly as the vehicle does."""
+    rng = np.random.default_rng(len(history))
+    vel = np.vstack([rng.normal(size=(6, 2)), [[0.0, 0.0]]])
+    hold = np.array([1.0, 0.1, 0.35, 0.0, 1.0, 0.5, 1.0])
+    car = vehicle()
+    for u in history:
+        car.advance(*u)
+    paths = car.stopping_paths(vel, hold)
+    assert paths.shape[0] == len(vel)
+    for i in range(len(vel)):
+        twin = vehicle()
+        for u in history:
+            twin.advance(*u)
+        want = drive_and_record(twin, *vel[i], round(hold[i] / twin.h))
+        got = paths[i]
+        assert np.abs(got[: len(want)] - want).max() < 1e-12
+        # Rows that halted sooner stay where they halted.
+        assert np.abs(got[len(want) :] - want[-1]).max(initial=0.0) < 1e-12
+
+
+def test_surely_clear_rows_are_clear():
+    wall = maps.edges((maps.segment((1.8, -3.0), (1.8, 3.0)),))
+    car = vehicle()  # at rest, 1.5 m from the wall
+    speed = np.linspace(0.0, 1.2, 25)
+    hold = np.full(25, 1.0)
+    vel = np.stack([speed, np.zeros(25)], axis=1)
+    sure = car.surely_clear(speed, hold, wall)
+    reach = car.stopping_paths(vel, hold)[:, :, 0].max(axis=1) + 0.3
+    assert np.all(reach[sure] < 1.8) and sure.any() and not sure.all()
