@@ -33,6 +33,7 @@ def load_policy(
     untrained: bool = False,
     lookahead_reward: dict | None = None,
     norm_window: float | None = None,
+    seed: int | None = None,
 ) -> Policy:
     """The policy called ``name`` (one of :data:`POLICY_NAMES`).
 
@@ -41,7 +42,8 @@ def load_policy(
     and the reward magnitudes (:data:`crowdnav_gym.config.REWARD_FIELDS`) that its weight
     file records; for a file that records none, and for an untrained network, those of
     ``config``. ``weights`` overrides the shipped weight file; ``untrained=True`` builds
-    a fresh network instead (for training or tests). ``lookahead_reward`` overrides
+    a fresh network instead (for training or tests), whose initial weights come from
+    ``seed`` (default 0) alone. ``lookahead_reward`` overrides
     reward fields of the lookahead last, e.g. ``{"norm_penalty": -0.1}`` to trade norm
     compliance for time (the paper: the trade-off "can be controlled by tuning q_n").
     ``norm_window`` (s) charges R_norm only over the first seconds of the lookahead
@@ -69,6 +71,7 @@ def load_policy(
             ("untrained", untrained or None, "network"),
             ("lookahead_reward", lookahead_reward, "lookahead"),
             ("norm_window", norm_window, "lookahead"),
+            ("seed", seed, "network"),
         ):
             if value is not None:
                 raise ValueError(
@@ -78,10 +81,22 @@ def load_policy(
         from agents.orca import ORCAPolicy
 
         return ORCAPolicy(config)
-    from agents.networks import CADRLValueNet, SymmetricValueNet
+    from agents.networks import CADRLValueNet, SymmetricValueNet, fresh_network
     from agents.value_policy import CADRLPolicy, SACADRLPolicy
     from agents.weights_io import check_slots, load_network
 
+    if seed is not None and not untrained:
+        # A trained network's weights are read, not drawn: the seed would be ignored.
+        raise ValueError(
+            f"load_policy({name!r}): seed={seed!r} without untrained=True; allowed: a seed "
+            "only for a fresh network (untrained=True)"
+        )
+    if seed is not None and (
+        not isinstance(seed, (int, np.integer))
+        or isinstance(seed, (bool, np.bool_))
+        or not 0 <= seed < 2**63
+    ):
+        raise ValueError(f"load_policy({name!r}): seed {seed!r}; allowed: an integer in [0, 2**63)")
     if untrained and weights is not None:
         # A fresh network would be built and the file never read.
         raise ValueError(
@@ -99,7 +114,7 @@ def load_policy(
         {} if lookahead_reward is None else lookahead_reward, "lookahead_reward"
     )
     if untrained:
-        net = CADRLValueNet() if name == "cadrl" else SymmetricValueNet(config.num_slots)
+        net = fresh_network(name == "cadrl", config.num_slots, int(seed or 0))
     else:
         path = Path(weights) if weights is not None else weights_path(name)
         if weights is None and not path.exists():

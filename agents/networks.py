@@ -419,3 +419,12 @@ class SymmetricFeaturesExtractor(BaseFeaturesExtractor):
     def forward(self, observations: torch.Tensor) -> torch.Tensor:
         """Features ``(B, features_dim)`` of observations ``(B, 6 + 8 K)``."""
         return self.proj(self.encoder(observations.float()))
+
+
+def fresh_network(cadrl: bool, num_slots: int = 1, seed: int = 0) -> nn.Module:
+    """A new, untrained value network: :class:`CADRLValueNet` if ``cadrl``, else a
+    :class:`SymmetricValueNet` for ``num_slots``. Its initial weights depend on ``seed``
+    alone; torch's global random state is neither used nor changed."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return CADRLValueNet() if cadrl else SymmetricValueNet(num_slots=num_slots)

@@ -56,7 +56,10 @@ class ORCAPolicy(Policy):
         super().__init__(config)
         self.params = params or ORCAParams(safety_margin=BASELINE_MARGIN)
         self.crowd: Crowd = ORCACrowd(self.params, perturb=perturb, backend=backend)
-        self._polygons: tuple = ()
+        # One ORCA crowd per set of static obstacles, kept: rebuilding one when the map
+        # changed dropped the worlds' generators it held, and with them each env's own
+        # noise where several envs share this policy as their crowd.
+        self._crowds: dict[tuple, Crowd] = {(): self.crowd}
 
     #: Driving a crowd it runs ORCA on the world itself, with the world's obstacles.
     sees_obstacles = True
@@ -68,16 +71,17 @@ class ORCAPolicy(Policy):
         return self._crowd_for(world).velocities(world, agents)
 
     def _crowd_for(self, world: World) -> Crowd:
-        """The ORCA crowd with ``world``'s static obstacles (rebuilt when they change),
-        so that its agents avoid walls as the env's own ORCA crowd does."""
-        if world.polygons != self._polygons:
-            self.crowd = ORCACrowd(
+        """The ORCA crowd with ``world``'s static obstacles (one per set of them), so
+        that its agents avoid walls as the env's own ORCA crowd does."""
+        crowd = self._crowds.get(world.polygons)
+        if crowd is None:
+            crowd = self._crowds[world.polygons] = ORCACrowd(
                 self.params,
                 perturb=self.crowd.perturb,
                 backend=self.crowd.backend,
-                obstacles=list(world.polygons) or None,
+                obstacles=list(world.polygons),
             )
-            self._polygons = world.polygons
+        self.crowd = crowd
         return self.crowd
 
     def goal_frame_velocities(self, obs: np.ndarray) -> np.ndarray:

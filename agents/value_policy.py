@@ -18,7 +18,7 @@ from agents import lookahead as lookahead_module
 from agents.base import Policy
 from agents.fast_inference import NumpyValueNet
 from agents.lookahead import Lookahead
-from agents.networks import CADRLValueNet, SymmetricValueNet
+from agents.networks import CADRLValueNet, SymmetricValueNet, fresh_network
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.geometry import TWO_PI, clip, wrap_angle
 from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI, VPREF, VX, VY
@@ -502,10 +502,11 @@ class SACADRLPolicy(ValuePolicy):
         name: str = "sa-cadrl",
         **options: Any,
     ) -> None:
-        """``net`` defaults to a fresh network for ``config``'s slots; ``options`` are
+        """``net`` defaults to a fresh network for ``config``'s slots (initial weights
+        from seed 0, :func:`agents.networks.fresh_network`); ``options`` are
         :class:`ValuePolicy`'s lookahead and smoothness settings, by keyword."""
         config = config or CrowdNavConfig()
-        net = net if net is not None else SymmetricValueNet(num_slots=config.num_slots)
+        net = net if net is not None else fresh_network(False, config.num_slots)
         if net.num_slots != config.num_slots:
             raise ValueError(
                 f"{name}: network built for {net.num_slots} neighbour slots, env config has "
@@ -528,10 +529,11 @@ class CADRLPolicy(ValuePolicy):
         name: str = "cadrl",
         **options: Any,
     ) -> None:
-        """``net`` defaults to a fresh network; ``options`` are :class:`ValuePolicy`'s
+        """``net`` defaults to a fresh network (initial weights from seed 0,
+        :func:`agents.networks.fresh_network`); ``options`` are :class:`ValuePolicy`'s
         lookahead and smoothness settings, by keyword."""
         config = config or CrowdNavConfig()
-        net = net if net is not None else CADRLValueNet()
+        net = net if net is not None else fresh_network(True)
         super().__init__(net, config, name, **options)
         self.pair_lookahead = self._lookahead(self.config.replace(num_slots=1))
 

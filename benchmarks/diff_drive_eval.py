@@ -99,7 +99,9 @@ def main() -> None:
         "--weights", default=None, help="weight file of sa-cadrl-right; default: the shipped one"
     )
     net.add_argument(
-        "--untrained", action="store_true", help="agent 0 runs a fresh, untrained network"
+        "--untrained",
+        action="store_true",
+        help="agent 0 runs a fresh, untrained network (initial weights from --seed)",
     )
     ap.add_argument(
         "--scenarios",
@@ -125,7 +127,14 @@ def main() -> None:
         for vehicle in VEHICLES:
             configs[scenario, vehicle] = config = base.replace(vehicle=vehicle)
             policies[scenario, vehicle] = load_policy_or_usage_error(
-                ap, what, "sa-cadrl-right", config, args.weights, untrained=args.untrained
+                ap,
+                what,
+                "sa-cadrl-right",
+                config,
+                args.weights,
+                untrained=args.untrained,
+                # An untrained network's weights come from --seed too: one table per seed.
+                seed=args.seed if args.untrained else None,
             )
     print(
         f"sa-cadrl-right ({'untrained' if args.untrained else args.weights or 'shipped weights'}), "

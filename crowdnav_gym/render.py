@@ -158,7 +158,8 @@ class FrameRenderer:
         # A subplot, not add_axes: tight_layout places only subplots.
         self.ax = self.fig.add_subplot(1, 1, 1)
         self._limits: tuple[float, float, float, float] | None = None
-        self._case_id: int | None = None
+        # The case itself, not its id(): a freed case's address can be reused by the next.
+        self._case: Any = None
 
     def draw(self, world: World) -> np.ndarray:
         if not isinstance(world, World):
@@ -171,13 +172,13 @@ class FrameRenderer:
                 f"FrameRenderer.draw: world is {type(world).__name__}; allowed: a "
                 f"crowdnav_gym.world.World{hint}"
             )
-        new_case = self._case_id != id(world.case)
+        new_case = self._case is not world.case
         if new_case:
             pts = np.concatenate(
                 [world.case.start, world.case.goal, _obstacle_points(world.case.obstacles)]
             )
             self._limits = _extent(pts, margin=1.0 + float(world.radius.max()))
-            self._case_id = id(world.case)
+            self._case = world.case
         ax = self.ax
         ax.clear()
         x0, x1, y0, y1 = self._limits

@@ -80,3 +80,24 @@ def test_one_noisy_crowd_object_shared_by_a_vector_of_envs_keeps_each_envs_seed(
     first = [vec.reset(seed=0)[0][0]]
     first += [vec.step(np.array([45, 45]))[0][0] for _ in range(30)]
     assert np.array_equal(np.array(first), alone)
+
+
+def test_one_noisy_orca_policy_shared_by_envs_on_different_maps_keeps_each_envs_seed():
+    """The policy builds an ORCA crowd per map: stepping another env on another map with
+    the same crowd object changes nothing in this one's episode."""
+    import agents.orca
+
+    def episode(crowd, other=None, steps=40):
+        env = gym.make("CrowdNav-v0", crowd=crowd, scenario="pillars")
+        side = None if other is None else gym.make("CrowdNav-v0", crowd=crowd, scenario=other)
+        if side is not None:
+            side.reset(seed=1)
+        out = [env.reset(seed=0)[1]["positions"]]
+        for _ in range(steps):
+            out.append(env.step(45)[4]["positions"])
+            if side is not None:
+                side.step(45)
+        return np.array(out)
+
+    alone = episode(agents.orca.ORCAPolicy(perturb=0.2))
+    assert np.array_equal(episode(agents.orca.ORCAPolicy(perturb=0.2), other="corridor"), alone)

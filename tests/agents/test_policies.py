@@ -459,3 +459,34 @@ def test_a_bad_norm_window_is_refused_by_name(bad):
         agents.load_policy("sa-cadrl-right", norm_window=bad)
     with pytest.raises(ValueError, match="ORCA has no lookahead to take norm_window"):
         agents.load_policy("orca", norm_window=0.5)
+
+
+@pytest.mark.parametrize("name", ["cadrl", "sa-cadrl-right"])
+def test_untrained_networks_come_from_their_seed_alone(name):
+    """Two fresh networks of one seed are equal whatever torch's global state; another
+    seed gives another network; the global state is left as it was."""
+
+    def weights(policy):
+        return [t.clone() for t in policy.net.state_dict().values()]
+
+    torch.manual_seed(123)
+    state = torch.get_rng_state()
+    a = weights(agents.load_policy(name, untrained=True))
+    assert torch.equal(torch.get_rng_state(), state)
+    torch.rand(7)  # another global state
+    b = weights(agents.load_policy(name, untrained=True, seed=0))
+    c = weights(agents.load_policy(name, untrained=True, seed=1))
+    assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not all(torch.equal(x, y) for x, y in zip(a, c, strict=True))
+    cls = CADRLPolicy if name == "cadrl" else SACADRLPolicy
+    assert all(torch.equal(x, y) for x, y in zip(a, weights(cls()), strict=True))
+
+
+def test_a_seed_is_refused_where_no_network_is_drawn():
+    with pytest.raises(ValueError, match="seed=3 without untrained=True"):
+        agents.load_policy("sa-cadrl-none", seed=3)
+    with pytest.raises(ValueError, match="ORCA has no network to take seed"):
+        agents.load_policy("orca", seed=3)
+    for bad in (-1, 1.5, True, "0"):
+        with pytest.raises(ValueError, match="seed .*allowed: an integer"):
+            agents.load_policy("cadrl", untrained=True, seed=bad)
