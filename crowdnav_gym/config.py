@@ -272,7 +272,8 @@ class CrowdNavConfig:
             subgoal lies (m, default 5, the paper's vehicle). (0, 100].
         num_rays: rays of the feasible-direction scan over 360 deg (default 72). 4..3600.
         obstacle_time_horizon: a candidate action is feasible when agent 0 could keep
-            it this long without touching a static obstacle (s, default 1.0). (0, 60].
+            it this long without touching a static obstacle, and the differential drive
+            then still brake to a halt (s, default 1.0). (0, 60].
         use_subgoals: with obstacles, agents head for a subgoal on the shortest path
             around them instead of straight for the goal (default True).
     """

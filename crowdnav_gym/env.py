@@ -21,9 +21,11 @@ runs exactly the code it always ran. With obstacles:
 - ``info`` adds ``"subgoal"`` (2,) m, ``"ray_angles"`` (num_rays,) rad (world frame)
   and ``"free_range"`` (num_rays,) m: how far agent 0's disc can move along each
   heading before touching a wall, capped at ``planning_horizon`` (the feasible
-  directions); and, for discrete actions, ``"action_mask"`` (A,) bool: the candidate
-  actions agent 0 could hold for ``obstacle_time_horizon`` without touching a wall
-  (stopping is always allowed). Value policies take it as ``act(obs, action_mask=...)``.
+  directions); and ``"action_mask"`` (A,) bool, for discrete and continuous actions
+  alike: the candidate actions agent 0 could hold for ``obstacle_time_horizon`` without
+  touching a wall, the differential drive then braking to a halt (stopping is always
+  allowed; :meth:`CrowdNavEnv.action_mask`). Value policies take it as
+  ``act(obs, action_mask=...)``.
   The default observation is unchanged, so checkpoints fit either env.
 """
 
