@@ -25,7 +25,12 @@ from crowdnav_gym.config import CrowdNavConfig, is_integer
 
 
 class _Checkpoint(BaseCallback):
-    """Saves the whole model every ``every`` episodes so a killed run can resume."""
+    """Saves the whole model every ``every`` episodes so a killed run can resume.
+
+    ``VLearning.learn`` calls it once an episode is complete (its validation and V' <- V
+    included), and the model zip holds all of the training state: a run killed after a
+    checkpoint and run again with the same command ends as the run never killed, bit for
+    bit."""
 
     def __init__(self, path: Path, every: int) -> None:
         super().__init__()
@@ -47,6 +52,12 @@ class SettingsError(ValueError):
 #: in and the reward it learnt (the rest of the config is the env's geometry and timing,
 #: which shape the joint states as well).
 _CHECKPOINT_FIXED = ("norm", "num_agents", "num_slots")
+
+#: Record entries that are facts of one invocation (the machine's speed, where it took
+#: over), not of the weights: kept in the ``.json`` record, left out of the weight file's
+#: metadata, so that the same run, interrupted or not, on any machine, writes the same
+#: weight file byte for byte.
+_RUN_FACTS = ("seconds_this_run", "resumed_at_episode", "episodes_per_minute")
 
 
 def git_commit() -> str:
@@ -88,9 +99,13 @@ def train(
 
     Raises :class:`SettingsError` before any training for a setting out of range (of
     this function, the env's config or :class:`VLearning`) and for a checkpoint that
-    cannot be read or was trained with another norm, agent count, network, reward or
-    lookahead than asked for. A resumed run takes the fine-tuning settings it is given
-    (:meth:`VLearning.update_settings`, ``learning_rate``).
+    cannot be read or was trained with another norm, agent count, network, reward,
+    lookahead or seed than asked for. A resumed run takes the fine-tuning settings it is
+    given (:meth:`VLearning.update_settings`, ``learning_rate``). A run killed after a
+    checkpoint and run again with the same arguments ends bit for bit as the run never
+    killed: weights, record (but for its timings and ``resumed_at_episode``) and weight
+    file. The weight file's metadata is the record without the training curve and those
+    facts of the invocation, so identical runs write identical weight files.
 
     ``lookahead_norm_penalty`` is the q_n with which the written policy's lookahead
     charges R_norm (the record's ``lookahead_reward``; :func:`agents.load_policy` applies
@@ -166,7 +181,7 @@ def train(
             **(env_kwargs or {}),
         )
         if ckpt.exists():
-            model = _resume(ckpt, env, policy_kwargs, algo_kwargs)
+            model = _resume(ckpt, env, policy_kwargs, algo_kwargs, seed)
         else:
             model = VLearning(
                 "ValueNetPolicy",
@@ -203,7 +218,8 @@ def train(
         "norm": norm,
         "agents": agents,
         "episodes": model.num_timesteps,
-        "seed": seed,
+        # The model's own (a resumed run is refused unless it is the one asked for).
+        "seed": model.seed,
         "commit": commit,
         "seconds_this_run": round(seconds, 1),
         "resumed_at_episode": resumed_at,
@@ -220,7 +236,7 @@ def train(
         "training_curve": model.eval_history,
         "final_validation_metrics": final,
     }
-    summary = {k: v for k, v in record.items() if k != "training_curve"}
+    summary = {k: v for k, v in record.items() if k not in ("training_curve", *_RUN_FACTS)}
     save_network(model.policy.value_net, out, metadata=_without_nan(summary))
     out.with_suffix(".json").write_text(json.dumps(record, indent=1, default=str))
     return record
@@ -294,10 +310,13 @@ def _refuse_other_settings(
     asked: CrowdNavConfig,
     policy_kwargs: dict[str, Any],
     restart: str,
+    trained_seed: Any,
+    seed: int,
 ) -> None:
     """``SettingsError`` naming each setting the checkpoint was trained with otherwise
-    than asked: the network first, then the norm, agent and slot counts, the reward and
-    the lookahead."""
+    than asked: the network first, then the norm, agent and slot counts, the reward, the
+    lookahead and the seed (a checkpoint carries on its own seed's run; the record would
+    name the other)."""
     differ = [
         f"{key} {trained_with.get(key)!r} (asked: {value!r})"
         for key, value in sorted(policy_kwargs.items(), key=lambda kv: kv[0] != "network")
@@ -314,6 +333,8 @@ def _refuse_other_settings(
             for field, value in saved.reward().items()
             if asked.reward()[field] != value
         ]
+    if trained_seed != seed:
+        differ.append(f"seed {trained_seed!r} (asked: {seed!r})")
     if differ:
         raise SettingsError(
             f"checkpoint {ckpt} was trained with {', '.join(differ)}; resume it with its own "
@@ -322,10 +343,14 @@ def _refuse_other_settings(
 
 
 def _resume(
-    ckpt: Path, env: Any, policy_kwargs: dict[str, Any], algo_kwargs: dict[str, Any]
+    ckpt: Path,
+    env: Any,
+    policy_kwargs: dict[str, Any],
+    algo_kwargs: dict[str, Any],
+    seed: int,
 ) -> VLearning:
-    """The checkpoint's model, refused unless it was trained as asked; then given the
-    fine-tuning settings of ``algo_kwargs``."""
+    """The checkpoint's model, refused unless it was trained as asked (``seed`` too);
+    then given the fine-tuning settings of ``algo_kwargs``."""
     restart = f"delete {ckpt} to start afresh, or write to another output path"
     try:
         # The config it was trained in, before loading it into the env's (which the
@@ -334,6 +359,7 @@ def _resume(
         saved = data.get("env_config")
         saved = None if saved is None else CrowdNavConfig.from_kwargs(**saved)
         trained_with = dict(data.get("policy_kwargs") or {})
+        trained_seed = data.get("seed")
         if "horizon_distance" not in trained_with:
             # Saved before per-agent horizons: it loads with the fixed one it had.
             trained_with = {**LEGACY_LOOKAHEAD, **trained_with}
@@ -341,7 +367,16 @@ def _resume(
         raise SettingsError(f"checkpoint {ckpt} cannot be resumed ({e}); {restart}") from e
     # Compared in the command's terms before loading, whose own refusal of another slot
     # count would name the slots, not the network or agent count behind them.
-    _refuse_other_settings(ckpt, saved, trained_with, env.unwrapped.config, policy_kwargs, restart)
+    _refuse_other_settings(
+        ckpt,
+        saved,
+        trained_with,
+        env.unwrapped.config,
+        policy_kwargs,
+        restart,
+        trained_seed,
+        seed,
+    )
     try:
         model = VLearning.load(ckpt, env=env)
     except Exception as e:

@@ -1,6 +1,6 @@
 """Stable-Baselines3 integration: the value-network policy and V-learning (Algorithm 1)."""
 
 from agents.sb3.policies import ValueNetPolicy
-from agents.sb3.vlearning import VLearning
+from agents.sb3.vlearning import IncompleteCheckpointWarning, VLearning
 
-__all__ = ["VLearning", "ValueNetPolicy"]
+__all__ = ["IncompleteCheckpointWarning", "VLearning", "ValueNetPolicy"]

@@ -11,6 +11,14 @@ episode, V is initialised by regression on n-agent ORCA trajectories (line 1).
 
 ``total_timesteps`` of ``learn`` counts Algorithm 1's episodes, the unit the paper
 reports (and the progress bar shows).
+
+A saved model (``save``) holds all the state its training goes on from: the networks V
+and V', the optimizer, the counters and schedules, and (the zip's ``training_state``
+member, :data:`TRAINING_STATE_VERSION`) Algorithm 1's own generator, the experience sets
+E and E_b and the held-out ORCA pairs. A run stopped after an episode, saved, loaded and
+continued to the same ``total_timesteps`` (``reset_num_timesteps=False``) therefore ends
+bit for bit as the run that was never stopped. A zip saved before the member existed
+loads with an :class:`IncompleteCheckpointWarning` naming what it lacks.
 """
 
 from __future__ import annotations
@@ -19,6 +27,9 @@ import io
 import os
 import sys
 import time
+import warnings
+import zipfile
+from contextvars import ContextVar
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -27,6 +38,7 @@ from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HumanOutputFormat, Logger
+from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import MaybeCallback
 
 from agents.lookahead import GAMMA_PER_METRE
@@ -45,6 +57,124 @@ def _check_seed(seed: Any) -> None:
         isinstance(seed, (int, np.integer)) and 0 <= seed < 2**32 and seed is not True
     ):
         raise ValueError(f"VLearning seed: got {seed!r}; allowed: None or [0, 2**32 - 1]")
+
+
+#: The version of the training state a model zip holds beside its networks and optimizer
+#: (its ``training_state`` member): Algorithm 1's generator, the experience sets E and
+#: E_b and the held-out ORCA pairs. Zips saved before the member existed count as
+#: version 1 and load with an :class:`IncompleteCheckpointWarning`; a later version than
+#: this is refused.
+TRAINING_STATE_VERSION = 2
+
+#: The name SB3 saves the training state under (``training_state.pth`` in the zip).
+TRAINING_STATE = "training_state"
+
+# The file VLearning.load is reading, for the warning on a zip without training state.
+_loading: ContextVar[str | None] = ContextVar("vlearning_loading", default=None)
+
+
+class IncompleteCheckpointWarning(UserWarning):
+    """A model zip saved without Algorithm 1's training state (before
+    :data:`TRAINING_STATE_VERSION` 2): its networks, optimizer, counters and schedules
+    load as saved, but the generator restarts from the seed and E, E_b and the ORCA
+    hold-out start empty, so training on from it does not go as the saved run would have
+    gone on."""
+
+
+class _TrainingState:
+    """The training state of ``model`` that SB3's ``data`` and the policy's and
+    optimizer's state dicts leave out, as an object with ``state_dict`` and
+    ``load_state_dict``: SB3 then saves it as one more member of the zip (plain tensors
+    and numbers, read back with ``weights_only``) and loads it after the model is set
+    up, as it does the optimizer."""
+
+    def __init__(self, model: VLearning) -> None:
+        self.model = model
+
+    def state_dict(self) -> dict[str, Any]:
+        m = self.model
+        return {
+            "version": TRAINING_STATE_VERSION,
+            "rng": m.rng.bit_generator.state,
+            "experience": _experience_state(m.experience),
+            "bad_experience": _experience_state(m.bad_experience),
+            "holdout": None
+            if m._holdout is None
+            else [torch.from_numpy(np.array(a, copy=True)) for a in m._holdout],
+        }
+
+    def load_state_dict(self, state: dict[str, Any] | None, strict: bool = True) -> None:
+        m = self.model
+        name = _loading.get()
+        if state is None:
+            if name is None:  # VLearning.load warns itself, at its caller's line
+                subject = "VLearning.set_parameters: the parameters were"
+                warnings.warn(_incomplete(subject, m.seed), stacklevel=4)
+            return
+        name = name or "the parameters"
+        version = state.get("version") if isinstance(state, dict) else None
+        if not is_integer(version) or not 2 <= version <= TRAINING_STATE_VERSION:
+            raise ValueError(
+                f"VLearning.load: {name} holds training state version {version!r}; this "
+                f"code reads versions 2 to {TRAINING_STATE_VERSION} (a later version was "
+                "saved by newer code: load it with that code)"
+            )
+        rng = np.random.default_rng()
+        rng.bit_generator.state = state["rng"]
+        m.rng = rng
+        _restore_experience(m.experience, state["experience"], "E", name)
+        _restore_experience(m.bad_experience, state["bad_experience"], "E_b", name)
+        hold = state["holdout"]
+        m._holdout = None if hold is None else (hold[0].numpy(), hold[1].numpy())
+
+
+def _incomplete(subject: str, seed: Any) -> IncompleteCheckpointWarning:
+    """The warning for a zip without training state; ``subject`` names it ("VLearning.load:
+    m.zip was")."""
+    return IncompleteCheckpointWarning(
+        f"{subject} saved without Algorithm 1's training state "
+        f"(training state version 1; this code writes {TRAINING_STATE_VERSION}): it lacks "
+        "the generator of the training cases, exploration and batches, the experience sets "
+        "E and E_b and the held-out ORCA pairs. Its networks, optimizer, counters and "
+        f"schedules load as saved, but the generator restarts from seed {seed} and E, E_b "
+        "and the hold-out start empty, so training on from it will not go as the saved run "
+        "would have gone on (save it again to write the current format from here on)"
+    )
+
+
+def _experience_state(e: ExperienceSet) -> dict[str, Any]:
+    """An experience set's pairs as saved: only the filled part (copied, so that torch
+    saves it alone, not the whole preallocated array), in the order they lie in, and
+    where the next pair goes."""
+    return {
+        "capacity": e.capacity,
+        "next": e._next,
+        "states": torch.from_numpy(e.states[: e.size].copy()),
+        "values": torch.from_numpy(e.values[: e.size].copy()),
+    }
+
+
+def _restore_experience(e: ExperienceSet, state: dict[str, Any], what: str, name: str) -> None:
+    """Put saved pairs back in ``e`` (just made, empty). With the capacity they were
+    saved with they go back where they lay, so that batches draw as they would have;
+    into another capacity (``experience_size`` changed at load) they are added oldest
+    first, and the newest that fit stay."""
+    states, values = state["states"].numpy(), state["values"].numpy()
+    n, nxt = len(states), int(state["next"])
+    if states.ndim != 2 or states.shape[1] != e.states.shape[1] or len(values) != n:
+        raise ValueError(
+            f"VLearning.load: {name} holds experience {what} of shape {tuple(states.shape)} "
+            f"with {len(values)} values; the model's joint states have "
+            f"{e.states.shape[1]} values"
+        )
+    if state["capacity"] == e.capacity:
+        e.states[:n], e.values[:n] = states, values
+        e.size, e._next = n, nxt
+        return
+    if n == state["capacity"]:  # full: the oldest pair is the next to be replaced
+        order = np.roll(np.arange(n), -nxt)
+        states, values = states[order], values[order]
+    e.add(states, values)
 
 
 def validation_cases(config: CrowdNavConfig, num_random: int = 10, seed: int = 12345) -> list[Case]:
@@ -277,7 +407,9 @@ class VLearning(BaseAlgorithm):
         ``FileNotFoundError`` for a missing file and ``ValueError`` naming the file for
         anything but a model zip of :meth:`save` (a weight file, a corrupt zip, another
         algorithm's model), for an env that is not CrowdNav or has another slot count or
-        action set than the model, and for a setting in ``kwargs`` out of its range."""
+        action set than the model, and for a setting in ``kwargs`` out of its range, or
+        a training state of a later version than this code's. A zip saved before the
+        training state was kept loads with an :class:`IncompleteCheckpointWarning`."""
         source, name = model_source(path)
         data = read_model(source, name, custom_objects)
         if env is not None:
@@ -291,15 +423,23 @@ class VLearning(BaseAlgorithm):
             elif key == "learning_rate" and not callable(value):
                 check_learning_rate(value)
             kwargs[key] = _plain(value)
-        return super().load(
-            rewind(source),
-            env=env,
-            device=device,
-            custom_objects=custom_objects,
-            print_system_info=print_system_info,
-            force_reset=force_reset,
-            **kwargs,
-        )
+        with zipfile.ZipFile(rewind(source)) as archive:
+            if f"{TRAINING_STATE}.pth" not in archive.namelist():
+                subject = f"VLearning.load: {name} was"
+                warnings.warn(_incomplete(subject, data.get("seed")), stacklevel=2)
+        token = _loading.set(name)
+        try:
+            return super().load(
+                rewind(source),
+                env=env,
+                device=device,
+                custom_objects=custom_objects,
+                print_system_info=print_system_info,
+                force_reset=force_reset,
+                **kwargs,
+            )
+        finally:
+            _loading.reset(token)
 
     def _setup_lr_schedule(self) -> None:
         # SB3 takes a constant rate only as a Python number (np.float32 fails its assert);
@@ -308,6 +448,9 @@ class VLearning(BaseAlgorithm):
         super()._setup_lr_schedule()
 
     def _excluded_save_params(self) -> list[str]:
+        # The generator, E, E_b and the hold-out are saved, but as the training_state
+        # member (tensors, not pickles in the JSON data); the validation set and the
+        # config are made again from the saved env_config.
         return [
             *super()._excluded_save_params(),
             "experience",
@@ -342,7 +485,30 @@ class VLearning(BaseAlgorithm):
             self._custom_logger = False
 
     def _get_torch_save_params(self) -> tuple[list[str], list[str]]:
-        return ["policy", "policy.optimizer"], []
+        return ["policy", "policy.optimizer", TRAINING_STATE], []
+
+    @property
+    def training_state(self) -> _TrainingState:
+        """Algorithm 1's generator, E, E_b and the ORCA hold-out, as SB3 saves and
+        loads state dicts (``state_dict`` / ``load_state_dict``)."""
+        return _TrainingState(self)
+
+    def set_parameters(
+        self,
+        load_path_or_dict: str | dict[str, Any],
+        exact_match: bool = True,
+        device: torch.device | str = "auto",
+    ) -> None:
+        """SB3's ``set_parameters``; parameters saved without the training state (a zip
+        saved before it was kept) load with an :class:`IncompleteCheckpointWarning`
+        where ``exact_match`` asks for every part, instead of SB3's bare error of
+        mismatched names."""
+        params = load_path_or_dict
+        if not isinstance(params, dict):
+            _, params, _ = load_from_zip_file(params, device=device, load_data=False)
+        if exact_match and TRAINING_STATE not in params:
+            params = {**params, TRAINING_STATE: None}
+        super().set_parameters(params, exact_match=exact_match, device=device)
 
     def set_env(self, env: Any, force_reset: bool = True) -> None:
         """SB3's ``set_env``, for an env with the model's config only: Algorithm 1 runs its
@@ -501,8 +667,10 @@ class VLearning(BaseAlgorithm):
         progress_bar: bool = False,
     ) -> VLearning:
         """Run ``total_timesteps`` episodes of Algorithm 1 (more, with
-        ``reset_num_timesteps=False``). Raises ``ValueError`` before any work for a count
-        that is not an integer >= 1 or a model without an env."""
+        ``reset_num_timesteps=False``). ``callback``'s ``on_step`` comes once per episode,
+        after its training and, every ``eval_interval`` episodes, its validation and
+        V' <- V. Raises ``ValueError`` before any work for a count that is not an integer
+        >= 1 or a model without an env."""
         # SB3 compares the count with num_timesteps: -1 or NaN would run nothing, 1.5 two
         # episodes, and "2" or None fail with a bare TypeError.
         if not is_integer(total_timesteps) or total_timesteps < 1:
@@ -535,11 +703,14 @@ class VLearning(BaseAlgorithm):
             self._episode_num += 1
             self._update_current_progress_remaining(self.num_timesteps, total)
             self._record_rollouts(rollouts, loss)
+            # The episode's validation and V' <- V come before the callback, so that it
+            # sees the episode complete: a model it saves (agents.training's checkpoints)
+            # resumes as the run goes on, and one it stops has had them.
+            if self.num_timesteps % self.eval_interval == 0:
+                self._evaluate_and_sync()
             callback.update_locals(locals())
             if not callback.on_step():
                 break
-            if self.num_timesteps % self.eval_interval == 0:
-                self._evaluate_and_sync()
             if log_interval and self.num_timesteps % log_interval == 0:
                 self.logger.dump(step=self.num_timesteps)
         callback.on_training_end()

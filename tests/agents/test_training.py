@@ -260,3 +260,116 @@ def test_resuming_with_another_network_or_agent_count_names_them_not_the_slots(t
         train(out, network="cadrl", agents=3, **{**base, "episodes": 2})
     with pytest.raises(SettingsError, match=r"num_agents 3 \(asked: 4\), num_slots 2 \(asked: 3\)"):
         train(out, agents=4, **{**base, "episodes": 2})
+
+
+# -- same seed, same result: resumed, repeated and reseeded runs ----------------------
+RUN_FACTS = ("seconds_this_run", "resumed_at_episode", "episodes_per_minute")
+
+
+def _record_without_run_facts(out):
+    record = json.loads(out.with_suffix(".json").read_text())
+    return {k: v for k, v in record.items() if k not in RUN_FACTS}
+
+
+def test_a_killed_run_run_again_with_the_same_call_ends_as_the_run_never_killed(
+    tmp_path, monkeypatch
+):
+    """Killed right after its episode-2 checkpoint (with the defaults' checkpoint and
+    validation on the same episode) and run again as it was, a run writes the weight file
+    of the run never killed byte for byte, the same record but for the timings, and a
+    checkpoint with the same networks, optimizer and training state."""
+    import zipfile
+
+    from agents import training
+
+    kwargs = {
+        "norm": "right",
+        "agents": 2,
+        "episodes": 4,
+        "checkpoint_every": 2,
+        "algo_kwargs": {**TINY, "eval_interval": 2},
+        "env_kwargs": SMALL_ENV,
+    }
+    whole = tmp_path / "whole" / "net.pt"
+    train(whole, **kwargs)
+
+    class Killed(BaseException):
+        pass
+
+    save = training._Checkpoint._on_step
+
+    def killed_after_the_first_checkpoint(self):
+        go_on = save(self)
+        if self.model.num_timesteps == 2:
+            raise Killed  # as kill -9 right after the checkpoint was written
+        return go_on
+
+    monkeypatch.setattr(training._Checkpoint, "_on_step", killed_after_the_first_checkpoint)
+    out = tmp_path / "killed" / "net.pt"
+    with pytest.raises(Killed):
+        train(out, **kwargs)
+    assert out.with_suffix(".zip").exists() and not out.exists()
+    monkeypatch.undo()
+    resumed = train(out, **kwargs)
+
+    assert resumed["resumed_at_episode"] == 2
+    assert [c["episode"] for c in resumed["training_curve"]] == [2, 4]
+    assert out.read_bytes() == whole.read_bytes()
+    assert _record_without_run_facts(out) == _record_without_run_facts(whole)
+    with (
+        zipfile.ZipFile(whole.with_suffix(".zip")) as a,
+        zipfile.ZipFile(out.with_suffix(".zip")) as b,
+    ):
+        for member in ("policy.pth", "policy.optimizer.pth", "training_state.pth"):
+            assert a.read(member) == b.read(member), member
+
+
+def test_identical_runs_write_identical_weight_files(tmp_path, monkeypatch):
+    """The same run twice into the same output writes the same weight file byte for
+    byte, however long each took: timings are facts of the machine, kept in the record
+    (the .json) only."""
+    import itertools
+    import types
+
+    from agents import training
+
+    out = tmp_path / "net.pt"
+    kwargs = {"norm": "right", "agents": 2, "episodes": 1, "algo_kwargs": TINY}
+    written = []
+    for tick in (1.0, 7.0):  # one machine, then one seven times slower
+        clock = types.SimpleNamespace(perf_counter=itertools.count(0.0, tick).__next__)
+        monkeypatch.setattr(training, "time", clock)
+        train(out, env_kwargs=SMALL_ENV, **kwargs)
+        written.append((out.read_bytes(), json.loads(out.with_suffix(".json").read_text())))
+        for path in (out, out.with_suffix(".json"), out.with_suffix(".zip")):
+            path.unlink()
+    (first, first_record), (again, again_record) = written
+    assert first == again
+    assert first_record["seconds_this_run"] != again_record["seconds_this_run"]
+    differ = {k for k in first_record if first_record[k] != again_record[k]}
+    assert differ <= set(RUN_FACTS)
+    out.write_bytes(first)
+    metadata = torch.load(out, weights_only=True)["metadata"]
+    assert not set(RUN_FACTS) & set(metadata) and metadata["seed"] == 0
+
+
+def test_resuming_with_another_seed_is_refused_naming_both(tmp_path, run_script):
+    """A checkpoint carries on its own seed's run: another --seed would resume it and
+    record the other seed. It is refused as another norm or agent count is, before any
+    training, and the checkpoint's own seed resumes it."""
+    from agents.training import SettingsError
+
+    out = tmp_path / "net.pt"
+    base = {"norm": "right", "agents": 2, "algo_kwargs": TINY, "env_kwargs": SMALL_ENV}
+    train(out, episodes=1, seed=0, **base)
+    weights, checkpoint = out.read_bytes(), out.with_suffix(".zip").read_bytes()
+    with pytest.raises(SettingsError) as info:
+        train(out, episodes=2, seed=5, **base)
+    message = str(info.value)
+    assert "was trained with seed 0 (asked: 5); resume it with its own settings" in message
+    assert "write to another output path" in message
+    code, err = run_script(TRAIN_SCRIPT, "--out", str(out), "--agents", "2", "--seed", "5")
+    assert code == 2 and "error: " in err and "seed 0 (asked: 5)" in err
+    assert out.read_bytes() == weights and out.with_suffix(".zip").read_bytes() == checkpoint
+    again = train(out, episodes=2, seed=0, **base)
+    assert again["seed"] == 0 and again["resumed_at_episode"] == 1

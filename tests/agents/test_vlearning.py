@@ -364,3 +364,106 @@ def test_the_optimizer_follows_the_learning_rate_schedule_and_a_rate_set_at_load
     again = VLearning.load(tmp_path / "m.zip", env=env, learning_rate=1e-5)
     again.learn(1, reset_num_timesteps=False)
     assert again.policy.optimizer.param_groups[0]["lr"] == pytest.approx(1e-5)
+
+
+# -- resuming: a saved model holds all the state its training goes on from ----------
+def _equal_state(a, b) -> bool:
+    """Nested state dicts (tensors, arrays, numbers, lists) equal bit for bit."""
+    if isinstance(a, torch.Tensor) or isinstance(b, torch.Tensor):
+        return (
+            isinstance(a, torch.Tensor)
+            and isinstance(b, torch.Tensor)
+            and a.dtype == b.dtype
+            and a.shape == b.shape
+            and torch.equal(a, b)
+        )
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        return np.array_equal(a, b) and np.asarray(a).dtype == np.asarray(b).dtype
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_equal_state(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(_equal_state(x, y) for x, y in zip(a, b, strict=True))
+    return a == b
+
+
+def _training_state(model) -> dict:
+    """Everything the rest of a run depends on (and its curve), comparable."""
+    import json
+
+    return {
+        "policy": model.policy.state_dict(),  # V and the target network V'
+        "optimizer": model.policy.optimizer.state_dict(),
+        "training_state": model.training_state.state_dict(),  # generator, E, E_b, hold-out
+        "counters": [model.num_timesteps, model._episode_num, model.exploration_rate],
+        "progress": model._current_progress_remaining,
+        # NaN shares (none of a kind seen) compare equal as JSON text.
+        "curve": json.dumps(model.eval_history),
+        "init_loss": model.init_validation_loss,
+    }
+
+
+RESUME_SETTINGS = {"cases_per_episode": 2, "gradient_steps": 2, "eval_interval": 2}
+
+
+def test_a_run_stopped_saved_loaded_and_continued_ends_as_the_run_never_stopped(tmp_path):
+    """Stopped after episode 2 of 4 (as a killed run's last checkpoint), saved, loaded
+    and continued to the same total, a run ends bit for bit as the one never stopped:
+    V, V', the optimizer, Algorithm 1's generator, E, E_b and the validation curve."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    def env():
+        return brisk_env(norm="right", time_limit=12.0)
+
+    whole = tiny_model(env(), **RESUME_SETTINGS).learn(4)
+    assert [e["episode"] for e in whole.eval_history] == [2, 4]
+
+    class StopAfterTwo(BaseCallback):
+        def _on_step(self) -> bool:
+            return self.model.num_timesteps < 2
+
+    stopped = tiny_model(env(), **RESUME_SETTINGS).learn(4, callback=StopAfterTwo())
+    # The callback comes after the episode's validation and V' <- V.
+    assert stopped.num_timesteps == 2 and [e["episode"] for e in stopped.eval_history] == [2]
+    stopped.save(tmp_path / "m.zip")
+    loaded = VLearning.load(tmp_path / "m.zip", env=env())
+    assert _equal_state(_training_state(loaded), _training_state(stopped))
+    loaded.learn(2, reset_num_timesteps=False)
+    assert _equal_state(_training_state(loaded), _training_state(whole))
+
+
+def test_a_zip_saved_without_training_state_loads_with_a_warning_naming_what_it_lacks(
+    tmp_path, monkeypatch
+):
+    """Model zips saved before the training state was kept still load (weights,
+    optimizer, counters), with a warning that continuing from them does not reproduce
+    the run; a later version of the state than this code reads is refused by name."""
+    import zipfile
+
+    from agents.sb3 import vlearning
+
+    env = brisk_env(norm="right", time_limit=12.0)
+    model = tiny_model(env)
+    model.learn(1)
+    model.save(tmp_path / "new.zip")
+    with (
+        zipfile.ZipFile(tmp_path / "new.zip") as src,
+        zipfile.ZipFile(tmp_path / "old.zip", "w") as dst,
+    ):
+        assert "training_state.pth" in src.namelist()
+        for info in src.infolist():
+            if info.filename != "training_state.pth":
+                dst.writestr(info, src.read(info))
+    with pytest.warns(vlearning.IncompleteCheckpointWarning) as caught:
+        old = VLearning.load(tmp_path / "old.zip", env=env)
+    message = str(caught[0].message)
+    assert str(tmp_path / "old.zip") in message
+    assert "experience sets E and E_b" in message and "generator" in message
+    assert _equal_state(old.policy.state_dict(), model.policy.state_dict())
+    assert old.num_timesteps == 1 and len(old.experience) == 0  # as the warning says
+    old.learn(1, reset_num_timesteps=False)  # and it trains on
+
+    monkeypatch.setattr(vlearning, "TRAINING_STATE_VERSION", 99)
+    model.save(tmp_path / "future.zip")
+    monkeypatch.undo()
+    with pytest.raises(ValueError, match=r"future.zip holds training state version 99; this"):
+        VLearning.load(tmp_path / "future.zip", env=env)
