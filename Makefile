@@ -9,7 +9,8 @@ BIN := $(VENV)/bin
 
 .PHONY: demo test lint bench table1 clean
 
-$(BIN)/.installed: pyproject.toml setup.py agents/_norm_kernel.c agents/_step_kernel.c agents/_kernel_common.h
+$(BIN)/.installed: pyproject.toml setup.py agents/_norm_kernel.c agents/_step_kernel.c agents/_kernel_common.h \
+		crowdnav_gym/_vehicle_kernel.c
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet "$(TORCH)"

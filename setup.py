@@ -1,10 +1,12 @@
 """The optional compiled part of the package; everything else is in pyproject.toml.
 
 ``agents._step_kernel`` computes the lookahead's step, free runs and smoothness cost,
-and ``agents._norm_kernel`` the norm policies' R_norm over the horizon, in C, with the
-numpy path's values (see ``agents/_step_kernel.c`` and ``agents/_norm_kernel.c``). They
-are optional: where no C compiler is found the install goes on without them and the
-numpy path runs, with the same results, slower.
+``agents._norm_kernel`` the norm policies' R_norm over the horizon, and
+``crowdnav_gym._vehicle_kernel`` the differential drive's stopping paths for the action
+mask, in C, with the numpy path's values (see ``agents/_step_kernel.c``,
+``agents/_norm_kernel.c`` and ``crowdnav_gym/_vehicle_kernel.c``). They are optional:
+where no C compiler is found the install goes on without them and the numpy path runs,
+with the same results, slower.
 """
 
 import sys
@@ -24,5 +26,13 @@ setup(
             optional=True,
         )
         for name in ("_norm_kernel", "_step_kernel")
+    ]
+    + [
+        Extension(
+            "crowdnav_gym._vehicle_kernel",
+            ["crowdnav_gym/_vehicle_kernel.c"],
+            extra_compile_args=FLAGS,
+            optional=True,
+        )
     ]
 )

@@ -1,6 +1,7 @@
 """The wheel a user installs: what `pip install` puts on their machine must hold the
 shipped weights and find them from there, not from a checkout beside it."""
 
+import importlib.util
 import os
 import shutil
 import subprocess
@@ -65,6 +66,13 @@ def test_the_wheel_ships_every_policys_weights_and_record_and_the_type_markers(w
     assert "crowdnav_gym/env.py" in names and "agents/sb3/__init__.py" in names
     # Scripts and tests stay in the checkout.
     assert not any(n.startswith(("tests/", "benchmarks/", "examples/")) for n in names)
+    # The optional kernels this install could build (a C compiler is here) go into the
+    # wheel too, each in its own package.
+    for kernel in ("agents._step_kernel", "agents._norm_kernel", "crowdnav_gym._vehicle_kernel"):
+        if importlib.util.find_spec(kernel) is None:
+            continue
+        stem = kernel.replace(".", "/")
+        assert any(n.startswith(stem) and n.endswith((".so", ".pyd")) for n in names), kernel
 
 
 @pytest.mark.slow

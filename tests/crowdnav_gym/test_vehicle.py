@@ -1,6 +1,9 @@
 """The differential-drive vehicle: limits, walls, controller, env integration."""
 
 import math
+import shutil
+import sysconfig
+from functools import partial
 
 import numpy as np
 import pytest
@@ -8,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from crowdnav_gym import CrowdNavConfig, CrowdNavEnv, maps
+from crowdnav_gym import vehicle as vehicle_module
 from crowdnav_gym.scenarios import Case
 from crowdnav_gym.vehicle import (
     DiffDriveLimits,
@@ -240,3 +244,152 @@ def test_surely_clear_rows_are_clear():
     sure = car.surely_clear(speed, hold, wall)
     reach = car.stopping_paths(vel, hold)[:, :, 0].max(axis=1) + 0.3
     assert np.all(reach[sure] < 1.8) and sure.any() and not sure.all()
+
+
+# -- the compiled stopping paths (crowdnav_gym/_vehicle_kernel.c) ------------------------
+needs_kernel = pytest.mark.skipif(
+    vehicle_module._vehicle_kernel is None,
+    reason="crowdnav_gym._vehicle_kernel is not built (no C compiler at install)",
+)
+
+
+def numpy_rounds_as_libm() -> bool:
+    """Whether numpy's float64 cos, sin and arctan2 return libm's results here, as the
+    kernel (which calls libm) needs to match the numpy path bit for bit. With AVX-512,
+    numpy may take its own SIMD versions, which can differ in the last bit."""
+    x = np.random.default_rng(0).uniform(-10.0, 10.0, 4096)
+    y = np.roll(x, 1)
+    return (
+        np.array_equal(np.cos(x), [math.cos(v) for v in x])
+        and np.array_equal(np.sin(x), [math.sin(v) for v in x])
+        and np.array_equal(np.arctan2(y, x), [math.atan2(b, a) for a, b in zip(x, y, strict=True)])
+    )
+
+
+#: Where numpy's transcendental functions are not libm's, the paths agree to rounding.
+EXACT = numpy_rounds_as_libm()
+
+
+def same(a, b):
+    if EXACT:
+        return np.array_equal(a, b)
+    return a.shape == b.shape and np.allclose(a, b, rtol=0.0, atol=1e-12)
+
+
+def both_paths(monkeypatch, fn):
+    """``fn()`` with the compiled kernel, then with the numpy path (as without it)."""
+    compiled = fn()
+    with monkeypatch.context() as m:
+        m.setattr(vehicle_module, "_vehicle_kernel", None)
+        numpy = fn()
+    return compiled, numpy
+
+
+def test_the_install_builds_the_vehicle_kernel_where_a_c_compiler_is_found():
+    compiler = (sysconfig.get_config_var("CC") or "cc").split()[0]
+    if shutil.which(compiler) is None:
+        pytest.skip(f"no C compiler ({compiler}); the numpy path runs instead")
+    assert vehicle_module._vehicle_kernel is not None, (
+        "pip install -e . should have built crowdnav_gym._vehicle_kernel"
+    )
+
+
+def vehicle_in_state(kind, rng):
+    """A vehicle of a random substep count and heading, every other one with limits and
+    an env step other than the defaults (not powers of two), brought into state
+    ``kind``."""
+    lim, dt = LIM, DT
+    if rng.random() < 0.5:
+        top = rng.uniform(0.5, 1.5)
+        lim = DiffDriveLimits(
+            top,
+            rng.uniform(0.7, 3.0),
+            rng.uniform(0.3, 2.5),
+            rng.uniform(1.0, 6.0),
+            rng.uniform(0.3, 0.7),
+            top * rng.uniform(1.0, 1.6),
+        )
+        dt = float(rng.choice([0.07, 0.25, 0.3]))
+    pos, heading = rng.normal(size=2) * 3.0, rng.uniform(-9.0, 9.0)
+    car = DiffDriveVehicle(
+        (), pos, heading, 0.3, lim.max_speed, dt, int(rng.integers(1, 9)), limits=lim
+    )
+    half_b = lim.wheel_base / 2
+    if kind == "at speed":
+        for _ in range(int(rng.integers(8, 20))):
+            theta = car.space.angle
+            car.advance(1.2 * math.cos(theta), 1.2 * math.sin(theta))
+    elif kind == "mid-turn":
+        for _ in range(int(rng.integers(1, 6))):
+            car.advance(*rng.normal(size=2))
+    elif kind == "reversing":  # raw commands drive backward, which the controller never does
+        turn = lim.max_wheel_speed / lim.wheel_base  # leaves half the diamond for speed
+        for _ in range(int(rng.integers(3, 25))):
+            car.command(rng.uniform(-5.0, -0.2), rng.uniform(-1.5, 1.5) * turn)
+        assert car.v < 0.0
+    elif kind == "diamond edge":  # |v| + |omega| b / 2 = max_wheel_speed exactly
+        car.omega = float(rng.uniform(-lim.max_angular_speed, lim.max_angular_speed))
+        car.v = float(rng.choice([-1.0, 1.0]) * (lim.max_wheel_speed - abs(car.omega) * half_b))
+    return car
+
+
+def candidates(rng, n):
+    """Velocities (m/s) in every direction: zero, below and just above the stop
+    threshold, slow, at and beyond top speed; and holds (s) of 0, less than a substep,
+    exactly one, one env step, and random ones, different per row."""
+    heads = rng.uniform(-math.pi, math.pi, n)
+    speed = rng.choice([0.0, 5e-10, 2e-9, 0.05, 0.3, 0.7, 1.2, 1.8], n) * rng.uniform(0.8, 1.0, n)
+    speed[:3] = 0.0
+    vel = np.stack([np.cos(heads), np.sin(heads)], axis=1) * speed[:, None]
+    hold = rng.choice([0.0, 0.004, 0.0125, 0.025, 0.1, 0.35, 1.0, 1.5], n)
+    hold = np.where(rng.random(n) < 0.3, rng.uniform(0.0, 1.6, n), hold)
+    return vel, hold
+
+
+STATES = ["rest", "at speed", "mid-turn", "reversing", "diamond edge"]
+
+
+@needs_kernel
+@pytest.mark.parametrize("kind", STATES)
+def test_the_kernel_computes_stopping_paths_bit_for_bit_as_numpy(kind, monkeypatch):
+    rng = np.random.default_rng(STATES.index(kind))
+    for trial in range(40):
+        car = vehicle_in_state(kind, rng)
+        n = int(rng.choice([1, 2, 7, 46, 60]))
+        vel, hold = candidates(rng, n)
+        if trial % 10 == 0:
+            hold[:] = 0.0  # straight to braking
+        elif trial % 10 == 1:
+            hold[:] = rng.uniform(0.0, car.h)  # less than one substep for every row
+        compiled, numpy = both_paths(monkeypatch, partial(car.stopping_paths, vel, hold))
+        assert compiled.shape == numpy.shape
+        assert same(compiled, numpy), (kind, trial, np.abs(compiled - numpy).max())
+
+
+@needs_kernel
+def test_the_action_mask_is_the_same_with_the_kernel_over_a_pillars_episode(monkeypatch):
+    env = CrowdNavEnv(num_agents=4, scenario="pillars", vehicle="diff_drive")
+    env.reset(seed=3)
+    base = env.unwrapped
+    calls = []
+    compiled_paths = DiffDriveVehicle._stopping_paths_compiled
+    monkeypatch.setattr(
+        DiffDriveVehicle,
+        "_stopping_paths_compiled",
+        lambda self, *args: calls.append(1) or compiled_paths(self, *args),
+    )
+    rng = np.random.default_rng(0)
+    masked = 0
+    for step in range(120):
+        compiled, numpy = both_paths(monkeypatch, base.action_mask)
+        assert np.array_equal(compiled, numpy), step
+        masked += not compiled.all()
+        # Mostly the fastest allowed action toward the goal, sometimes another allowed one.
+        allowed = np.flatnonzero(compiled)
+        action = 40 if compiled[40] else int(allowed[-2])
+        if rng.random() < 0.3:
+            action = int(rng.choice(allowed))
+        _, _, term, trunc, _ = env.step(action)
+        if term or trunc:
+            env.reset(seed=100 + step)
+    assert calls and masked > 10  # the kernel ran, and the walls ruled actions out
