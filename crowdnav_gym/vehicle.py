@@ -297,10 +297,25 @@ class DiffDriveVehicle(Vehicle):
 
         Computed by the compiled kernel (``crowdnav_gym/_vehicle_kernel.c``) where it is
         built, by :meth:`_stopping_paths_numpy` otherwise: the same values, bit for bit,
-        some 15 times faster (the mask's 46 rows held 1 s: about 0.2 ms instead of 3)."""
-        vel = np.ascontiguousarray(velocities, dtype=np.float64).reshape(-1, 2)
-        hold_steps = np.ceil(np.asarray(hold, dtype=np.float64) / self.h - 1e-9)
-        if _vehicle_kernel is not None and hold_steps.shape == (len(vel),) and len(vel):
+        some 15 times faster (the mask's 46 rows held 1 s: about 0.2 ms instead of 3).
+
+        Raises ``ValueError`` naming the argument for velocities that are not finite
+        (A, 2) and holds that are not finite, non-negative (A,)."""
+        vel = np.ascontiguousarray(velocities, dtype=np.float64)
+        held = np.asarray(hold, dtype=np.float64)
+        if vel.ndim != 2 or vel.shape[1] != 2 or not np.isfinite(vel).all():
+            raise ValueError(
+                f"stopping_paths: velocities of shape {vel.shape}"
+                f"{'' if np.isfinite(vel).all() else ' with NaN or inf'}; allowed: finite "
+                "(A, 2) world velocities in m/s"
+            )
+        if held.shape != (len(vel),) or not np.isfinite(held).all() or (held < 0.0).any():
+            raise ValueError(
+                f"stopping_paths: hold of shape {held.shape} (min {held.min(initial=0.0)!r}) "
+                f"for {len(vel)} velocities; allowed: ({len(vel)},) finite times >= 0 s"
+            )
+        hold_steps = np.ceil(held / self.h - 1e-9)
+        if _vehicle_kernel is not None and len(vel):
             return self._stopping_paths_compiled(vel, hold_steps)
         return self._stopping_paths_numpy(vel, hold_steps)
 

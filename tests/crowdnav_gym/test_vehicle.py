@@ -393,3 +393,19 @@ def test_the_action_mask_is_the_same_with_the_kernel_over_a_pillars_episode(monk
         if term or trunc:
             env.reset(seed=100 + step)
     assert calls and masked > 10  # the kernel ran, and the walls ruled actions out
+
+
+@pytest.mark.parametrize(
+    ("vel", "hold", "match"),
+    [
+        (np.ones((2, 3)), np.ones(2), r"velocities of shape \(2, 3\)"),
+        (np.ones(4), np.ones(2), r"velocities of shape \(4,\)"),
+        (np.full((2, 2), np.nan), np.ones(2), "with NaN or inf"),
+        (np.ones((3, 2)), np.ones(2), r"hold of shape \(2,\) .* for 3 velocities"),
+        (np.ones((2, 2)), np.array([1.0, -1.0]), r"hold .*allowed: \(2,\) finite times >= 0"),
+        (np.ones((2, 2)), np.array([np.inf, 1.0]), "finite times"),
+    ],
+)
+def test_stopping_paths_refuse_bad_input_by_name(vel, hold, match):
+    with pytest.raises(ValueError, match=match):
+        vehicle().stopping_paths(vel, hold)
