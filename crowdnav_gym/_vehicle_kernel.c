@@ -231,7 +231,128 @@ done:
     return result;
 }
 
+/* The least distance from (px, py) to the edges numbered in which[:n], or a value
+ * <= radius as soon as one is
+ * that close (NaN included, as numpy's min and > count it): point_edge_distance's
+ * arithmetic for each edge whose bounding box is nearer than the least so far. */
+static double least_distance(double px, double py, const double *edges,
+                             const Py_ssize_t *which, Py_ssize_t n, double radius)
+{
+    double best = INFINITY;
+    for (Py_ssize_t i = 0; i < n; i++) {
+        const double *edge = edges + 4 * which[i];
+        const double ax = edge[0], ay = edge[1], bx = edge[2], by = edge[3];
+        /* The distance to the edge's bounding box bounds the distance to the edge from
+         * below (up to roundings of 1e-13 m at coordinates within the config's +-1000 m):
+         * an edge whose box is farther than the least so far cannot lower it. */
+        const double gx = px < fmin(ax, bx) ? fmin(ax, bx) - px : px - fmax(ax, bx);
+        const double gy = py < fmin(ay, by) ? fmin(ay, by) - py : py - fmax(ay, by);
+        if (gx > best + 1e-9 || gy > best + 1e-9) {
+            continue;
+        }
+        const double ex = bx - ax, ey = by - ay;
+        double t = ((px - ax) * ex + (py - ay) * ey) / np_max(ex * ex + ey * ey, 1e-12);
+        t = np_min(np_max(t, 0.0), 1.0);
+        const double d = hypot(ax + ex * t - px, ay + ey * t - py);
+        if (!(d > radius)) {
+            return d;
+        }
+        if (d < best) {
+            best = d;
+        }
+    }
+    return best;
+}
+
+/*
+ * clear(paths, edges, out, (A, S, E), radius) -> None
+ *
+ * paths (A, S, 2) positions; edges (E, 4) rows x1, y1, x2, y2; out (A,) bytes receives
+ * 1 where every point of the row is farther than radius from every edge, else 0: the
+ * test of crowdnav_gym.raycast.paths_clear, with point_edge_distance's arithmetic.
+ *
+ * A row is given up at its first point that touches. After a point at distance d, the
+ * points the path reaches within d - radius (less a margin for roundings) along itself
+ * are clear without a test, the distance to the edges changing no faster than the path
+ * goes; at the mask's few centimetres a substep, most points are passed so.
+ */
+static PyObject *clear(PyObject *self, PyObject *args)
+{
+    Py_buffer paths_b, edges_b, out_b;
+    Py_ssize_t A, S, E;
+    double radius;
+    if (!PyArg_ParseTuple(args, "y*y*w*(nnn)d", &paths_b, &edges_b, &out_b, &A, &S, &E,
+                          &radius)) {
+        return NULL;
+    }
+    PyObject *result = NULL;
+    if (!check_floats("paths", &paths_b, A * S * 2) || !check_floats("edges", &edges_b, E * 4)) {
+        goto done;
+    }
+    if (out_b.len != A) {
+        PyErr_Format(PyExc_ValueError, "_vehicle_kernel: out holds %zd bytes; expected %zd",
+                     out_b.len, A);
+        goto done;
+    }
+    const double *paths = paths_b.buf, *edges = edges_b.buf;
+    unsigned char *out = out_b.buf;
+    Py_ssize_t *which = PyMem_Malloc((size_t)(E > 0 ? E : 1) * sizeof(Py_ssize_t));
+    if (which == NULL) {
+        PyErr_NoMemory();
+        goto done;
+    }
+    const double grow = radius + 1e-9;
+    for (Py_ssize_t a = 0; a < A; a++) {
+        const double *row = paths + 2 * a * S;
+        /* Only the edges meeting the row's bounding box, grown by the radius, can come
+         * that close to one of its points. */
+        double lox = INFINITY, loy = INFINITY, hix = -INFINITY, hiy = -INFINITY;
+        for (Py_ssize_t k = 0; k < S; k++) {
+            lox = fmin(lox, row[2 * k]);
+            hix = fmax(hix, row[2 * k]);
+            loy = fmin(loy, row[2 * k + 1]);
+            hiy = fmax(hiy, row[2 * k + 1]);
+        }
+        Py_ssize_t n = 0;
+        for (Py_ssize_t e = 0; e < E; e++) {
+            const double *edge = edges + 4 * e;
+            if (fmax(edge[0], edge[2]) >= lox - grow && fmin(edge[0], edge[2]) <= hix + grow &&
+                fmax(edge[1], edge[3]) >= loy - grow && fmin(edge[1], edge[3]) <= hiy + grow) {
+                which[n++] = e;
+            }
+        }
+        int ok = 1;
+        Py_ssize_t k = n ? 0 : S;
+        while (k < S) {
+            const double d = least_distance(row[2 * k], row[2 * k + 1], edges, which, n, radius);
+            if (!(d > radius)) {
+                ok = 0;
+                break;
+            }
+            const double budget = d - radius - 1e-9;
+            double travelled = 0.0;
+            for (k++; k < S; k++) {
+                travelled += hypot(row[2 * k] - row[2 * k - 2], row[2 * k + 1] - row[2 * k - 1]);
+                if (!(travelled < budget)) {
+                    break; /* this point needs its own test */
+                }
+            }
+        }
+        out[a] = (unsigned char)ok;
+    }
+    PyMem_Free(which);
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    PyBuffer_Release(&paths_b);
+    PyBuffer_Release(&edges_b);
+    PyBuffer_Release(&out_b);
+    return result;
+}
+
 static PyMethodDef methods[] = {
+    {"clear", clear, METH_VARARGS,
+     "Which paths keep a disc clear of every edge; see crowdnav_gym.raycast.paths_clear."},
     {"hold", hold, METH_VARARGS,
      "Positions while steering toward each velocity for its hold; see crowdnav_gym.vehicle."},
     {"brake", brake, METH_VARARGS,

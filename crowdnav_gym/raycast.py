@@ -15,6 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
+try:  # the compiled paths_clear (setup.py); without it the numpy path, same results
+    from crowdnav_gym import _vehicle_kernel
+except ImportError:  # pragma: no cover - depends on the install
+    _vehicle_kernel = None
+
 _EPS = 1e-12
 
 
@@ -72,12 +77,16 @@ def paths_clear(paths: np.ndarray, radius: float, edges: np.ndarray) -> np.ndarr
     """(A,) bool: no point of path ``paths[a]`` ((A, S, 2), m) brings a disc of
     ``radius`` (m) to touch an edge (E, 4): every point farther than ``radius`` from
     every edge. Paths sampled at the physics substeps are judged as pymunk judges the
-    body, which overlaps a wall only at a substep."""
+    body, which overlaps a wall only at a substep. The compiled kernel
+    (``crowdnav_gym/_vehicle_kernel.c``) gives the same answers where it is built."""
     a, s = paths.shape[:2]
     points = paths.reshape(-1, 2)
     # Only edges meeting the paths' bounding box (grown by the radius) can be touched:
     # usually few or none, which saves the (A * S, E) distances.
-    lo, hi = points.min(axis=0) - radius, points.max(axis=0) + radius
+    # Column by column: numpy's min over axis 0 of an (N, 2) array is some 15x slower.
+    xs, ys = points[:, 0], points[:, 1]
+    lo = (xs.min() - radius, ys.min() - radius)
+    hi = (xs.max() + radius, ys.max() + radius)
     near = (
         (np.minimum(edges[:, 0], edges[:, 2]) <= hi[0])
         & (np.maximum(edges[:, 0], edges[:, 2]) >= lo[0])
@@ -86,6 +95,12 @@ def paths_clear(paths: np.ndarray, radius: float, edges: np.ndarray) -> np.ndarr
     )
     if not near.any():
         return np.ones(a, dtype=bool)
+    if _vehicle_kernel is not None:
+        out = bytearray(a)
+        pts = np.ascontiguousarray(points, dtype=np.float64)
+        close = np.ascontiguousarray(edges[near], dtype=np.float64)
+        _vehicle_kernel.clear(pts, close, out, (a, s, len(close)), float(radius))
+        return np.frombuffer(bytes(out), dtype=np.uint8).astype(bool)
     gap = point_edge_distance(points, edges[near]).min(axis=1)
     return (gap.reshape(a, s) > radius).all(axis=1)
 

@@ -366,3 +366,27 @@ def test_off_the_mask_the_diff_drive_mask_still_offers_the_turns_that_get_away()
         _, _, term, _, _ = env.step(env._unit_actions[a].astype(np.float32))
         assert not term
     assert not brake_hits(env)
+
+
+def test_paths_clear_is_the_same_with_the_kernel_and_in_numpy(monkeypatch):
+    """Random paths among random edges, and points exactly at the radius from an edge
+    (touching, so not clear) and a hair beyond it (clear)."""
+    from crowdnav_gym import raycast
+
+    if raycast._vehicle_kernel is None:
+        pytest.skip("crowdnav_gym._vehicle_kernel is not built (no C compiler at install)")
+    rng = np.random.default_rng(5)
+    cases = []
+    for _ in range(60):
+        paths = rng.uniform(-3, 3, size=(rng.integers(1, 30), rng.integers(1, 50), 2))
+        edges = rng.uniform(-3, 3, size=(rng.integers(1, 12), 4))
+        cases.append((paths, float(rng.uniform(0.05, 0.6)), edges))
+    flat = np.array([[-1.0, 0.0, 1.0, 0.0]])
+    cases.append((np.array([[[0.0, 0.25]], [[0.0, 0.25 + 1e-12]], [[1.25, 0.0]]]), 0.25, flat))
+    compiled = [raycast.paths_clear(*c) for c in cases]
+    monkeypatch.setattr(raycast, "_vehicle_kernel", None)
+    numpy_path = [raycast.paths_clear(*c) for c in cases]
+    for got, want in zip(compiled, numpy_path, strict=True):
+        assert np.array_equal(got, want)
+    assert compiled[-1].tolist() == [False, True, False]
+    assert 0 < sum(c.sum() for c in compiled) < sum(c.size for c in compiled)
