@@ -381,6 +381,14 @@ def test_paths_clear_is_the_same_with_the_kernel_and_in_numpy(monkeypatch):
         paths = rng.uniform(-3, 3, size=(rng.integers(1, 30), rng.integers(1, 50), 2))
         edges = rng.uniform(-3, 3, size=(rng.integers(1, 12), 4))
         cases.append((paths, float(rng.uniform(0.05, 0.6)), edges))
+    for _ in range(60):
+        # Paths as the mask's are: steps of a few centimetres, passing close to walls.
+        steps = rng.normal(0.0, 0.03, size=(rng.integers(1, 30), 90, 2)) + [0.02, 0.0]
+        paths = rng.uniform(-1.5, 1.5, size=(len(steps), 1, 2)) + np.cumsum(steps, axis=1)
+        edges = np.concatenate(
+            [rng.uniform(-3, 3, size=(8, 2)), rng.uniform(-3, 3, size=(8, 2))], 1
+        )
+        cases.append((paths, 0.3, edges))
     flat = np.array([[-1.0, 0.0, 1.0, 0.0]])
     cases.append((np.array([[[0.0, 0.25]], [[0.0, 0.25 + 1e-12]], [[1.25, 0.0]]]), 0.25, flat))
     compiled = [raycast.paths_clear(*c) for c in cases]

@@ -277,10 +277,14 @@ def same(a, b):
 
 
 def both_paths(monkeypatch, fn):
-    """``fn()`` with the compiled kernel, then with the numpy path (as without it)."""
+    """``fn()`` with the compiled kernel, then with the numpy path (as without it): the
+    stopping paths' and paths_clear's both."""
+    from crowdnav_gym import raycast
+
     compiled = fn()
     with monkeypatch.context() as m:
         m.setattr(vehicle_module, "_vehicle_kernel", None)
+        m.setattr(raycast, "_vehicle_kernel", None)
         numpy = fn()
     return compiled, numpy
 
