@@ -10,7 +10,7 @@ BIN := $(VENV)/bin
 .PHONY: demo test lint bench table1 clean
 
 $(BIN)/.installed: pyproject.toml setup.py agents/_norm_kernel.c agents/_step_kernel.c agents/_kernel_common.h \
-		crowdnav_gym/_vehicle_kernel.c
+		crowdnav_gym/_vehicle_kernel.c crowdnav_gym/_numpy_semantics.h
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet "$(TORCH)"

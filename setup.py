@@ -21,7 +21,7 @@ setup(
         Extension(
             f"agents.{name}",
             [f"agents/{name}.c"],
-            depends=["agents/_kernel_common.h"],
+            depends=["agents/_kernel_common.h", "crowdnav_gym/_numpy_semantics.h"],
             extra_compile_args=FLAGS,
             optional=True,
         )
@@ -31,6 +31,7 @@ setup(
         Extension(
             "crowdnav_gym._vehicle_kernel",
             ["crowdnav_gym/_vehicle_kernel.c"],
+            depends=["crowdnav_gym/_numpy_semantics.h"],
             extra_compile_args=FLAGS,
             optional=True,
         )

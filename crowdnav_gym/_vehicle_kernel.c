@@ -18,50 +18,8 @@
  * headers.
  */
 #define PY_SSIZE_T_CLEAN
-#include <Python.h>
-#include <math.h>
-
-/* Whether buffer ``buf`` holds n float64; a ValueError naming it if not. */
-static int check_floats(const char *name, Py_buffer *buf, Py_ssize_t n)
-{
-    if (buf->len != n * (Py_ssize_t)sizeof(double)) {
-        PyErr_Format(PyExc_ValueError,
-                     "_vehicle_kernel: %s holds %zd bytes; expected %zd float64", name,
-                     buf->len, n);
-        return 0;
-    }
-    return 1;
-}
-
-/* numpy's float remainder (np.remainder, the % of the heading error's wrap): fmod, then
- * the sign of the divisor, +-0 for an exact multiple. */
-static double np_remainder(double a, double b)
-{
-    double mod = fmod(a, b);
-    if (!b) {
-        return mod;
-    }
-    if (mod) {
-        if ((b < 0) != (mod < 0)) {
-            mod += b;
-        }
-    }
-    else {
-        mod = copysign(0.0, b);
-    }
-    return mod;
-}
-
-/* numpy's minimum and maximum: NaN wins; a tie gives the second operand. */
-static double np_min(double a, double b)
-{
-    return (a < b || isnan(a)) ? a : b;
-}
-
-static double np_max(double a, double b)
-{
-    return (a > b || isnan(a)) ? a : b;
-}
+#define KERNEL_NAME "_vehicle_kernel"
+#include "_numpy_semantics.h"
 
 /* np.sign: +-1, 0 for +-0, NaN for NaN. */
 static double np_sign(double a)
