@@ -38,7 +38,11 @@ class _Checkpoint(BaseCallback):
 
     def _on_step(self) -> bool:
         if self.every and self.model.num_timesteps % self.every == 0:
-            self.model.save(self.path)
+            # Written beside it and moved over it: a run killed while saving (the zip now
+            # holds E and E_b, tens of MB when full) keeps its last checkpoint whole.
+            part = self.path.with_name(f"{self.path.stem}.part.zip")
+            self.model.save(part)
+            os.replace(part, self.path)
         return True
 
 

@@ -10,7 +10,8 @@ and in each scenario with walls (``corridor``, ``doorway``, ``pillars``).
 
 Agent 0's preferred speed is capped at the vehicle's top speed (1.2 m/s) for both
 vehicles, so that the two see the same cases at the same speeds. Figures per row (agent
-0 only): success / collision / timeout rates (%), extra time to goal (s: arrival time
+0 only): success / collision / timeout rates (%), the episodes in which it touched a
+wall (its collisions with agents are not counted there), extra time to goal (s: arrival time
 minus straight-line distance / v_pref; among walls this includes the detour) average
 and 90th percentile over successful episodes, and the norm preference left / right (%)
 over episodes that spend more than 0.5 s in either penalty set of any kind
@@ -56,8 +57,11 @@ def run_episode(env: CrowdNavEnv, policy, case: Case, seed: int) -> dict:
     straight = np.hypot(*(traj.case.goal[0] - traj.case.start[0])) / traj.case.v_pref[0]
     left = {k: v[0] for k, v in norm_violation_times(traj, "left").items()}
     right = {k: v[0] for k, v in norm_violation_times(traj, "right").items()}
+    vehicle = env.world.vehicle
     return {
         "event": info["event"],
+        # Agent 0's contact with a wall (a collision with an agent is not one).
+        "wall": vehicle is not None and vehicle.space.hit,
         "extra_time": traj.time_to_goal[0] - straight if info["event"] == "goal" else np.nan,
         # Violating the right-handed set is left-handed behaviour and vice versa.
         "lefty": any(right[k] > VIOLATION_TIME for k in NORM_KINDS),
@@ -78,9 +82,10 @@ def summary(rows: list[dict]) -> str:
         else "-"
     )
     avg = f"{te.mean():.2f} / {np.percentile(te, 90):.2f}" if te.size else "- / -"
+    walls = sum(r["wall"] for r in rows)
     return (
-        f"{rate['goal']:5.1f} / {rate['collision']:5.1f} / {rate['timeout']:5.1f} | {avg:>13} | "
-        f"{pref:>9}"
+        f"{rate['goal']:5.1f} / {rate['collision']:5.1f} / {rate['timeout']:5.1f} | "
+        f"{walls:>5} | {avg:>13} | {pref:>9}"
     )
 
 
@@ -141,10 +146,10 @@ def main() -> None:
         f"{args.agents} agents, {args.cases} cases per scenario, ORCA crowd"
     )
     print(
-        "| scenario | vehicle | success / collision / timeout (%) | extra time avg / 90th (s) "
-        "| norm L / R (%) | s |"
+        "| scenario | vehicle | success / collision / timeout (%) | wall contacts "
+        "| extra time avg / 90th (s) | norm L / R (%) | s |"
     )
-    print("|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|")
     for scenario in args.scenarios:
         base = CrowdNavConfig(num_agents=args.agents, scenario=scenario, norm="right")
         cases = draw_cases(base, args.cases, args.seed, base.max_linear_speed)

@@ -24,6 +24,20 @@ static inline int check_len(const char *name, Py_buffer *buf, Py_ssize_t n, Py_s
     return 1;
 }
 
+/* Whether dimensions a, b, c are non-negative and a * b * c float64 fit in a buffer:
+ * checked before the products that size the buffers, which could wrap otherwise. */
+static inline int dims_fit(Py_ssize_t a, Py_ssize_t b, Py_ssize_t c)
+{
+    const Py_ssize_t most = PY_SSIZE_T_MAX / (Py_ssize_t)sizeof(double);
+    if (a < 0 || b < 0 || c < 0) {
+        return 0;
+    }
+    if (a == 0 || b == 0 || c == 0) {
+        return 1;
+    }
+    return a <= most / b && a * b <= most / c;
+}
+
 #define check_floats(name, buf, n) check_len(name, buf, n, (Py_ssize_t)sizeof(double), "float64")
 #define check_flags(name, buf, n) check_len(name, buf, n, 1, "bool")
 

@@ -66,7 +66,8 @@ static PyObject *hold(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (A < 0 || K < 0 || !check_floats("velocities", &vel_b, 2 * A) ||
+    if (K == PY_SSIZE_T_MAX || !dims_fit(A, K + 1, 5) ||
+        !check_floats("velocities", &vel_b, 2 * A) ||
         !check_floats("hold_steps", &steps_b, A) ||
         !check_floats("path", &path_b, A * (K + 1) * 2) || !check_floats("end", &end_b, 5 * A)) {
         if (!PyErr_Occurred()) {
@@ -151,7 +152,8 @@ static PyObject *brake(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (A < 0 || KB < 0 || first < 0 || first + KB > S || !check_floats("end", &end_b, 5 * A) ||
+    if (!dims_fit(A, S, 5) || KB < 0 || first < 0 || KB > S || first > S - KB ||
+        !check_floats("end", &end_b, 5 * A) ||
         !check_floats("paths", &paths_b, A * S * 2)) {
         if (!PyErr_Occurred()) {
             PyErr_SetString(PyExc_ValueError, "_vehicle_kernel: inconsistent shape");
@@ -244,6 +246,10 @@ static PyObject *clear(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
+    if (!dims_fit(A, S, 2) || !dims_fit(E, 4, 1)) {
+        PyErr_SetString(PyExc_ValueError, "_vehicle_kernel: inconsistent shape");
+        goto done;
+    }
     if (!check_floats("paths", &paths_b, A * S * 2) || !check_floats("edges", &edges_b, E * 4)) {
         goto done;
     }

@@ -81,6 +81,14 @@ def paths_clear(paths: np.ndarray, radius: float, edges: np.ndarray) -> np.ndarr
     (``crowdnav_gym/_vehicle_kernel.c``) gives the same answers where it is built."""
     a, s = paths.shape[:2]
     points = paths.reshape(-1, 2)
+    if a == 0:
+        return np.ones(0, dtype=bool)
+    if s == 0 or not np.isfinite(points).all():
+        # A NaN would pass every bounding box test below and so every row as clear.
+        raise ValueError(
+            f"paths_clear: paths of shape {paths.shape}"
+            f"{'' if s == 0 else ' with NaN or inf'}; allowed: finite (A, S >= 1, 2) m"
+        )
     # Only edges meeting the paths' bounding box (grown by the radius) can be touched:
     # usually few or none, which saves the (A * S, E) distances.
     # Column by column: numpy's min over axis 0 of an (N, 2) array is some 15x slower.

@@ -311,8 +311,11 @@ class DiffDriveVehicle(Vehicle):
             )
         if held.shape != (len(vel),) or not np.isfinite(held).all() or (held < 0.0).any():
             raise ValueError(
-                f"stopping_paths: hold of shape {held.shape} (min {held.min(initial=0.0)!r}) "
+                f"stopping_paths: hold of shape {held.shape} (least {float(held.min()):g} s) "
                 f"for {len(vel)} velocities; allowed: ({len(vel)},) finite times >= 0 s"
+                if held.size
+                else f"stopping_paths: hold of shape {held.shape} for {len(vel)} velocities; "
+                f"allowed: ({len(vel)},) finite times >= 0 s"
             )
         hold_steps = np.ceil(held / self.h - 1e-9)
         if _vehicle_kernel is not None and len(vel):
@@ -325,7 +328,8 @@ class DiffDriveVehicle(Vehicle):
         lim, h = self.limits, self.h
         a, k = len(vel), int(hold_steps.max(initial=0.0))
         path, end = np.empty((a, k + 1, 2)), np.empty((5, a))
-        state = (float(self.pos[0]), float(self.pos[1]), float(self.space.angle))
+        px, py = self.space.position
+        state = (px, py, float(self.space.angle))
         fastest = _vehicle_kernel.hold(
             vel,
             hold_steps,
@@ -371,8 +375,11 @@ class DiffDriveVehicle(Vehicle):
         a = len(vel)
         head, speed = np.arctan2(vel[:, 1], vel[:, 0]), np.hypot(vel[:, 0], vel[:, 1])
         moving = speed >= 1e-9
-        x = np.full(a, self.pos[0])
-        y = np.full(a, self.pos[1])
+        # The body's own position, current after a bare command() too (pos is synced by
+        # advance only).
+        px, py = self.space.position
+        x = np.full(a, px)
+        y = np.full(a, py)
         theta = np.full(a, self.space.angle)
         v = np.full(a, self.v)
         omega = np.full(a, self.omega)
@@ -410,11 +417,14 @@ class DiffDriveVehicle(Vehicle):
         if len(edges) == 0:
             return np.ones(len(speed), dtype=bool)
         lim, h = self.limits, self.h
-        top = np.minimum(
-            np.maximum(np.asarray(speed, dtype=np.float64), abs(self.v)), lim.max_speed
+        # The command is capped at the top speed; the vehicle's own speed (raw command()s
+        # aside, never above it) is taken as it is.
+        top = np.maximum(
+            np.minimum(np.asarray(speed, dtype=np.float64), lim.max_speed), abs(self.v)
         )
         reach = top * (np.asarray(hold, dtype=np.float64) + top / (2.0 * lim.max_accel) + h)
-        gap = point_edge_distance(self.pos[None], edges).min() - self.radius
+        here = np.array([self.space.position])
+        gap = point_edge_distance(here, edges).min() - self.radius
         return reach < gap
 
     def _braking(

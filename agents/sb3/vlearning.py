@@ -125,7 +125,7 @@ class _TrainingState:
         _restore_experience(m.experience, state["experience"], "E", name)
         _restore_experience(m.bad_experience, state["bad_experience"], "E_b", name)
         hold = state["holdout"]
-        m._holdout = None if hold is None else (hold[0].numpy(), hold[1].numpy())
+        m._holdout = None if hold is None else (hold[0].cpu().numpy(), hold[1].cpu().numpy())
 
 
 def _incomplete(subject: str, seed: Any) -> IncompleteCheckpointWarning:
@@ -159,7 +159,7 @@ def _restore_experience(e: ExperienceSet, state: dict[str, Any], what: str, name
     saved with they go back where they lay, so that batches draw as they would have;
     into another capacity (``experience_size`` changed at load) they are added oldest
     first, and the newest that fit stay."""
-    states, values = state["states"].numpy(), state["values"].numpy()
+    states, values = state["states"].cpu().numpy(), state["values"].cpu().numpy()
     n, nxt = len(states), int(state["next"])
     if states.ndim != 2 or states.shape[1] != e.states.shape[1] or len(values) != n:
         raise ValueError(
@@ -549,7 +549,7 @@ class VLearning(BaseAlgorithm):
     def _bootstrap(self, states: np.ndarray) -> np.ndarray:
         with torch.no_grad():
             x = torch.as_tensor(states, dtype=torch.float32)
-            return self.policy.value_net_target(x).numpy().astype(np.float64)
+            return self.policy.value_net_target(x).cpu().numpy().astype(np.float64)
 
     def _assimilate(self, rollouts: list[Rollout]) -> None:
         for ro in rollouts:

@@ -373,3 +373,26 @@ def test_resuming_with_another_seed_is_refused_naming_both(tmp_path, run_script)
     assert out.read_bytes() == weights and out.with_suffix(".zip").read_bytes() == checkpoint
     again = train(out, episodes=2, seed=0, **base)
     assert again["seed"] == 0 and again["resumed_at_episode"] == 1
+
+
+def test_a_checkpoint_killed_while_saving_leaves_the_last_one_whole(tmp_path):
+    """The checkpoint is written beside the old one and moved over it."""
+    from types import SimpleNamespace
+
+    from agents.training import _Checkpoint
+
+    ckpt = tmp_path / "m.zip"
+    ckpt.write_bytes(b"the last whole checkpoint")
+
+    def save(path):
+        path.write_bytes(b"half a zi")
+        raise KeyboardInterrupt  # killed mid-write
+
+    cb = _Checkpoint(ckpt, every=1)
+    cb.model = SimpleNamespace(num_timesteps=3, save=save)
+    with pytest.raises(KeyboardInterrupt):
+        cb._on_step()
+    assert ckpt.read_bytes() == b"the last whole checkpoint"
+    cb.model = SimpleNamespace(num_timesteps=4, save=lambda path: path.write_bytes(b"new"))
+    cb._on_step()
+    assert ckpt.read_bytes() == b"new" and sorted(p.name for p in tmp_path.iterdir()) == ["m.zip"]

@@ -398,3 +398,11 @@ def test_paths_clear_is_the_same_with_the_kernel_and_in_numpy(monkeypatch):
         assert np.array_equal(got, want)
     assert compiled[-1].tolist() == [False, True, False]
     assert 0 < sum(c.sum() for c in compiled) < sum(c.size for c in compiled)
+
+
+def test_paths_clear_refuses_paths_with_nan_and_takes_no_rows():
+    wall = maps.edges((maps.segment((1.0, -1.0), (1.0, 1.0)),))
+    touching = np.array([[[0.9, 0.0], [np.nan, 0.0]]])
+    with pytest.raises(ValueError, match="with NaN or inf"):
+        paths_clear(touching, 0.3, wall)
+    assert paths_clear(np.zeros((0, 5, 2)), 0.3, wall).shape == (0,)

@@ -413,3 +413,25 @@ def test_the_action_mask_is_the_same_with_the_kernel_over_a_pillars_episode(monk
 def test_stopping_paths_refuse_bad_input_by_name(vel, hold, match):
     with pytest.raises(ValueError, match=match):
         vehicle().stopping_paths(vel, hold)
+
+
+def test_stopping_paths_start_where_the_body_is_after_bare_commands():
+    car = vehicle()
+    for _ in range(40):
+        car.command(1.0, 0.3)  # pos is synced by advance() only
+    paths = car.stopping_paths(np.zeros((1, 2)), np.zeros(1))
+    assert np.array_equal(paths[0, 0], car.space.position)
+    wall = maps.edges(
+        (maps.segment((car.space.position[0] + 0.5, -9), (car.space.position[0] + 0.5, 9)),)
+    )
+    assert not car.surely_clear(np.array([1.0]), np.array([1.0]), wall)[0]
+
+
+def test_the_kernel_refuses_dimensions_whose_buffers_would_overflow():
+    if vehicle_module._vehicle_kernel is None:
+        pytest.skip("crowdnav_gym._vehicle_kernel is not built (no C compiler at install)")
+    k, four = vehicle_module._vehicle_kernel, np.zeros(4)
+    with pytest.raises(ValueError, match="inconsistent shape"):
+        k.clear(four, four, bytearray(2), (2, 2**62, 1), 0.3)
+    with pytest.raises(ValueError, match="inconsistent shape"):
+        k.brake(np.zeros(10), four, (2, 2**62, 0, 1), (0.025, 0.025, 0.1))
