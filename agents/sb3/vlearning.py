@@ -709,10 +709,13 @@ class VLearning(BaseAlgorithm):
             if self.num_timesteps % self.eval_interval == 0:
                 self._evaluate_and_sync()
             callback.update_locals(locals())
-            if not callback.on_step():
-                break
-            if log_interval and self.num_timesteps % log_interval == 0:
+            stop = not callback.on_step()
+            # Dumped before a stop too: the episode's records (its validation's among them)
+            # would be lost otherwise.
+            if log_interval and (stop or self.num_timesteps % log_interval == 0):
                 self.logger.dump(step=self.num_timesteps)
+            if stop:
+                break
         callback.on_training_end()
         return self
 

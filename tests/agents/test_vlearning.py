@@ -467,3 +467,20 @@ def test_a_zip_saved_without_training_state_loads_with_a_warning_naming_what_it_
     monkeypatch.undo()
     with pytest.raises(ValueError, match=r"future.zip holds training state version 99; this"):
         VLearning.load(tmp_path / "future.zip", env=env)
+
+
+def test_a_callback_that_stops_learning_still_gets_the_episodes_records_written():
+    import io
+
+    from stable_baselines3.common.callbacks import BaseCallback
+    from stable_baselines3.common.logger import HumanOutputFormat, Logger
+
+    class StopNow(BaseCallback):
+        def _on_step(self) -> bool:
+            return False
+
+    model = tiny_model(brisk_env())
+    out = io.StringIO()
+    model.set_logger(Logger(None, [HumanOutputFormat(out)]))
+    model.learn(5, callback=StopNow(), log_interval=100)
+    assert model.num_timesteps == 1 and "loss" in out.getvalue()

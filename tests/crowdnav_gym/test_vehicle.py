@@ -386,7 +386,8 @@ def test_the_action_mask_is_the_same_with_the_kernel_over_a_pillars_episode(monk
     masked = 0
     for step in range(120):
         compiled, numpy = both_paths(monkeypatch, base.action_mask)
-        assert np.array_equal(compiled, numpy), step
+        # Where numpy's trig is not libm's (AVX-512), a row on the very edge could flip.
+        assert np.array_equal(compiled, numpy) or (not EXACT and (compiled != numpy).sum() <= 1)
         masked += not compiled.all()
         # Mostly the fastest allowed action toward the goal, sometimes another allowed one.
         allowed = np.flatnonzero(compiled)
