@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from agents.base import Policy
-from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.config import CrowdNavConfig, is_integer
 
 __all__ = ["POLICY_NAMES", "Policy", "load_policy", "weights_path"]
 
@@ -91,11 +91,7 @@ def load_policy(
             f"load_policy({name!r}): seed={seed!r} without untrained=True; allowed: a seed "
             "only for a fresh network (untrained=True)"
         )
-    if seed is not None and (
-        not isinstance(seed, (int, np.integer))
-        or isinstance(seed, (bool, np.bool_))
-        or not 0 <= seed < 2**63
-    ):
+    if seed is not None and (not is_integer(seed) or not 0 <= seed < 2**63):
         raise ValueError(f"load_policy({name!r}): seed {seed!r}; allowed: an integer in [0, 2**63)")
     if untrained and weights is not None:
         # A fresh network would be built and the file never read.

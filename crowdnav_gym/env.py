@@ -355,8 +355,7 @@ class CrowdNavEnv(gym.Env):
         from crowdnav_gym.raycast import paths_clear
 
         edges = self._edges()
-        heads = theta + self._action_offsets
-        vel = np.stack([np.cos(heads), np.sin(heads)], axis=1) * speed[:, None]
+        vel = act.to_world(self._unit_actions, np.array([theta]), self.world.v_pref[0])
         # Held as long as the holonomic run: the time horizon, or the planning horizon's
         # distance at the action's speed.
         with np.errstate(divide="ignore"):
@@ -365,15 +364,16 @@ class CrowdNavEnv(gym.Env):
             )
         mask = np.ones(len(speed), dtype=bool)
         step = np.full(len(speed), self.config.dt)
+        sure_step, sure_hold = car.surely_clear(speed, np.stack([step, hold]), edges)
         # The stop row (speed 0) is the halt from here. If even that touches a wall (the
         # vehicle came too fast to one, off the mask), the step test would rule out the
         # turns that still get away, so only the hold test is left.
-        rows = ~car.surely_clear(speed, step, edges)
+        rows = ~sure_step
         if rows.any():
             clear = paths_clear(car.stopping_paths(vel[rows], step[rows]), car.radius, edges)
             if clear[speed[rows] == 0.0].all():
                 mask[rows] = clear
-        rows = mask & (speed > 0.0) & ~car.surely_clear(speed, hold, edges)
+        rows = mask & (speed > 0.0) & ~sure_hold
         if rows.any():
             mask[rows] = paths_clear(car.stopping_paths(vel[rows], hold[rows]), car.radius, edges)
         return mask

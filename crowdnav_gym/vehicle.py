@@ -310,12 +310,10 @@ class DiffDriveVehicle(Vehicle):
                 "(A, 2) world velocities in m/s"
             )
         if held.shape != (len(vel),) or not np.isfinite(held).all() or (held < 0.0).any():
+            least = f" (least {float(held.min()):g} s)" if held.size else ""
             raise ValueError(
-                f"stopping_paths: hold of shape {held.shape} (least {float(held.min()):g} s) "
-                f"for {len(vel)} velocities; allowed: ({len(vel)},) finite times >= 0 s"
-                if held.size
-                else f"stopping_paths: hold of shape {held.shape} for {len(vel)} velocities; "
-                f"allowed: ({len(vel)},) finite times >= 0 s"
+                f"stopping_paths: hold of shape {held.shape}{least} for {len(vel)} "
+                f"velocities; allowed: ({len(vel)},) finite times >= 0 s"
             )
         hold_steps = np.ceil(held / self.h - 1e-9)
         if _vehicle_kernel is not None and len(vel):
@@ -339,9 +337,8 @@ class DiffDriveVehicle(Vehicle):
             (*state, float(self.v), float(self.omega)),
             self._kernel_params(),
         )
-        # The braking substeps, as _braking counts them.
         sv, sw = lim.max_accel * h, lim.max_angular_accel * h
-        kb = math.ceil(fastest / sv - 1e-9)
+        kb = self._braking_steps(fastest)
         paths = np.empty((a, k + 1 + kb, 2))
         paths[:, : k + 1] = path
         _vehicle_kernel.brake(end, paths, (a, k + 1 + kb, k + 1, kb), (h, sv, sw))
@@ -410,12 +407,13 @@ class DiffDriveVehicle(Vehicle):
         )
 
     def surely_clear(self, speed: np.ndarray, hold: np.ndarray, edges: np.ndarray) -> np.ndarray:
-        """(A,) bool: rows of :meth:`stopping_paths` (commanded speeds m/s, hold times s)
-        that cannot reach any edge (E, 4), by a bound on their path length alone: the
+        """(..., A) bool: rows of :meth:`stopping_paths` (commanded speeds (A,) m/s, hold
+        times (..., A) s, several holds at once) that cannot reach any edge (E, 4), by a
+        bound on their path length alone: the
         vehicle is never faster than its current speed or the command (at most its top
         speed), and braking from v covers at most v^2 / (2 a) plus one substep."""
         if len(edges) == 0:
-            return np.ones(len(speed), dtype=bool)
+            return np.ones(np.broadcast_shapes(np.shape(speed), np.shape(hold)), dtype=bool)
         lim, h = self.limits, self.h
         # The command is capped at the top speed; the vehicle's own speed (raw command()s
         # aside, never above it) is taken as it is.
@@ -427,6 +425,10 @@ class DiffDriveVehicle(Vehicle):
         gap = point_edge_distance(here, edges).min() - self.radius
         return reach < gap
 
+    def _braking_steps(self, speed: float) -> int:
+        """Substeps to brake from ``speed`` (m/s) to a halt, both paths' count."""
+        return math.ceil(speed / (self.limits.max_accel * self.h) - 1e-9)
+
     def _braking(
         self, x: np.ndarray, y: np.ndarray, theta: np.ndarray, v: np.ndarray, omega: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
@@ -436,7 +438,7 @@ class DiffDriveVehicle(Vehicle):
         speeds follow in closed form and only the positions need a running sum."""
         lim, h = self.limits, self.h
         sv, sw = lim.max_accel * h, lim.max_angular_accel * h
-        k = np.arange(1, math.ceil(float(np.abs(v).max(initial=0.0)) / sv - 1e-9) + 1)
+        k = np.arange(1, self._braking_steps(float(np.abs(v).max(initial=0.0))) + 1)
         vk = np.sign(v)[:, None] * np.maximum(np.abs(v)[:, None] - k * sv, 0.0)
         wk = np.sign(omega)[:, None] * np.maximum(np.abs(omega)[:, None] - k * sw, 0.0)
         # The heading at the start of each substep, which the body moves along.
