@@ -96,3 +96,19 @@ def test_an_installed_wheel_loads_its_own_weights_away_from_the_checkout(wheel, 
     assert out[0].startswith(str(target))
     assert out[1].startswith(str(target)) and Path(out[1]).is_file()
     assert out[2] == "True"
+
+
+def test_a_bare_pytest_imports_the_packages_not_the_test_folders():
+    """`pytest`, not only `python -m pytest`, collects the suite: tests/crowdnav_gym and
+    tests/agents, on the path through their conftest, had shadowed the packages."""
+    pytest_script = Path(sys.executable).with_name("pytest")
+    if not pytest_script.exists():
+        pytest.skip("no pytest script beside this interpreter")
+    files = ["tests/agents/test_crowd_obstacles.py", "tests/crowdnav_gym/test_obstacles.py"]
+    out = subprocess.run(
+        [str(pytest_script), "--collect-only", "-q", "-p", "no:cacheprovider", *files],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
