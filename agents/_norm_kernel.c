@@ -20,6 +20,78 @@
 #define KERNEL_NAME "_norm_kernel"
 #include "_kernel_common.h"
 
+/*
+ * The checks of a call's dimensions, made before any buffer size or offset is computed
+ * from them (a direct call with huge, negative or inconsistent ones could otherwise wrap
+ * a size, pass the buffers' checks and read or write out of bounds); each refuses with a
+ * ValueError naming what it refuses.
+ */
+
+/* Whether shape's dimension ``name`` is at least ``least``. */
+static int at_least(const char *name, Py_ssize_t value, Py_ssize_t least)
+{
+    if (value < least) {
+        PyErr_Format(PyExc_ValueError, KERNEL_NAME ": shape's %s must be >= %zd; got %zd", name,
+                     least, value);
+        return 0;
+    }
+    return 1;
+}
+
+/* Whether a * b * c float64 (non-negative dimensions, their product named by ``product``)
+ * fit in a buffer: dims_fit, so that the products below cannot wrap. */
+static int fits(const char *product, Py_ssize_t a, Py_ssize_t b, Py_ssize_t c)
+{
+    if (!dims_fit(a, b, c)) {
+        PyErr_Format(PyExc_ValueError,
+                     KERNEL_NAME ": shape too large: %s float64 must fit in %zd bytes", product,
+                     PY_SSIZE_T_MAX);
+        return 0;
+    }
+    return 1;
+}
+
+/* Whether a joint state's D is ego_dim + K * other_dim, with ego_dim, other_dim >= 0
+ * (and K >= 1), the sum formed only where it cannot wrap. */
+static int width_is(Py_ssize_t D, Py_ssize_t K, Py_ssize_t ego, Py_ssize_t other)
+{
+    if (!at_least("ego_dim", ego, 0) || !at_least("other_dim", other, 0)) {
+        return 0;
+    }
+    if (other > 0 && K > (PY_SSIZE_T_MAX - ego) / other) {
+        PyErr_Format(PyExc_ValueError,
+                     KERNEL_NAME ": inconsistent shape: D = %zd; ego_dim + K * other_dim "
+                                 "(%zd + %zd * %zd) overflows Py_ssize_t",
+                     D, ego, K, other);
+        return 0;
+    }
+    if (D != ego + K * other) {
+        PyErr_Format(PyExc_ValueError,
+                     KERNEL_NAME ": inconsistent shape: D = %zd; expected ego_dim + K * "
+                                 "other_dim = %zd",
+                     D, ego + K * other);
+        return 0;
+    }
+    return 1;
+}
+
+/* Whether the offsets fields[first .. last) of argument ``name`` all index a block of
+ * ``width`` (``block`` names it). */
+static int offsets_within(const char *name, const Py_ssize_t *fields, int first, int last,
+                          Py_ssize_t width, const char *block)
+{
+    for (int i = first; i < last; i++) {
+        if (fields[i] < 0 || fields[i] >= width) {
+            PyErr_Format(PyExc_ValueError,
+                         KERNEL_NAME ": %s[%d] = %zd is not an offset in the %s (0 <= offset "
+                                     "< %zd)",
+                         name, i, fields[i], block, width);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 typedef struct {
     double pass_lo, pass_hi, ovtk_lo, ovtk_hi; /* strict bounds on p~y, per side */
     double cross_lo, cross_hi;                 /* strict bounds on phi~ - psi (eq. 8) */
@@ -217,14 +289,17 @@ static PyObject *counts(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (B < 0 || A < 0 || K < 1 || T < 0 || D != ego + K * other ||
+    const Py_ssize_t fields[] = {fpx, fpy, fovx, fovy, fda, fphi, fbon, fdg};
+    /* Every offset count_core forms is within B * D, B * A or T. */
+    if (!at_least("B", B, 0) || !at_least("A", A, 0) || !at_least("K", K, 1) ||
+        !at_least("T", T, 0) || !width_is(D, K, ego, other) ||
+        !offsets_within("fields", fields, 0, 7, other, "neighbour block (other_dim)") ||
+        !offsets_within("fields", fields, 7, 8, ego, "ego block (ego_dim)") ||
+        !fits("B * D", B, D, 1) || !fits("B * A", B, A, 1) || !fits("T", T, 1, 1) ||
         !check_floats("js", &js_b, B * D) || !check_floats("heading", &head_b, B * A) ||
         !check_floats("ux", &ux_b, B * A) || !check_floats("uy", &uy_b, B * A) ||
         !check_floats("times", &t_b, T) || (per_agent && !check_floats("dt", &dt_b, B)) ||
         !check_floats("out", &out_b, B * A)) {
-        if (!PyErr_Occurred()) {
-            PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
-        }
         goto done;
     }
     Query q = {js_b.buf, head_b.buf, ux_b.buf, uy_b.buf, t_b.buf, dt_b.buf, out_b.buf,
@@ -282,12 +357,20 @@ static PyObject *penalties(PyObject *self, PyObject *args)
     PyObject *result = NULL;
     double *work = NULL;
     const Py_ssize_t times_held = t_b.len / (Py_ssize_t)sizeof(double);
-    if (B < 0 || A < 0 || K < 1 || D != ego + K * other || !check_floats("js", &js_b, B * D) ||
+    const Py_ssize_t ego_fields[] = {fvp, fpsi};
+    const Py_ssize_t fields[] = {fpx, fpy, fovx, fovy, fda, fphi, fbon, fdg};
+    /* Every offset below is within B * D or B * A, and the work holds 3 B A + B + 1
+     * float64: at most 4 B A + 1, or B + 1 (within B * D) where A = 0. */
+    if (!at_least("B", B, 0) || !at_least("A", A, 0) || !at_least("K", K, 1) ||
+        !width_is(D, K, ego, other) ||
+        !offsets_within("shape's (v_pref, psi) offsets", ego_fields, 0, 2, ego,
+                        "ego block (ego_dim)") ||
+        !offsets_within("fields", fields, 0, 7, other, "neighbour block (other_dim)") ||
+        !offsets_within("fields", fields, 7, 8, ego, "ego block (ego_dim)") ||
+        !fits("A", A, 1, 1) || !fits("B * D", B, D, 1) || !fits("B * A", B, A, 1) ||
+        !fits("4 * B * A (the work)", 4, B, A) || !check_floats("js", &js_b, B * D) ||
         !check_floats("ax", &ax_b, A) || !check_floats("ay", &ay_b, A) ||
         !check_floats("heading", &head_b, A) || !check_floats("out", &out_b, B * A)) {
-        if (!PyErr_Occurred()) {
-            PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
-        }
         goto done;
     }
     if (!check_flags("moving", &mov_b, A)) {
@@ -316,7 +399,24 @@ static PyObject *penalties(PyObject *self, PyObject *args)
     /* Lookahead._sample_count. */
     Py_ssize_t T = 0;
     if (B > 0) {
-        T = per_agent ? (Py_ssize_t)rint(longest / interval) : times_held;
+        if (per_agent) {
+            /* Converted only within Py_ssize_t's range (else the conversion is undefined,
+             * a NaN or an infinity included); any other is no count of samples. */
+            const double steps = rint(longest / interval);
+            if (!(steps > -0x1p63 && steps < 0x1p63)) {
+                char given[32]; /* PyErr_Format has no %g */
+                PyOS_snprintf(given, sizeof given, "%g", steps);
+                PyErr_Format(PyExc_ValueError,
+                             "_norm_kernel: horizons give %s samples; expected 0 to %zd (the "
+                             "times held)",
+                             given, times_held);
+                goto done;
+            }
+            T = (Py_ssize_t)steps;
+        }
+        else {
+            T = times_held;
+        }
         if (window > 0 && (double)T > window) {
             T = (Py_ssize_t)window;
         }
@@ -420,11 +520,13 @@ static PyObject *free_runs_meet_sets(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (N < 0 || K < 1 || D != ego + K * other || !check_floats("nxt", &nxt_b, N * D) ||
+    const Py_ssize_t fields[] = {fpx, fpy, fovx, fovy, fphi, fbon, fdg, fvp};
+    /* Every offset below is within N * D or N * K (K <= D). */
+    if (!at_least("N", N, 0) || !at_least("K", K, 1) || !width_is(D, K, ego, other) ||
+        !offsets_within("fields", fields, 0, 6, other, "neighbour block (other_dim)") ||
+        !offsets_within("fields", fields, 6, 8, ego, "ego block (ego_dim)") ||
+        !fits("N * D", N, D, 1) || !check_floats("nxt", &nxt_b, N * D) ||
         !check_floats("dist", &dist_b, N * K)) {
-        if (!PyErr_Occurred()) {
-            PyErr_SetString(PyExc_ValueError, "_norm_kernel: inconsistent shape");
-        }
         goto done;
     }
     if (!check_flags("clear", &clear_b, N)) {

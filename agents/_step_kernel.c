@@ -24,6 +24,78 @@
 #define KERNEL_NAME "_step_kernel"
 #include "_kernel_common.h"
 
+/*
+ * The checks of a call's dimensions, made before any buffer size or offset is computed
+ * from them (a direct call with huge, negative or inconsistent ones could otherwise wrap
+ * a size, pass the buffers' checks and read or write out of bounds); each refuses with a
+ * ValueError naming what it refuses.
+ */
+
+/* Whether shape's dimension ``name`` is at least ``least``. */
+static int at_least(const char *name, Py_ssize_t value, Py_ssize_t least)
+{
+    if (value < least) {
+        PyErr_Format(PyExc_ValueError, KERNEL_NAME ": shape's %s must be >= %zd; got %zd", name,
+                     least, value);
+        return 0;
+    }
+    return 1;
+}
+
+/* Whether a * b * c float64 (non-negative dimensions, their product named by ``product``)
+ * fit in a buffer: dims_fit, so that the products below cannot wrap. */
+static int fits(const char *product, Py_ssize_t a, Py_ssize_t b, Py_ssize_t c)
+{
+    if (!dims_fit(a, b, c)) {
+        PyErr_Format(PyExc_ValueError,
+                     KERNEL_NAME ": shape too large: %s float64 must fit in %zd bytes", product,
+                     PY_SSIZE_T_MAX);
+        return 0;
+    }
+    return 1;
+}
+
+/* Whether a joint state's D is ego_dim + K * other_dim, with ego_dim, other_dim >= 0
+ * (and K >= 1), the sum formed only where it cannot wrap. */
+static int width_is(Py_ssize_t D, Py_ssize_t K, Py_ssize_t ego, Py_ssize_t other)
+{
+    if (!at_least("ego_dim", ego, 0) || !at_least("other_dim", other, 0)) {
+        return 0;
+    }
+    if (other > 0 && K > (PY_SSIZE_T_MAX - ego) / other) {
+        PyErr_Format(PyExc_ValueError,
+                     KERNEL_NAME ": inconsistent shape: D = %zd; ego_dim + K * other_dim "
+                                 "(%zd + %zd * %zd) overflows Py_ssize_t",
+                     D, ego, K, other);
+        return 0;
+    }
+    if (D != ego + K * other) {
+        PyErr_Format(PyExc_ValueError,
+                     KERNEL_NAME ": inconsistent shape: D = %zd; expected ego_dim + K * "
+                                 "other_dim = %zd",
+                     D, ego + K * other);
+        return 0;
+    }
+    return 1;
+}
+
+/* Whether the offsets fields[first .. last) of argument ``name`` all index a block of
+ * ``width`` (``block`` names it). */
+static int offsets_within(const char *name, const Py_ssize_t *fields, int first, int last,
+                          Py_ssize_t width, const char *block)
+{
+    for (int i = first; i < last; i++) {
+        if (fields[i] < 0 || fields[i] >= width) {
+            PyErr_Format(PyExc_ValueError,
+                         KERNEL_NAME ": %s[%d] = %zd is not an offset in the %s (0 <= offset "
+                                     "< %zd)",
+                         name, i, fields[i], block, width);
+            return 0;
+        }
+    }
+    return 1;
+}
+
 /* The lookahead's constants (agents.lookahead.Lookahead and the env's config). */
 typedef struct {
     double horizon;          /* every agent's horizon, or the longest (per_agent) */
@@ -81,15 +153,21 @@ static PyObject *step(PyObject *self, PyObject *args)
     }
     PyObject *result = NULL;
     double *work = NULL;
-    if (B < 0 || A < 0 || K < 1 || D != ego + K * other || !check_floats("js", &js_b, B * D) ||
+    const Py_ssize_t ego_fields[] = {fdg, fvp, fvx, fvy, fpsi, fr};
+    const Py_ssize_t nb_fields[] = {fpx, fpy, fovx, fovy, for_, fda, fphi, fbon};
+    /* Every offset below is within B * A * D, and the work holds 4 B A + B + 1 float64:
+     * at most 5 B A + 1, or B + 1 (within B * D) where A = 0. */
+    if (!at_least("B", B, 0) || !at_least("A", A, 0) || !at_least("K", K, 1) ||
+        !width_is(D, K, ego, other) || !offsets_within("ego_fields", ego_fields, 0, 6, ego,
+                                                       "ego block (ego_dim)") ||
+        !offsets_within("nb_fields", nb_fields, 0, 8, other, "neighbour block (other_dim)") ||
+        !fits("A", A, 1, 1) || !fits("B * D", B, D, 1) || !fits("B * A * D", B, A, D) ||
+        !fits("5 * B * A (the work)", 5, B, A) || !check_floats("js", &js_b, B * D) ||
         !check_floats("ax", &ax_b, A) || !check_floats("ay", &ay_b, A) ||
         !check_floats("heading", &head_b, A) || !check_flags("moving", &mov_b, A) ||
         !check_floats("nxt", &nxt_b, B * A * D) || !check_floats("reward", &rew_b, B * A) ||
         !check_floats("discount", &disc_b, B * A) ||
         !check_flags("terminal", &term_b, B * A)) {
-        if (!PyErr_Occurred()) {
-            PyErr_SetString(PyExc_ValueError, "_step_kernel: inconsistent shape");
-        }
         goto done;
     }
     const double *js = js_b.buf, *ax = ax_b.buf, *ay = ay_b.buf, *heading = head_b.buf;
@@ -299,12 +377,14 @@ static PyObject *free_runs(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (N < 0 || K < 1 || D != ego + K * other || !check_floats("nxt", &nxt_b, N * D) ||
+    const Py_ssize_t fields[] = {fdg, fvp, fr, fpx, fpy, fovx, fovy, for_, fda, fbon};
+    /* Every offset below is within N * D or N * K (K <= D). */
+    if (!at_least("N", N, 0) || !at_least("K", K, 1) || !width_is(D, K, ego, other) ||
+        !offsets_within("fields", fields, 0, 3, ego, "ego block (ego_dim)") ||
+        !offsets_within("fields", fields, 3, 10, other, "neighbour block (other_dim)") ||
+        !fits("N * D", N, D, 1) || !check_floats("nxt", &nxt_b, N * D) ||
         !check_flags("clear", &clear_b, N) || !check_floats("values", &val_b, N) ||
         !check_floats("dist", &dist_b, N * K)) {
-        if (!PyErr_Occurred()) {
-            PyErr_SetString(PyExc_ValueError, "_step_kernel: inconsistent shape");
-        }
         goto done;
     }
     const double *nxt = nxt_b.buf;
@@ -373,7 +453,11 @@ static PyObject *smoothness_cost(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (B < 0 || A < 0 || D < 1 || !check_floats("js", &js_b, B * D) ||
+    const Py_ssize_t fields[] = {fvx, fvy, fpsi, fvp, fdg};
+    if (!at_least("B", B, 0) || !at_least("A", A, 0) || !at_least("D", D, 1) ||
+        !offsets_within("fields", fields, 0, 5, D, "joint state (D)") ||
+        !fits("B * D", B, D, 1) || !fits("B * A", B, A, 1) || !fits("A", A, 1, 1) ||
+        !check_floats("js", &js_b, B * D) ||
         !check_floats("heading", &head_b, A) || !check_floats("moves", &mov_b, A) ||
         !check_floats("speed", &speed_b, A) || !check_floats("out", &out_b, B * A)) {
         goto done;
@@ -427,7 +511,9 @@ static PyObject *asked(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (N < 0 || D < 1 || !check_floats("nxt", &nxt_b, N * D) ||
+    /* N * D float64 fitting, N * D float32 and N int64 do too. */
+    if (!at_least("N", N, 0) || !at_least("D", D, 1) || !fits("N * D", N, D, 1) ||
+        !check_floats("nxt", &nxt_b, N * D) ||
         !check_flags("terminal", &term_b, N) || !check_flags("clear", &clear_b, N) ||
         !check_len("rows", &rows_b, N * D, sizeof(float), "float32") ||
         !check_len("index", &idx_b, N, sizeof(long long), "int64")) {
@@ -473,9 +559,20 @@ static PyObject *scores(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
+    /* N from reward's length (a whole number of float64), and 0 <= n <= N: no size below
+     * can wrap. */
     const Py_ssize_t N = rew_b.len / (Py_ssize_t)sizeof(double);
-    if (n < 0 || n > N || !check_floats("discount", &disc_b, N) ||
-        !check_flags("terminal", &term_b, N) || !check_floats("bound", &bound_b, N) ||
+    if (!check_floats("reward", &rew_b, N)) {
+        goto done;
+    }
+    if (n < 0 || n > N) {
+        PyErr_Format(PyExc_ValueError,
+                     "_step_kernel: n = %zd; expected 0 <= n <= %zd (the states of reward)", n,
+                     N);
+        goto done;
+    }
+    if (!check_floats("discount", &disc_b, N) || !check_flags("terminal", &term_b, N) ||
+        !check_floats("bound", &bound_b, N) ||
         idx_b.len < n * (Py_ssize_t)sizeof(long long) ||
         !check_floats("estimates", &est_b, n) ||
         !check_floats("q", &q_b, N)) {
@@ -533,11 +630,18 @@ static PyObject *scan(PyObject *self, PyObject *args)
         return NULL;
     }
     PyObject *result = NULL;
-    if (B < 0 || A < 1 || stand >= A || !check_floats("q", &q_b, B * A) ||
+    if (!at_least("B", B, 0) || !at_least("A", A, 1) || !fits("B * A", B, A, 1)) {
+        goto done;
+    }
+    if (stand < -1 || stand >= A) {
+        PyErr_Format(PyExc_ValueError,
+                     "_step_kernel: stand is not an action: %zd; expected 0 <= stand < A = %zd, "
+                     "or -1 for none",
+                     stand, A);
+        goto done;
+    }
+    if (!check_floats("q", &q_b, B * A) ||
         !check_len("best", &best_b, B, sizeof(long long), "int64")) {
-        if (!PyErr_Occurred()) {
-            PyErr_SetString(PyExc_ValueError, "_step_kernel: stand is not an action");
-        }
         goto done;
     }
     const double *q = q_b.buf;

@@ -12,7 +12,20 @@ from agents import lookahead
 from agents.lookahead import Lookahead
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.joint_state import BON, DA, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PHI, PX, PY
+from crowdnav_gym.joint_state import (
+    BON,
+    DA,
+    DG,
+    EGO_DIM,
+    OTHER_DIM,
+    OVX,
+    OVY,
+    PHI,
+    PSI,
+    PX,
+    PY,
+    VPREF,
+)
 
 kernel = lookahead._norm_kernel
 needs_kernel = pytest.mark.skipif(kernel is None, reason="agents._norm_kernel is not built")
@@ -148,3 +161,118 @@ def test_float32_joint_states_take_the_numpy_path_and_its_rounding(monkeypatch):
     assert not called and (penalty < 0).any()
     monkeypatch.setattr(lookahead, "_norm_kernel", None)
     assert np.array_equal(penalty, la.norm_penalty(js))
+
+
+#: Times 8 (a float64's bytes) this is 8 more than a multiple of 2**64, so that a size it
+#: enters wraps to a small one.
+WRAPS = 2**61 + 1
+D = EGO_DIM + OTHER_DIM
+FIELDS = (PX, PY, OVX, OVY, DA, PHI, BON, DG)
+
+
+def _counts_call(shape, fields=FIELDS, b=2, na=3, t=2):
+    """kernel.counts' arguments for buffers of b states, na actions and t samples."""
+    return (
+        np.zeros(b * D), *(np.zeros(b * na),) * 3, np.zeros(t), np.zeros(0), np.zeros(b * na),
+        shape, fields, 1.0, False, False, 2.0, (0.0,) * 12,
+    )  # fmt: skip
+
+
+def _penalties_call(shape, b=2, na=3, per_agent=False, interval=0.25):
+    """kernel.penalties' arguments for buffers of b states and na actions."""
+    return (
+        np.zeros(b * D), *(np.zeros(na),) * 3, np.zeros(na, bool), np.zeros(2), np.zeros(b * na),
+        shape, FIELDS, 1.0, per_agent, False, (2.0, 2.0, interval, 1.0, 8.0, 0.0), 1.0,
+        (0.0,) * 12,
+    )  # fmt: skip
+
+
+def _meet_call(shape, fields=(PX, PY, OVX, OVY, PHI, BON, DG, VPREF), n=2):
+    js = np.zeros(n * D)
+    js[DG::D] = 5.0  # beyond the goal margin: every neighbour is looked at
+    return (js, np.zeros(n), np.ones(n, bool), shape, fields, 1.0, 1e-12, (0.0,) * 12)
+
+
+#: Calls whose buffers match their dimensions only as the unguarded kernel computed the
+#: sizes, wrapped (it went on to read and write far out of bounds, or to ask for 2**61
+#: bytes), and what the kernel must say of them.
+WRAPPING_CALLS = {
+    # K = 2**61 + 1 slots: ego_dim + K * other_dim wraps to D.
+    "counts: K": (
+        lambda: kernel.counts(*_counts_call((2, 3, WRAPS, 2, D, EGO_DIM, OTHER_DIM))),
+        r"_norm_kernel: inconsistent shape: D = 14; ego_dim \+ K \* other_dim "
+        r"\(6 \+ 2305843009213693953 \* 8\) overflows",
+    ),
+    # T = 2**61 + 2 samples: times' size wraps to two samples'.
+    "counts: T": (
+        lambda: kernel.counts(*_counts_call((2, 3, 1, WRAPS + 1, D, EGO_DIM, OTHER_DIM))),
+        r"_norm_kernel: shape too large: T float64 must fit in \d+ bytes",
+    ),
+    # B = 2**61 + 1 states: js, heading, ux, uy and out wrap to one state's size.
+    "counts: B": (
+        lambda: kernel.counts(*_counts_call((WRAPS, 8, 1, 2, D, EGO_DIM, OTHER_DIM), b=1, na=8)),
+        r"_norm_kernel: shape too large: B \* D float64",
+    ),
+    "penalties: B": (
+        lambda: kernel.penalties(
+            *_penalties_call((WRAPS, 3, 1, D, EGO_DIM, OTHER_DIM, VPREF, PSI), b=1)
+        ),
+        r"_norm_kernel: shape too large: B \* D float64",
+    ),
+    "free_runs_meet_sets: K": (
+        lambda: kernel.free_runs_meet_sets(*_meet_call((2, WRAPS, D, EGO_DIM, OTHER_DIM))),
+        r"_norm_kernel: inconsistent shape: D = 14; ego_dim \+ K \* other_dim .* overflows",
+    ),
+}
+
+
+@needs_kernel
+@pytest.mark.parametrize("name", sorted(WRAPPING_CALLS))
+def test_the_kernel_refuses_dimensions_whose_buffer_sizes_would_wrap(name):
+    call, message = WRAPPING_CALLS[name]
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+#: Dimensions, offsets and counts the kernel must refuse (the unguarded one took them
+#: and read out of bounds, or refused them by the wrong name), and what it must say.
+INCONSISTENT_CALLS = {
+    "counts: negative other_dim": (
+        lambda: kernel.counts(*_counts_call((2, 3, 1, 2, D, D + 8, -8))),
+        r"_norm_kernel: shape's other_dim must be >= 0; got -8",
+    ),
+    "counts: d_g past the ego block": (
+        lambda: kernel.counts(*_counts_call((2, 3, 1, 2, D, EGO_DIM, OTHER_DIM), (*FIELDS[:7], D))),
+        r"_norm_kernel: fields\[7\] = 14 is not an offset in the ego block \(ego_dim\) "
+        r"\(0 <= offset < 6\)",
+    ),
+    "penalties: v_pref past the ego block": (
+        lambda: kernel.penalties(*_penalties_call((2, 3, 1, D, EGO_DIM, OTHER_DIM, 99, PSI))),
+        r"_norm_kernel: shape's \(v_pref, psi\) offsets\[0\] = 99 is not an offset in the "
+        r"ego block",
+    ),
+    # Each agent's horizon comes to 0 s in intervals of 0 s: no count of samples (the
+    # unguarded kernel converted the NaN to an integer, which C leaves undefined).
+    "penalties: NaN samples": (
+        lambda: kernel.penalties(
+            *_penalties_call(
+                (2, 3, 1, D, EGO_DIM, OTHER_DIM, VPREF, PSI), per_agent=True, interval=0.0
+            )
+        ),
+        r"_norm_kernel: horizons give -?nan samples; expected 0 to 2 \(the times held\)",
+    ),
+    "free_runs_meet_sets: a negative neighbour field": (
+        lambda: kernel.free_runs_meet_sets(
+            *_meet_call((2, 1, D, EGO_DIM, OTHER_DIM), (-3, PY, OVX, OVY, PHI, BON, DG, VPREF))
+        ),
+        r"_norm_kernel: fields\[0\] = -3 is not an offset in the neighbour block",
+    ),
+}
+
+
+@needs_kernel
+@pytest.mark.parametrize("name", sorted(INCONSISTENT_CALLS))
+def test_the_kernel_refuses_negative_or_inconsistent_dimensions_by_name(name):
+    call, message = INCONSISTENT_CALLS[name]
+    with pytest.raises(ValueError, match=message):
+        call()

@@ -13,7 +13,7 @@ from agents import lookahead
 from agents.lookahead import Lookahead
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI, VX, VY
+from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI, VPREF, VX, VY
 
 kernel = lookahead._step_kernel
 needs_kernel = pytest.mark.skipif(kernel is None, reason="agents._step_kernel is not built")
@@ -223,3 +223,158 @@ def test_float32_joint_states_take_the_numpy_step(monkeypatch):
     monkeypatch.setattr(lookahead, "_step_kernel", None)
     for a, b in zip(step, la.step(js), strict=True):
         assert same(a, b)
+
+
+#: Times 8 (a float64's bytes) this is 8 more than a multiple of 2**64, so that a size it
+#: enters wraps to a small one: one row's, say, or one action's.
+WRAPS = 2**61 + 1
+D = EGO_DIM + OTHER_DIM
+
+
+def _step_call(shape=None, ego_fields=None, nb_fields=None, b=2, na=3):
+    """kernel.step's arguments for b states and na actions, with ``shape`` (else the
+    consistent one) and the fields given."""
+    la = Lookahead(CrowdNavConfig(num_agents=2, num_slots=1))
+    terms = la._action_terms(la.actions_np[:na])
+    out = [np.zeros(b * na * D), np.zeros(b * na), np.zeros(b * na), np.zeros(b * na, bool)]
+    return (
+        np.zeros(b * D), terms.ax, terms.ay, terms.heading, terms.moving, *out,
+        shape or (b, na, 1, D, EGO_DIM, OTHER_DIM),
+        ego_fields or lookahead._STEP_EGO_FIELDS, nb_fields or lookahead._STEP_NB_FIELDS,
+        (False, True, True), (1.0,) * 16,
+    )  # fmt: skip
+
+
+def _free_runs_call(shape, fields=lookahead._CLEAR_FIELDS, n=2):
+    return (
+        np.zeros(n * D), np.ones(n, bool), np.zeros(n), np.zeros(n), shape, fields,
+        (0.1, 0.5, 0.9),
+    )  # fmt: skip
+
+
+def _smoothness_call(shape, fields=(VX, VY, PSI, VPREF, DG)):
+    return (
+        np.zeros(2), np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(2), shape, fields,
+        (1.0,) * 8,
+    )  # fmt: skip
+
+
+def _asked_call(shape):
+    return (
+        np.zeros(2), np.zeros(2, bool), np.zeros(2, bool), np.zeros(2, np.float32),
+        np.zeros(2, np.int64), shape,
+    )  # fmt: skip
+
+
+#: Calls whose buffers match their dimensions only as the unguarded kernel computed the
+#: sizes, wrapped (it went on to read and write far out of bounds), and what the kernel
+#: must say of them.
+WRAPPING_CALLS = {
+    # B = 2**61 + 1 states: js, nxt, reward and terminal all wrap to one state's size.
+    "step": (
+        lambda: kernel.step(*_step_call((WRAPS, 8, 1, D, EGO_DIM, OTHER_DIM), b=1, na=8)),
+        r"_step_kernel: shape too large: B \* D float64 must fit in \d+ bytes",
+    ),
+    # K = 2**61 + 1 slots: ego_dim + K * other_dim wraps to D, and N * K to N.
+    "free_runs": (
+        lambda: kernel.free_runs(*_free_runs_call((2, WRAPS, D, EGO_DIM, OTHER_DIM))),
+        r"_step_kernel: inconsistent shape: D = 14; ego_dim \+ K \* other_dim "
+        r"\(6 \+ 2305843009213693953 \* 8\) overflows",
+    ),
+    # D = 2**62 + 1: B * D wraps to B.
+    "smoothness_cost": (
+        lambda: kernel.smoothness_cost(*_smoothness_call((2, 1, 2 * WRAPS - 1))),
+        r"_step_kernel: shape too large: B \* D float64",
+    ),
+    "asked": (
+        lambda: kernel.asked(*_asked_call((2, 2 * WRAPS - 1))),
+        r"_step_kernel: shape too large: N \* D float64",
+    ),
+    # A = 2**62 + 1 actions: B * A wraps to B.
+    "scan": (
+        lambda: kernel.scan(np.zeros(2), -1, np.zeros(2, np.int64), (2, 2 * WRAPS - 1)),
+        r"_step_kernel: shape too large: B \* A float64",
+    ),
+}
+
+
+@needs_kernel
+@pytest.mark.parametrize("name", sorted(WRAPPING_CALLS))
+def test_the_kernel_refuses_dimensions_whose_buffer_sizes_would_wrap(name):
+    call, message = WRAPPING_CALLS[name]
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+#: Dimensions, offsets and counts the kernel must refuse (the unguarded one took them
+#: and read out of bounds, or refused them by the wrong name), and what it must say.
+INCONSISTENT_CALLS = {
+    "step: negative ego_dim": (
+        lambda: kernel.step(*_step_call((2, 3, 1, D, -6, D + 6))),
+        r"_step_kernel: shape's ego_dim must be >= 0; got -6",
+    ),
+    "step: an ego field past the ego block": (
+        lambda: kernel.step(*_step_call(ego_fields=(*lookahead._STEP_EGO_FIELDS[:5], D))),
+        r"_step_kernel: ego_fields\[5\] = 14 is not an offset in the ego block \(ego_dim\) "
+        r"\(0 <= offset < 6\)",
+    ),
+    "step: a negative neighbour field": (
+        lambda: kernel.step(*_step_call(nb_fields=(-1, *lookahead._STEP_NB_FIELDS[1:]))),
+        r"_step_kernel: nb_fields\[0\] = -1 is not an offset in the neighbour block",
+    ),
+    "step: 5 B A floats of work wrap": (
+        lambda: kernel.step(*_step_call((1, 2**58, 1, 2, 1, 1), (0,) * 6, (0,) * 8)),
+        r"_step_kernel: shape too large: 5 \* B \* A \(the work\) float64",
+    ),
+    "free_runs: a neighbour field past the block": (
+        lambda: kernel.free_runs(
+            *_free_runs_call((2, 1, D, EGO_DIM, OTHER_DIM), (*lookahead._CLEAR_FIELDS[:9], 8))
+        ),
+        r"_step_kernel: fields\[9\] = 8 is not an offset in the neighbour block",
+    ),
+    "smoothness_cost: a field past the joint state": (
+        lambda: kernel.smoothness_cost(*_smoothness_call((2, 1, 1), (0, 0, 0, 0, 1))),
+        r"_step_kernel: fields\[4\] = 1 is not an offset in the joint state \(D\)",
+    ),
+    "scan: no actions": (
+        lambda: kernel.scan(np.zeros(0), -1, np.zeros(2, np.int64), (2, 0)),
+        r"_step_kernel: shape's A must be >= 1; got 0",
+    ),
+    "scan: stand below -1": (
+        lambda: kernel.scan(np.zeros(6), -2, np.zeros(2, np.int64), (2, 3)),
+        r"_step_kernel: stand is not an action: -2; expected 0 <= stand < A = 3, or -1 for none",
+    ),
+    "scores: n beyond the states": (
+        lambda: kernel.scores(
+            *(np.zeros(6),) * 2,
+            np.zeros(6, bool),
+            np.zeros(6),
+            np.zeros(7, np.int64),
+            np.zeros(7),
+            np.zeros(6),
+            7,
+        ),  # fmt: skip
+        r"_step_kernel: n = 7; expected 0 <= n <= 6 \(the states of reward\)",
+    ),
+    "scores: reward not whole float64": (
+        lambda: kernel.scores(
+            np.zeros(17, np.uint8),
+            np.zeros(2),
+            np.zeros(2, bool),
+            np.zeros(2),
+            np.zeros(0, np.int64),
+            np.zeros(0),
+            np.zeros(2),
+            0,
+        ),  # fmt: skip
+        r"_step_kernel: reward holds 17 bytes; expected 2 float64",
+    ),
+}
+
+
+@needs_kernel
+@pytest.mark.parametrize("name", sorted(INCONSISTENT_CALLS))
+def test_the_kernel_refuses_negative_or_inconsistent_dimensions_by_name(name):
+    call, message = INCONSISTENT_CALLS[name]
+    with pytest.raises(ValueError, match=message):
+        call()
