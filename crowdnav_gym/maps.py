@@ -10,10 +10,11 @@ space of its map with ``rng``:
 
 - ``"corridor"``: two parallel walls 3 m apart and ``area_size + 4`` m long; each agent
   walks from one end to the other, in either direction.
-- ``"doorway"``: a wall across the hall at x = 0 with a 1.2 m door in its middle; each
-  agent starts on one side and has its goal on the other.
-- ``"pillars"``: a square hall of side ``area_size`` walled in, with a 3 x 3 grid of
-  0.6 m square pillars; starts and goals anywhere free, as in the random cases.
+- ``"doorway"``: a square hall of side ``area_size`` walled in, split at x = 0 by a wall
+  with a 1.2 m door in its middle; each agent starts on one side and has its goal on the
+  other, so every agent goes through the door.
+- ``"pillars"``: the same walled-in hall with a 3 x 3 grid of 0.6 m square pillars;
+  starts and goals anywhere free, as in the random cases.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ WALL_CLEARANCE = 0.3
 CORRIDOR_WIDTH = 3.0  # m
 DOOR_WIDTH = 1.2  # m
 PILLAR_SIDE = 0.6  # m
+#: Gap (m) between the area starts and goals are drawn in and a hall's walls.
+HALL_MARGIN = 1.0
 
 
 def segment(a: tuple[float, float], b: tuple[float, float]) -> tuple[tuple[float, float], ...]:
@@ -100,22 +103,29 @@ def corridor_map(length: float, width: float = CORRIDOR_WIDTH) -> Polygons:
     return (segment((-h, -w), (h, -w)), segment((h, w), (-h, w)))
 
 
-def doorway_map(size: float, door: float = DOOR_WIDTH) -> Polygons:
-    """A wall along the y-axis from -size/2 to size/2 (m) with a ``door`` (m) gap at 0."""
-    h, d = size / 2.0, door / 2.0
-    return (segment((0.0, -h), (0.0, -d)), segment((0.0, d), (0.0, h)))
-
-
-def pillars_map(size: float, side: float = PILLAR_SIDE) -> Polygons:
-    """A ``size`` (m) square hall walled in at 1 m beyond the area, with a 3 x 3 grid of
-    square pillars of ``side`` (m) at -size/4, 0, size/4."""
-    h = size / 2.0 + 1.0
-    walls = tuple(
+def hall_walls(size: float) -> Polygons:
+    """The four walls of a square hall enclosing a ``size`` (m) area, 1 m beyond it."""
+    h = size / 2.0 + HALL_MARGIN
+    return tuple(
         segment(a, b)
         for a, b in (((-h, -h), (h, -h)), ((h, -h), (h, h)), ((h, h), (-h, h)), ((-h, h), (-h, -h)))
     )
+
+
+def doorway_map(size: float, door: float = DOOR_WIDTH) -> Polygons:
+    """The hall of :func:`hall_walls` split along the y-axis by a wall from one side wall
+    to the other, with a ``door`` (m) gap at y = 0: the door is the only way across."""
+    h, d = size / 2.0 + HALL_MARGIN, door / 2.0
+    return hall_walls(size) + (segment((0.0, -h), (0.0, -d)), segment((0.0, d), (0.0, h)))
+
+
+def pillars_map(size: float, side: float = PILLAR_SIDE) -> Polygons:
+    """The hall of :func:`hall_walls` with a 3 x 3 grid of square pillars of ``side`` (m)
+    at -size/4, 0, size/4."""
     q = size / 4.0
-    return walls + tuple(box(x, y, side, side) for x in (-q, 0.0, q) for y in (-q, 0.0, q))
+    return hall_walls(size) + tuple(
+        box(x, y, side, side) for x in (-q, 0.0, q) for y in (-q, 0.0, q)
+    )
 
 
 def scenario_map(name: str, config: CrowdNavConfig) -> Polygons:

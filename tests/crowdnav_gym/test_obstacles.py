@@ -142,8 +142,29 @@ def test_orca_agents_never_enter_walls(scenario):
 
 def test_orca_crowd_gets_through_the_doorway():
     env = CrowdNavEnv(num_agents=4, scenario="doorway", crowd="orca")
-    reached = [run_crowd_to_the_end(env, seed)[0].reached[1:].mean() for seed in range(3)]
+    crossings = []
+
+    def record(w):
+        crossings.extend(w.pos[np.sign(w.pos[:, 0]) != np.sign(record.last[:, 0]), 1])
+        record.last = w.pos.copy()
+
+    reached = []
+    for seed in range(3):
+        env.reset(seed=seed)
+        record.last = env.world.pos.copy()
+        reached.append(run_crowd_to_the_end(env, seed, record)[0].reached[1:].mean())
     assert np.mean(reached) >= 0.8
+    # Every agent crosses x = 0 in the door: the hall's walls close the ways round.
+    assert len(crossings) >= 8 and np.all(np.abs(crossings) < maps.DOOR_WIDTH / 2)
+
+
+def test_the_doorway_is_the_only_way_across():
+    """Beside the wall's end the way round was 6.3 m; through the door it is 10.6 m."""
+    goal = np.array([[3.0, 4.5]])
+    nav = Navigator(DOOR, np.array([0.3]), goal, horizon=50.0)
+    _, length = nav.subgoals(np.array([[-3.0, 4.5]]), np.arange(1))
+    via = 2 * np.hypot(3.0, 4.5 - (0.6 - 0.45))
+    assert via - 0.05 < length[0] < via + 0.2
 
 
 # -- the env ----------------------------------------------------------------------------
