@@ -688,6 +688,26 @@ class Lookahead:
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         return reward, reached | collided
 
+    def collisions(self, js: np.ndarray, within: float) -> np.ndarray:
+        """(B, A) whether each candidate action of the joint states ``js`` (B, D, numpy)
+        meets a real neighbour within ``within`` seconds of its horizon, the neighbours
+        held at their velocity, before its step arrives at the goal (as :meth:`step`
+        judges contact and arrival)."""
+        terms = self._action_terms(self.actions_np)
+        vp, dg, r = js[:, VPREF, None], js[:, DG, None], js[:, R, None]
+        dt = self.horizons(vp)
+        # The step's own arithmetic (_step_numpy), so that arrival is judged as there.
+        ux, uy = terms.ax * vp, terms.ay * vp
+        arrives, frac = self._arrival(ux * dt, uy * dt, dg, vp, terms.max_speed, dt)
+        b, k = js.shape[0], (js.shape[1] - EGO_DIM) // OTHER_DIM
+        old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
+        wx, wy = old[OVX] - ux, old[OVY] - uy  # (K, B, A)
+        until = np.minimum(dt, within) + np.zeros_like(ux)
+        if arrives is not None:
+            until = np.where(arrives, np.minimum(frac * dt, until), until)
+        contact = time_to_contact(old[PX], old[PY], wx, wy, old[OR] + r, until)
+        return ((contact <= until) & (old[BON] > 0.5)).any(axis=0)
+
     def norm_possible(self, js: np.ndarray) -> np.ndarray:
         """(B,) whether R_norm may be nonzero for some candidate action of joint state
         ``js[i]`` (numpy); where False it is zero for every action, bit for bit as

@@ -28,6 +28,11 @@ from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI,
 #: little more than one, and the best of several is seldom beaten by the rest, which
 #: would take a second round.
 FIRST_ROUND = 8
+#: A contact the lookahead predicts within this time (s) is imminent
+#: (``ValuePolicy._without_collisions``): beyond it, the others' constant velocity is too
+#: crude a prediction to rule an action out by (over the whole horizon, a diff-drive
+#: vehicle among ORCA agents met agents it had met nobody with before).
+IMMINENT_CONTACT = 0.5
 #: Lookahead distance of the value policies (m): each agent looks ahead for the time it
 #: takes to travel this far at its preferred speed (:attr:`Lookahead.horizon_distance`),
 #: within [``DEFAULT_SHORTEST_HORIZON``, ``DEFAULT_HORIZON``], so that candidate steps are
@@ -379,6 +384,7 @@ class ValuePolicy(Policy):
             q = np.where(mask, q, -np.inf)
         if pruned:
             q = self._with_norm_where_it_counts(obs, q)
+        q, mask = self._without_collisions(obs, q, mask, complete=not pruned)
         if self.lookahead.compiled_step_for(q):
             # Both tests below at once, compiled; in the common case neither applies and
             # the argmax stands.
@@ -388,6 +394,37 @@ class ValuePolicy(Policy):
             if not (may_win or tied):
                 return best
         return self._break_ties(obs, self._rescore_standing(obs, q, mask, complete=not pruned))
+
+    def _without_collisions(
+        self, obs: np.ndarray, q: np.ndarray, mask: np.ndarray | None, complete: bool
+    ) -> tuple[np.ndarray, np.ndarray | None]:
+        """The greedy choice's scores ``q`` (B, A) and feasibility ``mask``, with the
+        actions that the lookahead predicts to meet a neighbour within
+        ``IMMINENT_CONTACT`` (:meth:`Lookahead.collisions`) ruled out of each row whose
+        best action is one of them while some feasible action is not; ``complete`` as
+        in :meth:`_rescore_standing`.
+
+        R_col makes a collision the worst outcome of a step (-0.25; a near miss costs at
+        most -0.2), but over a horizon of seconds the proximity penalty and R_norm add
+        up: in a doorway crowd, standing scored -0.75 to -1.3, below a step into the
+        agent ahead at -0.25, and the agent took the collision. Only such rows change:
+        a colliding action scores below zero (its reward alone, never positive), so a
+        row whose best score is not negative keeps its choice."""
+        rows = np.flatnonzero(q.max(axis=1) < 0.0)
+        if not rows.size:
+            return q, mask
+        hits = self.lookahead.collisions(obs[rows], IMMINENT_CONTACT)
+        free = ~hits if mask is None else mask[rows] & ~hits
+        best = q[rows].argmax(axis=1)
+        change = hits[np.arange(rows.size), best] & free.any(axis=1)
+        if not change.any():
+            return q, mask
+        rows, free = rows[change], free[change]
+        mask = np.ones(q.shape, dtype=bool) if mask is None else mask.copy()
+        mask[rows] = free
+        q = q.copy()
+        q[rows] = np.where(free, q[rows] if complete else self._scores(obs[rows]), -np.inf)
+        return q, mask
 
     def _rescore_standing(
         self, obs: np.ndarray, q: np.ndarray, mask: np.ndarray | None, complete: bool

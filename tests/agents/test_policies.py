@@ -186,15 +186,18 @@ def test_greedy_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(
             # Batches in which R_norm is settled as zero for some rows and not others.
             live = policy.lookahead.norm_possible(js)
             mixed |= bool(live.any() and not live.all())
-            full = policy.action_values(js)
-            # The same choice, exact ties broken alike, as over every action's score.
+            # The same choice, exact ties broken alike, as over every action's score
+            # (imminent collisions ruled out first, as the greedy choice does).
+            full, _ = policy._without_collisions(js, policy.action_values(js), None, True)
             chosen = policy.act_batch(js)
             assert np.array_equal(chosen, policy._break_ties(js, full))
             assert np.array_equal(full[np.arange(len(js)), chosen], full.max(axis=1))
             mask = rng.random(full.shape) < 0.7
             mask[:, 40] = True
             # Standing is rescored over the feasible actions alone (test_standing.py).
-            masked = policy._score_standing(js, np.where(mask, policy._scores(js), -np.inf))
+            scores = np.where(mask, policy._scores(js), -np.inf)
+            scores, feasible = policy._without_collisions(js, scores, mask, True)
+            masked = policy._score_standing(js, np.where(feasible, scores, -np.inf))
             assert np.array_equal(
                 policy.act_batch(js, action_mask=mask), policy._break_ties(js, masked)
             )
@@ -206,12 +209,78 @@ def test_greedy_choice_computing_r_norm_for_few_actions_equals_the_full_argmax(
 
 
 class DistanceNet(torch.nn.Module):
-    """Value = -1 / (distance to the neighbour + 0.1) - 0.05 * distance to goal."""
+    """Value = -0.1 / (distance to the neighbour + 0.1) - 0.005 * distance to goal: above
+    a collision's reward near the neighbours below, so that no predicted collision is
+    the best score and the choice is the minimax's alone."""
 
     num_slots = None
 
     def forward(self, x):
-        return -1.0 / (x[..., 6 + 5] + 0.1) - 0.05 * x[..., 0]
+        return -0.1 / (x[..., 6 + 5] + 0.1) - 0.005 * x[..., 0]
+
+
+class ConstantNet(torch.nn.Module):
+    """Values every state at ``value``."""
+
+    def __init__(self, value: float, num_slots: int | None = None):
+        super().__init__()
+        self.value, self.num_slots = value, num_slots
+
+    def forward(self, x):
+        return torch.full(x.shape[:-1], self.value, dtype=x.dtype)
+
+
+@pytest.mark.parametrize("kind", ["sa-cadrl", "cadrl"])
+def test_a_predicted_collision_is_not_chosen_over_a_way_that_avoids_it(kind):
+    # Boxed in by three standing agents 0.05 m away, with every state valued at -1:
+    # standing scores about -0.9, a step into a neighbour (within 0.5 s) its reward
+    # alone, about -0.25.
+    case = scenarios.Case(
+        start=[[0.0, 0.0], [0.65, 0.0], [0.0, 0.65], [0.0, -0.65]],
+        goal=[[6.0, 0.0], [0.65, 1e-3], [0.0, 0.651], [0.0, -0.651]],
+        radius=[0.3] * 4,
+        v_pref=[1.0, 0.5, 0.5, 0.5],
+    )
+    cfg = CrowdNavConfig(num_agents=4, crowd="static")
+    obs, _ = CrowdNavEnv(config=cfg, case=case).reset(seed=0)
+    if kind == "sa-cadrl":
+        policy = SACADRLPolicy(ConstantNet(-1.0, cfg.num_slots), cfg)
+    else:
+        policy = CADRLPolicy(ConstantNet(-1.0), cfg)
+    js = obs[None].astype(np.float64)
+    q, hits = policy.action_values(js)[0], policy.lookahead.collisions(js, 0.5)[0]
+    assert hits[q.argmax()] and q.max() < 0.0  # the best score is a collision's
+    assert hits.sum() > 10 and not hits[45]  # standing meets nobody
+    assert policy.act(obs) == int(np.where(hits, -np.inf, q).argmax()) == 45
+    # Where every feasible action collides, the best of them stands.
+    mask = np.ones(len(q), dtype=bool)
+    mask[~hits] = False
+    assert policy.act(obs, action_mask=mask) == int(q.argmax())
+
+
+def test_lookahead_collisions_are_the_steps_that_meet_a_neighbour_before_the_goal():
+    # The goal 1 m ahead, a standing neighbour ahead on the right: straight on arrives,
+    # a wide turn right meets the neighbour first, standing does neither.
+    case = scenarios.Case(
+        start=[[0.0, 0.0], [0.9, 0.5]], goal=[[0.0, 1.0], [0.9, 0.501]], radius=[0.3, 0.3],
+        v_pref=[1.0, 0.5],
+    )  # fmt: skip
+    cfg = CrowdNavConfig(num_agents=2, crowd="static")
+    obs, _ = CrowdNavEnv(config=cfg, case=case).reset(seed=0)
+    policy = agents.load_policy("sa-cadrl-none", cfg)
+    js = obs[None].astype(np.float64)
+    hits = policy.lookahead.collisions(js, 0.5)[0]
+    _, reward, _, terminal = policy.lookahead.step(js)
+    units = policy.lookahead.actions_np  # goal frame: +x to the goal, -y to the right
+    straight = int(np.argmin(np.hypot(*(units - [1.0, 0.0]).T)))
+    right = int(np.argmin(np.hypot(*(units - [0.5, -np.sqrt(0.75)]).T)))
+    assert hits[right] and terminal[0, right] and reward[0, right] < 0
+    assert terminal[0, straight] and not hits[straight] and reward[0, straight] > 0
+    assert not hits[45] and not terminal[0, 45]
+    # The turn meets the neighbour about 0.4 s on: within 0.5 s, not within 0.2 s.
+    assert not policy.lookahead.collisions(js, 0.2)[0, right]
+    # Every hit ends the lookahead's step with a collision's (negative) reward.
+    assert np.all(terminal[0, hits] & (reward[0, hits] < 0))
 
 
 def test_minimax_picks_the_action_whose_worst_neighbour_is_best():
@@ -239,6 +308,7 @@ def test_minimax_picks_the_action_whose_worst_neighbour_is_best():
         per_neighbour.append(policy.pair_lookahead.action_values(policy.value_fn(pair), pair)[0])
     q = np.stack(per_neighbour[:2])  # slot 2 is virtual
     expected = int(q.min(axis=0).argmax())
+    assert q.min(axis=0).max() > -0.25 and not policy.lookahead.collisions(js, 0.5)[0, expected]
     assert policy.act(js[0]) == expected
     assert expected != int(q[0].argmax()) and expected != int(q[1].argmax())
 
