@@ -3,7 +3,8 @@
 Importing the package registers with Gymnasium ``CrowdNav-v0`` (holonomic agent 0, open
 space), ``CrowdNavDiffDrive-v0`` (``vehicle="diff_drive"``) and ``CrowdNavObstacles-v0``
 (``scenario="pillars"``: a walled hall with pillars). Keyword arguments of
-``gymnasium.make`` override their defaults.
+``gymnasium.make`` override their defaults; ``config=`` replaces them (an explicit
+config is whole), and keyword arguments then override the config.
 """
 
 from __future__ import annotations
@@ -20,10 +21,13 @@ __version__ = "0.1.0"
 
 #: Every env id this package registers.
 ENV_IDS = ("CrowdNav-v0", "CrowdNavDiffDrive-v0", "CrowdNavObstacles-v0")
-_DEFAULTS = {
-    "CrowdNav-v0": {},
-    "CrowdNavDiffDrive-v0": {"vehicle": "diff_drive"},
-    "CrowdNavObstacles-v0": {"scenario": "pillars"},
+# Each id's defaults live on its class (CrowdNavEnv.id_defaults), not in the registered
+# kwargs: gymnasium.make merges those into the user's, and the env could then not tell
+# an id's default from an explicit keyword, which must win over config=.
+_ENTRY_POINTS = {
+    "CrowdNav-v0": "crowdnav_gym.env:CrowdNavEnv",
+    "CrowdNavDiffDrive-v0": "crowdnav_gym.env:CrowdNavDiffDriveEnv",
+    "CrowdNavObstacles-v0": "crowdnav_gym.env:CrowdNavObstaclesEnv",
 }
 
 
@@ -33,9 +37,8 @@ def _register() -> None:
         if env_id not in gymnasium.registry:
             gymnasium.register(
                 id=env_id,
-                entry_point="crowdnav_gym.env:CrowdNavEnv",
+                entry_point=_ENTRY_POINTS[env_id],
                 disable_env_checker=False,
-                kwargs=dict(_DEFAULTS[env_id]),
             )
 
 

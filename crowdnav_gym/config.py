@@ -114,8 +114,49 @@ def _check_range(name: str, value: Any, lo: float, hi: float) -> None:
         _fail(name, value, f"a pair (low, high) with {lo} <= low <= high <= {hi}")
 
 
+#: What a polygon of three or more vertices must be (the RVO2 convention).
+SOLID_POLYGON = (
+    "a solid polygon with its vertices listed counter-clockwise (reverse a clockwise "
+    "list: tuple(reversed(polygon))), or two vertices for a wall segment"
+)
+
+
+class ObstacleError(ValueError):
+    """A polygon of three or more vertices that is not solid: clockwise (RVO2 would
+    make it an enclosure, which its agents keep inside, while agent 0's pymunk body
+    collides with its edges from either side) or of no area. Names the obstacle's
+    ``index``, the ``polygon``, the ``problem`` and what is ``allowed``."""
+
+    def __init__(self, index: int, polygon: tuple, problem: str) -> None:
+        self.index, self.polygon, self.problem = index, polygon, problem
+        self.allowed = SOLID_POLYGON
+        super().__init__(
+            f"config field 'obstacles': obstacle {index} {polygon}: {problem}; "
+            f"allowed: {self.allowed}"
+        )
+
+
+def polygon_orientation_problem(verts: tuple[tuple[float, float], ...]) -> str | None:
+    """Why polygon ``verts`` (>= 3 (x, y) vertices, m) is not a solid obstacle, or
+    None: "clockwise" or "of zero area" (all vertices on one line)."""
+    x0, y0 = verts[0]
+    twice = 0.0
+    # Relative to the first vertex: far from the origin the products would cancel.
+    for (xa, ya), (xb, yb) in zip(verts, verts[1:] + verts[:1], strict=True):
+        twice += (xa - x0) * (yb - y0) - (xb - x0) * (ya - y0)
+    xs, ys = [v[0] for v in verts], [v[1] for v in verts]
+    scale = (max(xs) - min(xs)) ** 2 + (max(ys) - min(ys)) ** 2
+    # Collinear vertices leave rounding noise, not an exact 0.
+    if abs(twice) <= 1e-9 * scale:
+        return "of zero area (its vertices lie on one line)"
+    if twice < 0.0:
+        return f"clockwise (signed area {twice / 2:.6g} m^2)"
+    return None
+
+
 def _as_obstacles(value: Any) -> tuple[tuple[tuple[float, float], ...], ...]:
-    """Obstacle polygons as nested tuples of floats (hashable, JSON-able as lists)."""
+    """Obstacle polygons as nested tuples of floats (hashable, JSON-able as lists);
+    :class:`ObstacleError` for a polygon of >= 3 vertices that is not counter-clockwise."""
     allowed = (
         "a sequence of polygons, each a sequence of >= 2 (x, y) vertices in m, finite, "
         "within +-1000 m, no repeated consecutive vertex"
@@ -135,7 +176,48 @@ def _as_obstacles(value: Any) -> tuple[tuple[tuple[float, float], ...], ...]:
         if isinstance(err, ValueError) and str(err).startswith("config field"):
             raise
         _fail("obstacles", value, allowed)
+    for k, verts in enumerate(out):
+        problem = None if len(verts) == 2 else polygon_orientation_problem(verts)
+        if problem is not None:
+            raise ObstacleError(k, verts, problem)
     return tuple(out)
+
+
+#: Candidate actions closer than this (speed fraction, rad) count as the same: float
+#: noise (0.1 * 3 against 0.3, pi written out to 16 digits) must not pass as distinct.
+ACTION_TOLERANCE = 1e-9
+
+
+def _check_distinct_actions(speeds: tuple, headings: int, span: float) -> None:
+    """Refuse settings under which two discrete actions are the same velocity
+    (:mod:`crowdnav_gym.actions`): a repeated speed, or with several headings a fan of
+    zero width (every heading the goal direction) or of +-pi (its two ends both
+    straight back). A policy's argmax and the action mask would count them twice."""
+    ordered = sorted(speeds)
+    if any(b - a <= ACTION_TOLERANCE for a, b in zip(ordered, ordered[1:], strict=False)):
+        _fail(
+            "action_speeds",
+            speeds,
+            "distinct speed fractions in (0, 1] (a repeated one repeats its actions)",
+        )
+    if headings == 1:
+        return  # one heading, the goal direction, whatever the span
+    step = 2.0 * span / (headings - 1)
+    if step <= ACTION_TOLERANCE:
+        _fail(
+            "action_heading_span",
+            span,
+            f"a number in (0, pi) with action_headings={headings} (at 0 every heading is "
+            "the goal direction), or action_headings=1",
+        )
+    if 2.0 * (math.pi - span) <= ACTION_TOLERANCE:
+        _fail(
+            "action_heading_span",
+            span,
+            f"a number in (0, pi) with action_headings={headings} (at pi the fan's two "
+            "ends, -pi and +pi, are the same heading); for headings evenly all round, "
+            f"pi * (1 - 1 / action_headings) = {math.pi * (1 - 1 / headings):.10g}",
+        )
 
 
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
@@ -263,10 +345,12 @@ class CrowdNavConfig:
             automatically so that agent 0 moves at most half its radius per substep (a
             wall cannot be crossed between two substeps). 1..1000.
         obstacles: static polygons (m) added to every scene, each a tuple of (x, y)
-            vertices: counter-clockwise polygons are solid, clockwise ones enclosures,
-            two vertices a wall segment (the RVO2 convention, see
-            :mod:`crowdnav_gym.orca_obstacles`); default ``()``. Helpers to build them:
-            :func:`crowdnav_gym.maps.box`, :func:`crowdnav_gym.maps.segment`. Scenarios
+            vertices: a solid polygon, its vertices listed counter-clockwise, or two
+            vertices for a wall segment (the RVO2 convention, see
+            :mod:`crowdnav_gym.orca_obstacles`); default ``()``. A clockwise polygon
+            (an enclosure to RVO2, a wall to agent 0) or one of zero area is refused.
+            Helpers to build them: :func:`crowdnav_gym.maps.box`,
+            :func:`crowdnav_gym.maps.segment`. Scenarios
             ``"corridor" | "doorway" | "pillars"`` bring their own walls.
         planning_horizon: range of the feasible-direction ray cast and the farthest a
             subgoal lies (m, default 5, the paper's vehicle). (0, 100].
@@ -371,6 +455,7 @@ class CrowdNavConfig:
             _fail("action_speeds", speeds, "a non-empty tuple of speed fractions in (0, 1]")
         _check_int("action_headings", self.action_headings, 1, 360)
         _check_number("action_heading_span", self.action_heading_span, 0.0, math.pi)
+        _check_distinct_actions(speeds, self.action_headings, self.action_heading_span)
         check_crowd(self.crowd)
         if not isinstance(self.robot_visible, bool):
             _fail("robot_visible", self.robot_visible, "True or False")
@@ -412,19 +497,24 @@ class CrowdNavConfig:
         return {name: getattr(self, name) for name in REWARD_FIELDS}
 
     def replace(self, **changes: Any) -> CrowdNavConfig:
-        """A copy with ``changes`` applied (and validated)."""
+        """A copy with ``changes`` applied (and validated), rejecting unknown names with
+        the allowed list."""
+        _check_field_names(changes)
         return replace(self, **changes)
 
     @classmethod
     def from_kwargs(cls, **kwargs: Any) -> CrowdNavConfig:
         """Build from keyword arguments, rejecting unknown names with the allowed list."""
-        names = {f.name for f in fields(cls)}
-        unknown = sorted(set(kwargs) - names)
-        if unknown:
-            raise ValueError(
-                f"unknown config field(s) {unknown}; allowed: {', '.join(sorted(names))}"
-            )
+        _check_field_names(kwargs)
         for key in ("radius_range", "v_pref_range", "action_speeds"):
             if isinstance(kwargs.get(key), list):
                 kwargs[key] = tuple(kwargs[key])
         return cls(**kwargs)
+
+
+def _check_field_names(kwargs: dict[str, Any]) -> None:
+    # dataclasses.replace would say only "unexpected keyword argument", without the list.
+    names = {f.name for f in fields(CrowdNavConfig)}
+    unknown = sorted(set(kwargs) - names)
+    if unknown:
+        raise ValueError(f"unknown config field(s) {unknown}; allowed: {', '.join(sorted(names))}")

@@ -32,7 +32,7 @@ runs exactly the code it always ran. With obstacles:
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
@@ -90,10 +90,27 @@ class CrowdNavEnv(gym.Env):
 
     Construct with a :class:`CrowdNavConfig` (``config=``) or its fields as keyword
     arguments; ``case=`` fixes the scene (a :class:`crowdnav_gym.scenarios.Case`) for
-    every reset, and ``reset(options={"case": case})`` sets it for one episode.
+    every reset, and ``reset(options={"case": case})`` sets it for one episode
+    (``{"case": None}`` is the same as no option).
+
+    Where the fields come from, the first that sets them wins: keyword arguments, then
+    ``config=``, then the class's :attr:`id_defaults` (a registered id's own defaults:
+    ``CrowdNavDiffDrive-v0`` is :class:`CrowdNavDiffDriveEnv`), then the config's
+    defaults. An explicit config is whole: the id's defaults do not apply to it, so
+    ``gym.make("CrowdNavObstacles-v0", config=CrowdNavConfig(scenario="doorway"))`` is
+    the doorway, and ``gym.make("CrowdNavDiffDrive-v0", config=CrowdNavConfig())`` is
+    holonomic.
+
+    With ``render_mode="human"`` where matplotlib cannot open a window (its Agg
+    backend, as on a machine without a display), the env warns once, when it is made,
+    and renders nothing (as ``plt.show()`` does there), so that tools that try every
+    declared render mode (gymnasium's ``check_env``) run headless.
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+    #: Config fields that this env class sets unless ``config=`` is given (a
+    #: registered id's defaults, see :data:`crowdnav_gym.ENV_IDS`).
+    id_defaults: ClassVar[dict[str, Any]] = {}
 
     def __init__(
         self,
@@ -112,15 +129,11 @@ class CrowdNavEnv(gym.Env):
         if config is not None and kwargs:
             config = config.replace(**kwargs)
         elif config is None:
-            config = CrowdNavConfig.from_kwargs(**kwargs)
+            config = CrowdNavConfig.from_kwargs(**{**self.id_defaults, **kwargs})
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ValueError(f"render_mode {render_mode!r}; allowed: None | 'human' | 'rgb_array'")
         if case is not None and not isinstance(case, Case):
             raise ValueError(f"case: {type(case).__name__}; allowed: crowdnav_gym.Case")
-        if render_mode == "human":
-            from crowdnav_gym.render import check_can_show
-
-            check_can_show()  # at once, not at the first frame
         self.config = config
         self.render_mode = render_mode
         self.fixed_case = case
@@ -143,13 +156,26 @@ class CrowdNavEnv(gym.Env):
         self.world: World | None = None
         self._renderer = None
         self._window: Any = None
+        # Decided at once, not at the first frame. Without a window, a warning instead
+        # of an error: gymnasium's check_env makes the env in every declared mode, and
+        # matplotlib's own plt.show() warns and shows nothing there too.
+        self._can_show = self._human_window_opens()
+
+    def _human_window_opens(self) -> bool:
+        if self.render_mode != "human":
+            return False
+        from crowdnav_gym.render import warn_if_windowless
+
+        return warn_if_windowless()
 
     # -- Gymnasium API -------------------------------------------------------------
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
         super().reset(seed=seed)
-        case = _reset_options(options).get("case", self.fixed_case)
+        case = _reset_options(options).get("case")
+        if case is None:  # None as good as absent: the env's fixed case, if any
+            case = self.fixed_case
         if case is None:
             case = case_from_config(self.np_random, self.config)
         elif not isinstance(case, Case):
@@ -204,9 +230,12 @@ class CrowdNavEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         """The scene as an RGB array (H, W, 3) of uint8 for ``render_mode="rgb_array"``;
         for ``"human"``, shown in a matplotlib window (at each reset and step too, at the
-        env's ``render_fps``) and None; None without a render mode."""
+        env's ``render_fps``) and None, or only None where no window can open (the env
+        warned when it was made); None without a render mode."""
         if self.render_mode is None or self.world is None:
             return None
+        if self.render_mode == "human" and not self._can_show:
+            return None  # warned when the env was made; drawing would be for nobody
         if self._renderer is None:
             from crowdnav_gym.render import FrameRenderer
 
@@ -228,6 +257,20 @@ class CrowdNavEnv(gym.Env):
         if self._window is not None:
             self._window.close()
             self._window = None
+
+    def __getstate__(self) -> dict[str, Any]:
+        # The frame renderer is a cache (a frame depends on the world alone, and a new
+        # renderer draws the same one), and a window belongs to this process's display:
+        # neither is pickled (a SubprocVecEnv sends its envs to other processes).
+        state = self.__dict__.copy()
+        state["_renderer"] = None
+        state["_window"] = None
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        # The process it is unpickled in may have a display, or none, of its own.
+        self._can_show = self._human_window_opens()
 
     # -- helpers -------------------------------------------------------------------
     def action_velocity(self, action: Any) -> np.ndarray:
@@ -425,6 +468,20 @@ class CrowdNavEnv(gym.Env):
         if self.world is None:
             raise RuntimeError("trajectory() before reset()")
         return self.world.trajectory()
+
+
+class CrowdNavDiffDriveEnv(CrowdNavEnv):
+    """``CrowdNavDiffDrive-v0``: :class:`CrowdNavEnv` with ``vehicle="diff_drive"``
+    unless ``config=`` is given."""
+
+    id_defaults: ClassVar[dict[str, Any]] = {"vehicle": "diff_drive"}
+
+
+class CrowdNavObstaclesEnv(CrowdNavEnv):
+    """``CrowdNavObstacles-v0``: :class:`CrowdNavEnv` with ``scenario="pillars"`` unless
+    ``config=`` is given."""
+
+    id_defaults: ClassVar[dict[str, Any]] = {"scenario": "pillars"}
 
 
 #: The keys ``reset(options=...)`` takes.

@@ -20,10 +20,18 @@ radius, so neither collision nor norm terms can fire on them.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
 from crowdnav_gym.geometry import wrap_angle
+
+if TYPE_CHECKING:  # for annotations only: this module needs nothing but numpy
+    from crowdnav_gym.config import CrowdNavConfig
+    from crowdnav_gym.world import World
+
+#: numpy arrays or torch tensors: whatever slices and reshapes as numpy does.
+ArrayT = TypeVar("ArrayT")
 
 EGO_DIM = 6
 OTHER_DIM = 8
@@ -185,7 +193,9 @@ def _joint_state_of_one(
     return out
 
 
-def world_joint_states(world, agents: np.ndarray, config=None) -> np.ndarray:
+def world_joint_states(
+    world: World, agents: np.ndarray, config: CrowdNavConfig | None = None
+) -> np.ndarray:
     """:func:`joint_states` of a :class:`crowdnav_gym.world.World` for ``agents``, with
     the slot count and virtual distance of ``config`` (default: the world's)."""
     config = config or world.config
@@ -204,9 +214,9 @@ def world_joint_states(world, agents: np.ndarray, config=None) -> np.ndarray:
     )
 
 
-def split(js):
+def split(js: ArrayT) -> tuple[ArrayT, ArrayT]:
     """Ego block (..., 6) and neighbour blocks (..., K, 8) of flattened joint states
-    (numpy arrays or torch tensors)."""
+    (numpy arrays or torch tensors; views of the same kind)."""
     k = (js.shape[-1] - EGO_DIM) // OTHER_DIM
     return js[..., :EGO_DIM], js[..., EGO_DIM:].reshape(*js.shape[:-1], k, OTHER_DIM)
 

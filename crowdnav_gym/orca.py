@@ -599,6 +599,20 @@ class ORCACrowd:
         # crowd= for a vector of them) draws each env's noise from that env's seed.
         self._rngs: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
+    def __getstate__(self) -> dict[str, Any]:
+        # A WeakKeyDictionary cannot be pickled; its live (world, generator) pairs can.
+        # Pickled with the env that holds them, they are that env's world and its own
+        # np_random (pickle keeps the shared objects shared), so the unpickled env draws
+        # the same noise as the original would.
+        state = self.__dict__.copy()
+        state["_rngs"] = list(self._rngs.items())
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        pairs = state.pop("_rngs", [])
+        self.__dict__.update(state)
+        self._rngs = weakref.WeakKeyDictionary(pairs)
+
     def reset(self, world: Any, rng: np.random.Generator) -> None:
         self._rngs[world] = rng
 

@@ -65,7 +65,9 @@ def segment_edge_distance(a: np.ndarray, b: np.ndarray, edges: np.ndarray) -> np
     return np.where(crossing, 0.0, dist)
 
 
-def visible(a: np.ndarray, b: np.ndarray, edges: np.ndarray, clearance) -> np.ndarray:
+def visible(
+    a: np.ndarray, b: np.ndarray, edges: np.ndarray, clearance: float | np.ndarray
+) -> np.ndarray:
     """(M,) bool: a disc of radius ``clearance`` (m, scalar or (M,)) can slide from a[m]
     to b[m] without touching any edge."""
     if len(edges) == 0:
@@ -115,7 +117,7 @@ def paths_clear(paths: np.ndarray, radius: float, edges: np.ndarray) -> np.ndarr
 
 def disc_free_range(
     origins: np.ndarray,
-    radius,
+    radius: float | np.ndarray,
     angles: np.ndarray,
     edges: np.ndarray,
     max_range: float,

@@ -241,19 +241,43 @@ def _non_interactive_backends() -> set[str]:
     return {name.lower() for name in names}
 
 
-def check_can_show() -> None:
-    """``RuntimeError`` where pyplot's backend cannot open a window (Agg, the fallback
-    on a machine without a display), naming it and what to use instead."""
+def windowless_backend() -> str | None:
+    """The name of pyplot's backend where it cannot open a window (Agg, the fallback on
+    a machine without a display); None where it can."""
     import matplotlib.pyplot as plt
 
     backend = str(plt.get_backend())
-    if backend.lower() in _non_interactive_backends():
+    return backend if backend.lower() in _non_interactive_backends() else None
+
+
+def check_can_show() -> None:
+    """``RuntimeError`` where pyplot's backend cannot open a window (Agg, the fallback
+    on a machine without a display), naming it and what to use instead."""
+    backend = windowless_backend()
+    if backend is not None:
         raise RuntimeError(
             f"render_mode='human' shows the scene in a matplotlib window, which "
             f"matplotlib's backend {backend!r} cannot open (no display?); allowed here: "
             "render_mode='rgb_array' (frames as arrays) or None, or on a machine with a "
             "display an interactive backend, e.g. MPLBACKEND=TkAgg or QtAgg"
         )
+
+
+def warn_if_windowless() -> bool:
+    """Whether pyplot's backend can open a window; where it cannot, a ``UserWarning``
+    naming the backend, that nothing will be shown, and how to get frames or a window."""
+    backend = windowless_backend()
+    if backend is None:
+        return True
+    warnings.warn(
+        f"render_mode='human': matplotlib's backend {backend!r} cannot open a window (no "
+        "display?), so this env shows nothing; for frames as arrays use "
+        "render_mode='rgb_array', for a window run on a machine with a display with an "
+        "interactive backend, e.g. MPLBACKEND=TkAgg or QtAgg",
+        UserWarning,
+        stacklevel=4,  # the env's maker
+    )
+    return False
 
 
 class HumanWindow:
@@ -291,8 +315,8 @@ def plot_trajectory(
     *,
     label_every: float = 2.0,
     title: str | None = None,
-    ax=None,
-):
+    ax: Axes | None = None,
+) -> Figure:
     """Draw a finished episode like the paper's figures; save as PNG when ``path`` is
     given. Circles mark each agent every ``label_every`` seconds, with the time printed
     on agent 0's circles; stars mark goals. Returns the matplotlib Figure.

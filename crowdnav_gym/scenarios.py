@@ -34,7 +34,12 @@ MAX_SPEED = 100.0
 class Case:
     """One scene: ``start`` and ``goal`` (n, 2) in m, ``radius`` (n,) in m,
     ``v_pref`` (n,) in m/s. Agent 0 is the controlled agent. ``obstacles``: static
-    polygons of the scene (m; see :mod:`crowdnav_gym.maps`), default none."""
+    polygons of the scene (m; see :mod:`crowdnav_gym.maps`), default none: each a
+    wall segment (two vertices) or a solid polygon with its vertices listed
+    counter-clockwise.
+
+    Two cases are equal when every field is, the arrays by value; equal cases hash
+    alike, so cases work in sets, as dict keys and with ``list.index``."""
 
     start: np.ndarray
     goal: np.ndarray
@@ -87,11 +92,20 @@ class Case:
         _check_physical(arrays["start"], arrays["goal"], arrays["radius"])
         for key, a in arrays.items():
             object.__setattr__(self, key, a)
-        if self.obstacles:
-            from crowdnav_gym.config import _as_obstacles
+        if self.obstacles is None or _is_empty(self.obstacles):
+            # Stored as the default (), so that equality, hashing and the env's
+            # per-map crowds see one value for "no obstacles".
+            object.__setattr__(self, "obstacles", ())
+        else:
+            from crowdnav_gym.config import ObstacleError, _as_obstacles
 
             try:
                 polys = _as_obstacles(self.obstacles)
+            except ObstacleError as err:
+                raise ValueError(
+                    f"case field 'obstacles': obstacle {err.index} {err.polygon}: "
+                    f"{err.problem}; allowed: {err.allowed}"
+                ) from None
             except ValueError:
                 raise ValueError(
                     "case field 'obstacles': allowed: polygons of >= 2 finite (x, y) "
@@ -102,6 +116,21 @@ class Case:
             # config.obstacles added (dataclasses.replace), which runs this check again
             # on the whole scene.
             _check_clear_of_obstacles(self.start, self.goal, self.radius, polys)
+
+    def __eq__(self, other: object) -> bool:
+        # The generated __eq__ compares the arrays with ==, whose truth is ambiguous.
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return (
+            self.name == other.name
+            and self.obstacles == other.obstacles
+            and all(np.array_equal(getattr(self, k), getattr(other, k)) for k in _ARRAYS)
+        )
+
+    def __hash__(self) -> int:
+        # Python floats, not the arrays' bytes: -0.0 == 0.0 must hash alike.
+        arrays = (tuple(getattr(self, k).ravel().tolist()) for k in _ARRAYS)
+        return hash((self.name, self.obstacles, *arrays))
 
     @property
     def num_agents(self) -> int:
@@ -120,6 +149,18 @@ class Case:
             name=self.name + "-reflected",
             obstacles=obstacles,
         )
+
+
+#: The array fields of a Case.
+_ARRAYS = ("start", "goal", "radius", "v_pref")
+
+
+def _is_empty(obstacles: object) -> bool:
+    """Whether ``obstacles`` is an empty sequence (or array) of polygons."""
+    try:
+        return len(obstacles) == 0  # type: ignore[arg-type]
+    except TypeError:
+        return False
 
 
 #: Slack (m) of the overlap test: starts exactly in contact (gap 0, which the world does

@@ -615,11 +615,13 @@ def test_r_norm_is_settled_by_the_farthest_any_action_takes_the_agent_from_its_g
     for dg, possible in [(3.2, True), (3.0 + 1e-6, True), (3.0 - 1e-6, False), (2.0, False)]:
         assert bool(la.norm_possible(state(dg))[0]) is possible
         assert bool((la.norm_penalty(state(dg)) < 0).any()) is possible
-    # Candidates that can head away from the goal (a fan of +-180 degrees) take the
-    # agent from 2.8 m past 3 m within the 0.5 s of samples: backing away from a walker
-    # who heads for the agent's goal ahead of it on its right puts the walker in the
-    # passing set, so nothing is settled; the default fan only nears the goal.
-    back = Lookahead(cfg.replace(action_heading_span=math.pi), horizon=2.0, norm_window=0.5)
+    # Candidates that can head away from the goal (a fan of +-160 degrees, headings all
+    # round) take the agent from 2.8 m past 3 m within the 0.5 s of samples: backing away
+    # from a walker who heads for the agent's goal ahead of it on its right puts the
+    # walker in the passing set, so nothing is settled; the default fan only nears the
+    # goal.
+    span = math.pi * (1 - 1 / 9)
+    back = Lookahead(cfg.replace(action_heading_span=span), horizon=2.0, norm_window=0.5)
     assert back.norm_possible(state(2.8, 1.0))[0]
     assert (back.norm_penalty(state(2.8, 1.0)) < 0).any()
     assert not la.norm_possible(state(2.8, 1.0))[0]

@@ -1,5 +1,6 @@
-"""render_mode="human" in a matplotlib window (no pygame), refused at once where no
-window can open; and drawing leaves pyplot's backend, the user's, as it was."""
+"""render_mode="human" in a matplotlib window (no pygame), warned about at once and
+drawing nothing where no window can open; and drawing leaves pyplot's backend, the
+user's, as it was."""
 
 import os
 import subprocess
@@ -15,13 +16,35 @@ import crowdnav_gym  # noqa: F401  (registers CrowdNav-v0)
 from crowdnav_gym import render
 
 
-def test_human_mode_without_a_window_is_refused_when_the_env_is_made():
+def test_human_mode_without_a_window_warns_when_the_env_is_made_and_shows_nothing():
     # The suite runs on Agg, as a machine without a display does.
     assert plt.get_backend().lower() == "agg"
-    with pytest.raises(
-        RuntimeError, match=r"(?i)backend 'agg' cannot open.*render_mode='rgb_array'"
+    with pytest.warns(
+        UserWarning, match=r"(?i)backend 'agg' cannot open a window.*render_mode='rgb_array'"
     ):
-        gym.make("CrowdNav-v0", render_mode="human")
+        env = gym.make("CrowdNav-v0", render_mode="human")
+    figures = plt.get_fignums()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # nor a warning per frame
+        env.reset(seed=0)
+        env.step(0)
+        assert env.render() is None
+    assert env.unwrapped._window is None and env.unwrapped._renderer is None
+    assert plt.get_fignums() == figures
+    env.close()
+    # The window itself, asked for directly, still refuses.
+    with pytest.raises(RuntimeError, match=r"(?i)backend 'agg' cannot open"):
+        render.HumanWindow(10)
+
+
+def test_gymnasiums_check_env_passes_headless_with_its_default_arguments():
+    # It makes the env in every declared render mode, "human" included.
+    from gymnasium.utils.env_checker import check_env
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        for env_id in crowdnav_gym.ENV_IDS:
+            check_env(gym.make(env_id).unwrapped)
 
 
 def test_human_mode_shows_each_reset_and_step_at_the_envs_rate(monkeypatch):
