@@ -63,6 +63,8 @@ class Policy(ABC):
             a = self.act_batch(obs)
         else:
             a = self.act_batch(obs, action_mask=action_mask)
+        if len(obs):
+            self.check_actions(a, len(obs))
         if self.config.action_type == "continuous":
             vel = self.unit_actions[a] if a.ndim == 1 else a
             return vel[0].astype(np.float32) if single else vel.astype(np.float32)
@@ -85,7 +87,9 @@ class Policy(ABC):
 
     def world_velocities(self, world: World, agents: np.ndarray, a: np.ndarray) -> np.ndarray:
         """World-frame velocities (m/s) of ``agents`` for the outputs ``a`` of
-        ``act_batch``: action indices, or goal-frame velocities in units of v_pref."""
+        ``act_batch``: action indices, or goal-frame velocities in units of v_pref
+        (checked, :meth:`check_actions`)."""
+        self.check_actions(a, len(agents))
         unit = self.unit_actions[a] if a.ndim == 1 else a
         theta = goal_frames(world.pos[agents], world.goal[agents], world.heading[agents])
         return to_world(unit, theta, world.v_pref[agents])
@@ -95,6 +99,58 @@ class Policy(ABC):
         return world_joint_states(world, agents, self.config)
 
     # -- validation ---------------------------------------------------------------
+    def check_actions(self, a: Any, batch: int) -> None:
+        """``ValueError`` naming this policy for outputs ``a`` of ``act_batch`` for
+        ``batch`` joint states that are not action indices: integers of shape (batch,) in
+        [0, num_actions); or, for a continuous config, goal-frame velocities (units of
+        v_pref) of shape (batch, 2) with each component in [-1, 1]. Unchecked, a negative
+        index picks a candidate from the end of the set, a short array drives the wrong
+        agents, and the rest fail deep inside numpy, where nothing names the policy."""
+        n = len(self.unit_actions)
+        if isinstance(a, np.ndarray) and a.shape == (batch,) and a.dtype.kind in "iu":
+            # Single queries and small batches: Python comparisons cost a fraction of
+            # numpy's min and max (a few us each), which a value policy's act would feel.
+            if batch <= 16:
+                if all(0 <= i < n for i in a.tolist()):
+                    return
+            elif a.min() >= 0 and a.max() < n:
+                return
+        continuous = self.config.action_type == "continuous"
+        if (
+            continuous
+            and isinstance(a, np.ndarray)
+            and a.shape == (batch, 2)
+            and a.dtype.kind == "f"
+            # NaN compares false: one reduction tests finiteness and range together.
+            and (batch == 0 or np.abs(a).max() <= 1.0 + 1e-6)
+        ):
+            return
+        raise ValueError(self._bad_actions(a, batch, n, continuous))
+
+    def _bad_actions(self, a: Any, batch: int, n: int, continuous: bool) -> str:
+        """The message of :meth:`check_actions` for outputs ``a`` that fail it."""
+        name = self.name if self.name and self.name != Policy.name else type(self).__name__
+        allowed = f"integer action indices of shape ({batch},) in [0, {n})"
+        if continuous:
+            allowed += (
+                f", or goal-frame velocities in units of v_pref, floats of shape ({batch}, 2) "
+                "with each component in [-1, 1]"
+            )
+        if not isinstance(a, np.ndarray):
+            got = f"type {type(a).__name__}"
+            allowed = f"a numpy array of {allowed}"
+        elif continuous and a.shape == (batch, 2) and a.dtype.kind == "f":
+            row = int(np.flatnonzero(~(np.abs(a) <= 1.0 + 1e-6).all(axis=1))[0])
+            got = f"velocity {a[row].tolist()} for joint state {row}"
+        elif a.shape != (batch,):
+            got = f"shape {a.shape} for {batch} joint states"
+        elif a.dtype.kind not in "iu":
+            got = f"dtype {a.dtype}"
+        else:
+            row = int(np.flatnonzero((a < 0) | (a >= n))[0])
+            got = f"action {int(a[row])} for joint state {row}"
+        return f"{name}: act_batch returned {got}; allowed: {allowed}"
+
     def check_observations(self, observations: Any) -> tuple[np.ndarray, bool]:
         """Observations as float64 (B, D); raises ``ValueError`` naming what is wrong."""
         try:

@@ -20,12 +20,13 @@ from typing import Any
 
 import numpy as np
 
-from agents import load_policy
+from agents import POLICY_NAMES, load_policy
 from agents.base import Policy
 from agents.paths import file_in_the_way
 from agents.rollout import simulate
 from crowdnav_gym import metrics
 from crowdnav_gym.config import CrowdNavConfig, is_integer
+from crowdnav_gym.crowd import Crowd
 from crowdnav_gym.scenarios import Case
 
 _WORKER: dict[str, Any] = {}
@@ -48,8 +49,43 @@ def _run(args: tuple[int, Case, int]) -> tuple[int, metrics.CaseMetrics]:
     return i, metrics.case_metrics(ro.trajectory)
 
 
+def _check_policy(policy: Any) -> None:
+    """``TypeError`` for a ``policy`` that :func:`evaluate` cannot run: the rollouts call
+    its ``velocities(world, agents)`` (and ``reset(world, rng)`` where it has one) at
+    every step of every case, so a class, a function or an object without them would
+    fail only there, deep in the first rollout."""
+    if isinstance(policy, str):
+        return  # load_policy names an unknown one before any case runs
+    allowed = (
+        f"a policy name for agents.load_policy ({', '.join(map(repr, POLICY_NAMES))}), an "
+        "agents.Policy (e.g. agents.load_policy('orca')) or a crowd object with "
+        "velocities(world, agents) (crowdnav_gym.crowd.Crowd; reset(world, rng) optional)"
+    )
+    if isinstance(policy, type):
+        got = f"the class {policy.__name__}, not an instance (pass {policy.__name__}())"
+    elif not callable(getattr(policy, "velocities", None)):
+        got = type(policy).__name__
+        if callable(policy):
+            # A function of observations is the likeliest mistake: say what wraps one.
+            allowed += "; to evaluate a function of observations, subclass agents.Policy"
+            allowed += " with it as act_batch"
+    elif getattr(policy, "reset", None) is not None and not callable(policy.reset):
+        got = f"{type(policy).__name__} whose reset is not callable"
+    else:
+        return
+    raise TypeError(f"evaluate: policy is {got}; allowed: {allowed}")
+
+
+def _name(policy: Any) -> str:
+    """``policy``'s name for the results: its ``name``, else its class's (the Crowd
+    protocol asks for no name)."""
+    if isinstance(policy, str):
+        return policy
+    return getattr(policy, "name", None) or type(policy).__name__
+
+
 def evaluate(
-    policy: str | Policy,
+    policy: str | Policy | Crowd,
     cases: Iterable[Case],
     config: CrowdNavConfig | None = None,
     processes: int = 1,
@@ -57,11 +93,13 @@ def evaluate(
     weights: str | None = None,
     policy_options: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Table 1 metrics of ``policy`` (a name of :data:`agents.POLICY_NAMES` or a
-    :class:`Policy`) over ``cases``; worker processes need a policy name.
+    """Table 1 metrics of ``policy`` (a name of :data:`agents.POLICY_NAMES`, a
+    :class:`Policy` or any :class:`crowdnav_gym.crowd.Crowd`) over ``cases``; worker
+    processes need a policy name. ``TypeError`` for anything else, before any case runs.
     ``policy_options`` are :func:`agents.load_policy`'s ``lookahead_reward`` and
     ``norm_window`` for a policy given by name, e.g. ``{"lookahead_reward":
     {"norm_penalty": -0.1}}``."""
+    _check_policy(policy)
     options = dict(policy_options or {})
     unknown = sorted(set(options) - {"lookahead_reward", "norm_window"})
     if unknown:
@@ -108,9 +146,8 @@ def evaluate(
         _WORKER["config"] = config
         results = dict(map(_run, jobs))
     per_case = [results[i] for i in range(len(cases))]
-    name = policy if isinstance(policy, str) else policy.name
     return {
-        "policy": name,
+        "policy": _name(policy),
         "summary": metrics.summarize(per_case),
         "cases": [asdict(m) for m in per_case],
     }

@@ -129,6 +129,9 @@ def simulate_many(
                 [crowd.joint_states(ep.world, a) for ep, a in zip(running, idx, strict=True)]
             )
         actions = crowd.act_batch(js)
+        # Before the per-case slices: a bare int or a short array would fail in them or
+        # be reported with one case's counts.
+        crowd.check_actions(actions, len(js))
         start = 0
         for ep, ids in zip(running, idx, strict=True):
             mine = actions[start : start + len(ids)]

@@ -47,7 +47,7 @@ from agents.sb3.experience import ExperienceSet, find_values
 from agents.sb3.model_files import check_load_env, crowdnav_config, model_source, read_model, rewind
 from agents.sb3.policies import LEGACY_LOOKAHEAD, LOOKAHEAD_DEFAULTS, ValueNetPolicy
 from crowdnav_gym import metrics, scenarios
-from crowdnav_gym.config import CrowdNavConfig, is_integer
+from crowdnav_gym.config import MAP_SCENARIOS, SCENARIOS, CrowdNavConfig, is_integer
 from crowdnav_gym.crowd import make_crowd
 from crowdnav_gym.scenarios import Case
 
@@ -177,6 +177,29 @@ def _restore_experience(e: ExperienceSet, state: dict[str, Any], what: str, name
     e.add(states, values)
 
 
+def check_open_space(config: CrowdNavConfig, where: str) -> None:
+    """``ValueError``, starting with ``where``, for a config whose scenes have static
+    obstacles (a map scenario or ``obstacles``). Algorithm 1's training and validation
+    cases (:func:`crowdnav_gym.scenarios.mixed_case`, :func:`validation_cases`) are open
+    space whatever the config, since the value network sees no static obstacles (nor may
+    a value-policy crowd walk among them, :func:`crowdnav_gym.crowd.reset_crowd`); a
+    model would train without a wall in sight while its config said otherwise."""
+    found = []
+    if config.scenario in MAP_SCENARIOS:
+        found.append(f"scenario {config.scenario!r}")
+    if config.obstacles:
+        k = len(config.obstacles)
+        found.append(f"obstacles ({k} polygon{'' if k == 1 else 's'})")
+    if found:
+        open_space = " | ".join(repr(s) for s in SCENARIOS if s not in MAP_SCENARIOS)
+        raise ValueError(
+            f"{where}: the env's config has {' and '.join(found)}; V-learning trains in "
+            "open space, because the value network sees no static obstacles; allowed: "
+            f"scenario {open_space} with obstacles=() (the trained policy then drives "
+            "agent 0 among walls with info['action_mask'])"
+        )
+
+
 def validation_cases(config: CrowdNavConfig, num_random: int = 10, seed: int = 12345) -> list[Case]:
     """The fixed validation set: the symmetric canonical cases (passing, crossing,
     overtaking, a 4-agent swap) and ``num_random`` random cases with their reflections."""
@@ -286,7 +309,7 @@ class VLearning(BaseAlgorithm):
         _check_settings(settings)
         # An env id (str) is made by SB3 below; _env_config checks what it makes.
         if env is not None and not isinstance(env, str):
-            crowdnav_config(env)
+            check_open_space(crowdnav_config(env), "VLearning")
         # The lookahead's horizons are saved with the model, so that a checkpoint resumes
         # with the horizons it was trained with, whatever the defaults later become.
         policy_kwargs = {**LOOKAHEAD_DEFAULTS, **(policy_kwargs or {})}
@@ -383,7 +406,9 @@ class VLearning(BaseAlgorithm):
         """The env's config; for a model loaded without an env, the config it was saved
         with."""
         if self.env is not None:
-            return crowdnav_config(self.env)
+            config = crowdnav_config(self.env)
+            check_open_space(config, "VLearning")
+            return config
         saved = getattr(self, "env_config", None)
         if saved is None:
             raise ValueError(
@@ -406,14 +431,16 @@ class VLearning(BaseAlgorithm):
         """SB3's ``load``, with the file and the env checked first. Raises
         ``FileNotFoundError`` for a missing file and ``ValueError`` naming the file for
         anything but a model zip of :meth:`save` (a weight file, a corrupt zip, another
-        algorithm's model), for an env that is not CrowdNav or has another slot count or
-        action set than the model, and for a setting in ``kwargs`` out of its range, or
-        a training state of a later version than this code's. A zip saved before the
-        training state was kept loads with an :class:`IncompleteCheckpointWarning`."""
+        algorithm's model), for an env that is not CrowdNav, has another slot count or
+        action set than the model or static obstacles (:func:`check_open_space`), and for
+        a setting in ``kwargs`` out of its range, or a training state of a later version
+        than this code's. A zip saved before the training state was kept loads with an
+        :class:`IncompleteCheckpointWarning`."""
         source, name = model_source(path)
         data = read_model(source, name, custom_objects)
         if env is not None:
             check_load_env(name, data, env)
+            check_open_space(crowdnav_config(env), "VLearning.load")
         # SB3 sets ``kwargs`` on the loaded model as they are: check those with ranges.
         for key, value in kwargs.items():
             if key in SETTING_RANGES:
@@ -514,9 +541,13 @@ class VLearning(BaseAlgorithm):
         """SB3's ``set_env``, for an env with the model's config only: Algorithm 1 runs its
         episodes in the world of the config the model was built or loaded with, so another
         env's (more agents, another norm) would not be what it trains on. ``ValueError``
-        naming the settings that differ; ``VLearning.load(path, env=env)`` takes the
-        env's config for a saved model."""
+        naming the settings that differ, or the static obstacles of a config with them
+        (:func:`check_open_space`); ``VLearning.load(path, env=env)`` takes the env's
+        config for a saved model."""
         env_config = crowdnav_config(env)
+        # Before the comparison: a model saved under such a config (before this check)
+        # would otherwise be given its env back.
+        check_open_space(env_config, "VLearning.set_env")
         if hasattr(self, "config"):
             ours, theirs = self.config.to_dict(), env_config.to_dict()
             differ = [k for k in ours if ours[k] != theirs.get(k)]

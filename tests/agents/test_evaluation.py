@@ -1,4 +1,5 @@
 import math
+import re
 
 import numpy as np
 import pytest
@@ -100,3 +101,48 @@ def test_evaluate_takes_a_generator_of_cases_and_one_agent_cases_have_no_separat
     assert np.isnan(s["min_sep_p10"]) and np.isnan(s["min_sep_avg"])
     with pytest.raises(TypeError, match="evaluate: cases is int; allowed: test cases"):
         evaluate("orca", 3)
+
+
+class StraightCrowd:
+    """A crowd as the protocol allows it: velocities() alone, no name."""
+
+    def velocities(self, world, agents):
+        return world.preferred_velocities(agents)
+
+
+def test_a_crowd_object_without_a_name_is_evaluated_under_its_class_name():
+    cfg, cases = _cases()
+    res = evaluate(StraightCrowd(), cases[:1], cfg)
+    assert res["policy"] == "StraightCrowd" and res["summary"]["cases"] == 1
+
+
+def _uncallable_reset():
+    crowd = StraightCrowd()
+    crowd.reset = 1
+    return crowd
+
+
+@pytest.mark.parametrize(
+    ("policy", "got"),
+    [
+        (lambda obs: 0, "function; allowed: .*subclass agents.Policy with it as act_batch"),
+        (StraightCrowd, r"the class StraightCrowd, not an instance \(pass StraightCrowd\(\)\)"),
+        (object(), "object; allowed"),
+        (None, "NoneType; allowed"),
+        (_uncallable_reset(), "StraightCrowd whose reset is not callable"),
+    ],
+)
+def test_what_evaluate_cannot_run_is_refused_before_any_case(policy, got):
+    cfg, cases = _cases()
+    read = []
+
+    def one_by_one():  # records how far evaluate read its cases
+        for c in cases:
+            read.append(c)
+            yield c
+
+    with pytest.raises(TypeError, match=f"^evaluate: policy is {got}") as err:
+        evaluate(policy, one_by_one(), cfg)
+    allowed = r"allowed: a policy name for agents.load_policy \('orca', .*an agents.Policy"
+    assert re.search(allowed, str(err.value)) and "velocities(world, agents)" in str(err.value)
+    assert read == []

@@ -4,6 +4,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 from agents.rollout import simulate
 from agents.sb3 import ValueNetPolicy, VLearning
@@ -484,3 +485,42 @@ def test_a_callback_that_stops_learning_still_gets_the_episodes_records_written(
     model.set_logger(Logger(None, [HumanOutputFormat(out)]))
     model.learn(5, callback=StopNow(), log_interval=100)
     assert model.num_timesteps == 1 and "loss" in out.getvalue()
+
+
+SQUARE = [[(1.0, 1.0), (2.0, 1.0), (2.0, 2.0), (1.0, 2.0)]]
+OPEN_SPACE = (
+    r"V-learning trains in open space, because the value network sees no static obstacles; "
+    r"allowed: scenario 'random' \| 'passing' \| .* with obstacles=\(\)"
+)
+
+
+@pytest.mark.parametrize(
+    ("make", "found"),
+    [
+        (lambda: "CrowdNavObstacles-v0", "scenario 'pillars'"),  # an id, made by SB3
+        (lambda: gym.make("CrowdNavObstacles-v0"), "scenario 'pillars'"),
+        (lambda: small_env(scenario="corridor"), "scenario 'corridor'"),
+        (lambda: small_env(scenario="doorway"), "scenario 'doorway'"),
+        (lambda: small_env(obstacles=SQUARE), r"obstacles \(1 polygon\)"),
+        (
+            lambda: DummyVecEnv([lambda: small_env(scenario="pillars", obstacles=SQUARE * 2)]),
+            r"scenario 'pillars' and obstacles \(2 polygons\)",
+        ),
+    ],
+)
+def test_vlearning_refuses_an_env_with_static_obstacles(make, found):
+    """Algorithm 1's training and validation cases are open space whatever the config:
+    it would train without a wall in sight while the config said otherwise."""
+    with pytest.raises(ValueError, match=f"^VLearning: the env's config has {found}; {OPEN_SPACE}"):
+        VLearning("ValueNetPolicy", make())
+
+
+def test_load_and_set_env_refuse_an_env_with_static_obstacles(tmp_path):
+    model = tiny_model(small_env())
+    model.save(tmp_path / "m.zip")
+    with pytest.raises(ValueError, match=f"^VLearning.load: .*scenario 'pillars'; {OPEN_SPACE}"):
+        VLearning.load(tmp_path / "m.zip", env=small_env(scenario="pillars"))
+    with pytest.raises(ValueError, match=f"^VLearning.set_env: .*obstacles .*; {OPEN_SPACE}"):
+        model.set_env(small_env(obstacles=SQUARE))
+    # Open-space scenarios other than the random one are still taken.
+    VLearning.load(tmp_path / "m.zip", env=small_env(scenario="crossing"))
