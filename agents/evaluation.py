@@ -108,6 +108,12 @@ def evaluate(
         )
     if options and not isinstance(policy, str):
         raise ValueError("evaluate: policy_options apply to a policy given by name")
+    if weights is not None and not isinstance(policy, str):
+        # A policy object has its network already: the file would go unread.
+        raise ValueError(
+            f"evaluate: weights={weights!r} with a policy object; allowed: weights with a "
+            "policy name, or agents.load_policy(name, weights=...) passed as the policy"
+        )
     if isinstance(cases, (str, bytes)) or not isinstance(cases, Iterable):
         raise TypeError(
             f"evaluate: cases is {type(cases).__name__}; allowed: test cases "

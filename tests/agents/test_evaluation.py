@@ -146,3 +146,10 @@ def test_what_evaluate_cannot_run_is_refused_before_any_case(policy, got):
     allowed = r"allowed: a policy name for agents.load_policy \('orca', .*an agents.Policy"
     assert re.search(allowed, str(err.value)) and "velocities(world, agents)" in str(err.value)
     assert read == []
+
+
+def test_weights_with_a_policy_object_are_refused_not_ignored():
+    policy = agents.load_policy("sa-cadrl-none")
+    cases = scenarios.test_set(1, 2, 0)
+    with pytest.raises(ValueError, match="weights='w.pt' with a policy object"):
+        evaluate(policy, cases, weights="w.pt")
