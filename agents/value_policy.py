@@ -384,15 +384,15 @@ class ValuePolicy(Policy):
             q = np.where(mask, q, -np.inf)
         if pruned:
             q = self._with_norm_where_it_counts(obs, q)
-        q, mask = self._without_collisions(obs, q, mask, complete=not pruned)
-        if self.lookahead.compiled_step_for(q):
-            # Both tests below at once, compiled; in the common case neither applies and
-            # the argmax stands.
+        if self.lookahead.compiled_step_for(q) and self._stand is not None:
+            # The tests below at once, compiled; in the common case none applies and the
+            # argmax stands. A row whose best score is not positive sets may_win, so no
+            # row is left where the collision rule could apply either.
             best = np.empty(len(q), dtype=np.int64)
-            stand = -1 if self._stand is None else self._stand
-            may_win, tied = lookahead_module._step_kernel.scan(q, stand, best, q.shape)
+            may_win, tied = lookahead_module._step_kernel.scan(q, self._stand, best, q.shape)
             if not (may_win or tied):
                 return best
+        q, mask = self._without_collisions(obs, q, mask, complete=not pruned)
         return self._break_ties(obs, self._rescore_standing(obs, q, mask, complete=not pruned))
 
     def _without_collisions(
