@@ -703,7 +703,8 @@ class Lookahead:
         old = js[:, EGO_DIM:].reshape(b, k, OTHER_DIM).transpose(2, 1, 0)[..., None]
         wx, wy = old[OVX] - ux, old[OVY] - uy  # (K, B, A)
         until = np.minimum(dt, within) + np.zeros_like(ux)
-        if arrives is not None:
+        # As _step_reward: only over a horizon of several steps does arrival end it.
+        if arrives is not None and self._long:
             until = np.where(arrives, np.minimum(frac * dt, until), until)
         contact = time_to_contact(old[PX], old[PY], wx, wy, old[OR] + r, until)
         return ((contact <= until) & (old[BON] > 0.5)).any(axis=0)

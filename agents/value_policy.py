@@ -374,8 +374,10 @@ class ValuePolicy(Policy):
 
     def greedy(self, obs: np.ndarray, action_mask: Any = None) -> np.ndarray:
         """The best feasible action (B,) of each joint state (B, D), without exploration:
-        argmax of :meth:`action_values`. R_norm is computed only for the actions that
-        can still win (:meth:`_with_norm_where_it_counts`)."""
+        argmax of :meth:`action_values`, except where that is a step into an imminent
+        collision and another way avoids it (:meth:`_without_collisions`). R_norm is
+        computed only for the actions that can still win
+        (:meth:`_with_norm_where_it_counts`)."""
         pruned = self._adds_norm_last()
         # Standing is rescored below, only where that can change the choice.
         q = self._values_before_norm(obs) if pruned else self._scores(obs)

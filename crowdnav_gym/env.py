@@ -269,8 +269,12 @@ class CrowdNavEnv(gym.Env):
 
     def __setstate__(self, state: dict[str, Any]) -> None:
         self.__dict__.update(state)
-        # The process it is unpickled in may have a display, or none, of its own.
-        self._can_show = self._human_window_opens()
+        # The process it is unpickled in may have a display, or none, of its own; the
+        # user was warned when the env was made, once.
+        if self.render_mode == "human":
+            from crowdnav_gym.render import windowless_backend
+
+            self._can_show = windowless_backend() is None
 
     # -- helpers -------------------------------------------------------------------
     def action_velocity(self, action: Any) -> np.ndarray:

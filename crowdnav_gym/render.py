@@ -275,9 +275,23 @@ def warn_if_windowless() -> bool:
         "render_mode='rgb_array', for a window run on a machine with a display with an "
         "interactive backend, e.g. MPLBACKEND=TkAgg or QtAgg",
         UserWarning,
-        stacklevel=4,  # the env's maker
+        stacklevel=_callers_level(),
     )
     return False
+
+
+def _callers_level() -> int:
+    """warnings.warn's stacklevel for the user's line that made the env: the first frame
+    outside this package and gymnasium (gym.make adds frames of its own)."""
+    import sys
+
+    frame, level = sys._getframe(2), 2  # the caller of warn_if_windowless
+    while frame is not None:
+        module = frame.f_globals.get("__name__", "")
+        if module.split(".")[0] not in ("crowdnav_gym", "gymnasium"):
+            return level
+        frame, level = frame.f_back, level + 1
+    return level
 
 
 class HumanWindow:

@@ -415,7 +415,9 @@ class VLearning(BaseAlgorithm):
                 "VLearning needs an env (CrowdNav-v0) to read its config from (models saved "
                 "before the config was stored with them load only with env=...)"
             )
-        return CrowdNavConfig.from_kwargs(**saved)
+        config = CrowdNavConfig.from_kwargs(**saved)
+        check_open_space(config, "VLearning")
+        return config
 
     @classmethod
     def load(  # type: ignore[override]

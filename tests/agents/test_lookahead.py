@@ -625,3 +625,20 @@ def test_r_norm_is_settled_by_the_farthest_any_action_takes_the_agent_from_its_g
     assert back.norm_possible(state(2.8, 1.0))[0]
     assert (back.norm_penalty(state(2.8, 1.0)) < 0).any()
     assert not la.norm_possible(state(2.8, 1.0))[0]
+
+
+def test_collisions_of_a_one_step_lookahead_count_contact_after_arrival_as_step_does():
+    """Over one env step, arrival does not end the step's contact test (only a longer
+    horizon's): a straight step that arrives and touches a neighbour is a collision."""
+    from crowdnav_gym.joint_state import BON, DA, DG, EGO_DIM, OR, OTHER_DIM, PX, VPREF, R
+
+    cfg = CrowdNavConfig(num_agents=2, num_slots=1)
+    la = Lookahead(cfg)  # horizon: one env step
+    js = np.zeros((1, EGO_DIM + OTHER_DIM))
+    js[0, DG], js[0, VPREF], js[0, R] = cfg.goal_tolerance + 0.05, 1.0, 0.3
+    nb = js[0, EGO_DIM:]
+    nb[PX], nb[OR], nb[BON], nb[DA] = 0.67, 0.3, 1.0, 0.67
+    _, reward, _, terminal = la.step(js)
+    straight = int(np.argmin(np.hypot(*(la.actions_np - [1.0, 0.0]).T)))
+    assert terminal[0, straight] and reward[0, straight] < 0
+    assert la.collisions(js, 0.5)[0, straight]

@@ -524,3 +524,8 @@ def test_load_and_set_env_refuse_an_env_with_static_obstacles(tmp_path):
         model.set_env(small_env(obstacles=SQUARE))
     # Open-space scenarios other than the random one are still taken.
     VLearning.load(tmp_path / "m.zip", env=small_env(scenario="crossing"))
+    # A model without an env takes the config it was saved with, and checks it too.
+    bare = VLearning.load(tmp_path / "m.zip")
+    bare.env_config = {**bare.env_config, "scenario": "pillars"}
+    with pytest.raises(ValueError, match=f"^VLearning: .*scenario 'pillars'; {OPEN_SPACE}"):
+        bare._env_config()

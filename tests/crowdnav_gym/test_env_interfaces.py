@@ -96,6 +96,8 @@ def test_human_mode_env_pickles_without_its_window():
         warnings.simplefilter("ignore", UserWarning)  # no window on the suite's Agg
         env = gym.make("CrowdNav-v0", render_mode="human")
         env.reset(seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # warned once, when it was made
         copy = pickle.loads(pickle.dumps(env))
     assert copy.unwrapped._window is None and copy.render() is None
 

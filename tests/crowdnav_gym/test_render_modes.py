@@ -21,8 +21,10 @@ def test_human_mode_without_a_window_warns_when_the_env_is_made_and_shows_nothin
     assert plt.get_backend().lower() == "agg"
     with pytest.warns(
         UserWarning, match=r"(?i)backend 'agg' cannot open a window.*render_mode='rgb_array'"
-    ):
+    ) as caught:
         env = gym.make("CrowdNav-v0", render_mode="human")
+    # Pointed at the line that made it, not into gymnasium or the env.
+    assert [w.filename for w in caught] == [__file__]
     figures = plt.get_fignums()
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # nor a warning per frame
