@@ -90,6 +90,13 @@ class Policy(ABC):
         ``act_batch``: action indices, or goal-frame velocities in units of v_pref
         (checked, :meth:`check_actions`)."""
         self.check_actions(a, len(agents))
+        return self.world_velocities_unchecked(world, agents, a)
+
+    def world_velocities_unchecked(
+        self, world: World, agents: np.ndarray, a: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`world_velocities` for outputs ``a`` already checked (a batch checked
+        whole before it is split among worlds)."""
         unit = self.unit_actions[a] if a.ndim == 1 else a
         theta = goal_frames(world.pos[agents], world.goal[agents], world.heading[agents])
         return to_world(unit, theta, world.v_pref[agents])

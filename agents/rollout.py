@@ -129,13 +129,13 @@ def simulate_many(
                 [crowd.joint_states(ep.world, a) for ep, a in zip(running, idx, strict=True)]
             )
         actions = crowd.act_batch(js)
-        # Before the per-case slices: a bare int or a short array would fail in them or
-        # be reported with one case's counts.
+        # Once, before the per-case slices: a bare int or a short array would fail in
+        # them or be reported with one case's counts.
         crowd.check_actions(actions, len(js))
         start = 0
         for ep, ids in zip(running, idx, strict=True):
             mine = actions[start : start + len(ids)]
             start += len(ids)
-            ep.advance(ids, crowd.world_velocities(ep.world, ids, mine), record)
+            ep.advance(ids, crowd.world_velocities_unchecked(ep.world, ids, mine), record)
         running = [ep for ep in running if ep.running]
     return [ep.rollout(record_states) for ep in episodes]
