@@ -307,9 +307,6 @@ class VLearning(BaseAlgorithm):
             "symmetric_fraction": symmetric_fraction,
         }
         _check_settings(settings)
-        # An env id (str) is made by SB3 below; _env_config checks what it makes.
-        if env is not None and not isinstance(env, str):
-            check_open_space(crowdnav_config(env), "VLearning")
         # The lookahead's horizons are saved with the model, so that a checkpoint resumes
         # with the horizons it was trained with, whatever the defaults later become.
         policy_kwargs = {**LOOKAHEAD_DEFAULTS, **(policy_kwargs or {})}
@@ -407,15 +404,14 @@ class VLearning(BaseAlgorithm):
         with."""
         if self.env is not None:
             config = crowdnav_config(self.env)
-            check_open_space(config, "VLearning")
-            return config
-        saved = getattr(self, "env_config", None)
-        if saved is None:
-            raise ValueError(
-                "VLearning needs an env (CrowdNav-v0) to read its config from (models saved "
-                "before the config was stored with them load only with env=...)"
-            )
-        config = CrowdNavConfig.from_kwargs(**saved)
+        else:
+            saved = getattr(self, "env_config", None)
+            if saved is None:
+                raise ValueError(
+                    "VLearning needs an env (CrowdNav-v0) to read its config from (models "
+                    "saved before the config was stored with them load only with env=...)"
+                )
+            config = CrowdNavConfig.from_kwargs(**saved)
         check_open_space(config, "VLearning")
         return config
 
