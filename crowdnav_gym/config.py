@@ -117,7 +117,8 @@ def _check_range(name: str, value: Any, lo: float, hi: float) -> None:
 #: What a polygon of three or more vertices must be (the RVO2 convention).
 SOLID_POLYGON = (
     "a solid polygon with its vertices listed counter-clockwise (reverse a clockwise "
-    "list: tuple(reversed(polygon))), or two vertices for a wall segment"
+    "list: tuple(reversed(polygon))) whose edges meet only at their shared vertices, "
+    "or two vertices for a wall segment"
 )
 
 
@@ -136,9 +137,67 @@ class ObstacleError(ValueError):
         )
 
 
+def _cross(o: tuple[float, float], a: tuple[float, float], b: tuple[float, float]) -> float:
+    return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
+
+
+def _segments_meet(
+    a: tuple[float, float],
+    b: tuple[float, float],
+    c: tuple[float, float],
+    d: tuple[float, float],
+    eps: float,
+) -> bool:
+    """Whether segments ab and cd share a point, touching included (``eps``: the cross
+    products' tolerance for collinearity)."""
+    d1, d2 = _cross(c, d, a), _cross(c, d, b)
+    d3, d4 = _cross(a, b, c), _cross(a, b, d)
+    if ((d1 > eps and d2 < -eps) or (d1 < -eps and d2 > eps)) and (
+        (d3 > eps and d4 < -eps) or (d3 < -eps and d4 > eps)
+    ):
+        return True
+
+    def on(p: tuple[float, float], q: tuple[float, float], x: tuple[float, float]) -> bool:
+        # x, collinear with pq, lies between them.
+        return min(p[0], q[0]) <= x[0] <= max(p[0], q[0]) and min(p[1], q[1]) <= x[1] <= max(
+            p[1], q[1]
+        )
+
+    return (
+        (abs(d1) <= eps and on(c, d, a))
+        or (abs(d2) <= eps and on(c, d, b))
+        or (abs(d3) <= eps and on(a, b, c))
+        or (abs(d4) <= eps and on(a, b, d))
+    )
+
+
+def _self_intersection(verts: tuple[tuple[float, float], ...], eps: float) -> str | None:
+    """Where polygon ``verts``'s boundary meets itself other than at the shared vertex
+    of two consecutive edges, or None. Edge i runs from vertex i to vertex i + 1."""
+    n = len(verts)
+    edges = [(verts[i], verts[(i + 1) % n]) for i in range(n)]
+    for i in range(n):
+        a, b = edges[i]
+        c = edges[(i + 1) % n][1]
+        # Consecutive edges that fold back on each other overlap beyond their vertex.
+        turn = _cross(a, b, c)
+        back = (b[0] - a[0]) * (c[0] - b[0]) + (b[1] - a[1]) * (c[1] - b[1])
+        if abs(turn) <= eps and back < 0.0:
+            k = (i + 1) % n
+            return f"self-overlapping (edges {i} and {k} fold back at vertex {k})"
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue  # consecutive through vertex 0
+            if _segments_meet(a, b, *edges[j], eps):
+                return f"self-intersecting (edges {i} and {j} meet)"
+    return None
+
+
 def polygon_orientation_problem(verts: tuple[tuple[float, float], ...]) -> str | None:
     """Why polygon ``verts`` (>= 3 (x, y) vertices, m) is not a solid obstacle, or
-    None: "clockwise" or "of zero area" (all vertices on one line)."""
+    None: "of zero area" (all vertices on one line), "self-intersecting" or
+    "self-overlapping" (its boundary meets itself: no inside that RVO2's obstacle
+    lines and agent 0's pymunk edges would agree on), or "clockwise"."""
     x0, y0 = verts[0]
     twice = 0.0
     # Relative to the first vertex: far from the origin the products would cancel.
@@ -149,6 +208,9 @@ def polygon_orientation_problem(verts: tuple[tuple[float, float], ...]) -> str |
     # Collinear vertices leave rounding noise, not an exact 0.
     if abs(twice) <= 1e-9 * scale:
         return "of zero area (its vertices lie on one line)"
+    crossing = _self_intersection(verts, 1e-12 * scale)
+    if crossing is not None:
+        return crossing
     if twice < 0.0:
         return f"clockwise (signed area {twice / 2:.6g} m^2)"
     return None
@@ -348,7 +410,8 @@ class CrowdNavConfig:
             vertices: a solid polygon, its vertices listed counter-clockwise, or two
             vertices for a wall segment (the RVO2 convention, see
             :mod:`crowdnav_gym.orca_obstacles`); default ``()``. A clockwise polygon
-            (an enclosure to RVO2, a wall to agent 0) or one of zero area is refused.
+            (an enclosure to RVO2, a wall to agent 0), one of zero area and one whose
+            edges cross or touch other than at their shared vertices are refused.
             Helpers to build them: :func:`crowdnav_gym.maps.box`,
             :func:`crowdnav_gym.maps.segment`. Scenarios
             ``"corridor" | "doorway" | "pillars"`` bring their own walls.

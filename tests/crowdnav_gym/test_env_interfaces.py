@@ -155,6 +155,37 @@ def test_config_refuses_clockwise_and_flat_polygons_by_index():
     assert len(cfg.obstacles) == 3
 
 
+@pytest.mark.parametrize(
+    ("polygon", "problem"),
+    [
+        # A bow-tie of positive area (2 m^2): its orientation alone passes.
+        (((0, 0), (3, 0), (0, 2), (1, 2)), r"self-intersecting \(edges 1 and 3 meet\)"),
+        # Two edges crossing in a polygon of eight vertices.
+        (
+            ((0, 0), (4, 0), (4, 3), (1, 3), (1, 1), (3, 1), (3, 4), (0, 4)),
+            r"self-intersecting \(edges 2 and 5 meet\)",
+        ),
+        # A vertex touching an edge that is not its own.
+        (((0, 0), (4, 0), (4, 4), (2, 0), (0, 4)), r"self-intersecting \(edges 0 and 2 meet\)"),
+        # A spike: the boundary runs out along a line and back.
+        (((0, 0), (3, 0), (1, 0), (1, 2)), r"self-overlapping \(edges 0 and 1 fold back"),
+    ],
+)
+def test_config_refuses_self_intersecting_polygons_by_index(polygon, problem):
+    with pytest.raises(ValueError, match=r"config field 'obstacles': obstacle 1 .*" + problem):
+        CrowdNavConfig(obstacles=(CCW, polygon))
+    with pytest.raises(ValueError, match=r"case field 'obstacles': obstacle 0 .*" + problem):
+        Case([[-8, 6]], [[-8, 8]], [0.3], [0.3], obstacles=(polygon,))
+
+
+def test_concave_and_offset_simple_polygons_are_accepted():
+    # A concave pentagon, an L, and a square far from the origin: simple, so solid.
+    pentagon = ((0, 0), (4, 0), (4, 4), (0, 4), (3, 2))
+    ell = ((3, 0), (5, 0), (5, 1), (4, 1), (4, 2), (3, 2))
+    far = ((900, 900), (900.001, 900), (900.001, 900.001), (900, 900.001))
+    assert len(CrowdNavConfig(obstacles=(pentagon, ell, far)).obstacles) == 3
+
+
 def test_case_refuses_clockwise_polygons_by_index():
     with pytest.raises(
         ValueError, match=r"case field 'obstacles': obstacle 2 .*clockwise.*counter-clockwise"
