@@ -21,7 +21,7 @@ and is likewise removed. Agents still moving at the time limit have timed out.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -57,6 +57,25 @@ class Trajectory:
     dt: float
     #: The world's time limit (s); None where unknown (a hand-built trajectory).
     time_limit: float | None = None
+
+    def __eq__(self, other: object) -> bool:
+        # The generated __eq__ compares the arrays with ==, whose truth is ambiguous;
+        # NaN (a goal not reached) equals NaN, so that a rerun equals its original.
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        for f in fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+                a, b = np.asarray(a), np.asarray(b)
+                nan = a.dtype.kind == "f" and b.dtype.kind == "f"
+                if not np.array_equal(a, b, equal_nan=nan):
+                    return False
+            elif a != b:
+                return False
+        return True
+
+    #: Arrays are mutable: a trajectory is compared by value but not hashed.
+    __hash__ = None  # type: ignore[assignment]
 
 
 class World:

@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -86,6 +88,29 @@ def test_same_inputs_same_trajectory_bit_for_bit():
             w.step(NonCooperative().velocities(w, np.arange(5)))
         runs.append(w.trajectory().position)
     assert np.array_equal(runs[0], runs[1])
+
+
+def test_trajectories_compare_by_value_nan_times_included():
+    cfg = CrowdNavConfig(num_agents=3)
+    case = random_case(np.random.default_rng(5), 3, cfg)
+
+    def run(steps: int):
+        w = World(cfg, case)
+        for _ in range(steps):
+            w.step(NonCooperative().velocities(w, np.arange(3)))
+        return w.trajectory()
+
+    a, b = run(20), run(20)
+    # Nobody has arrived after 2 s: every time to goal is NaN, and a rerun still equals.
+    assert np.isnan(a.time_to_goal).all()
+    assert a == b and not a != b
+    assert a != run(21)
+    moved = a.position.copy()
+    moved[-1, 2, 0] += 1e-12
+    assert a != replace(a, position=moved)
+    assert a != replace(a, time_limit=None) and a != "a trajectory"
+    with pytest.raises(TypeError, match="unhashable"):
+        hash(a)
 
 
 @pytest.mark.parametrize(
