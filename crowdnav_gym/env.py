@@ -43,12 +43,15 @@ from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.crowd import Crowd, crowd_velocities, make_crowd, reset_crowd
 from crowdnav_gym.joint_state import (
     BON,
+    DA,
     DG,
     EGO_DIM,
     OR,
     OTHER_DIM,
     PHI,
     PSI,
+    PX,
+    PY,
     VPREF,
     R,
     joint_states,
@@ -63,23 +66,32 @@ if TYPE_CHECKING:  # pymunk is loaded only for scenes that need it
     from crowdnav_gym.vehicle import DiffDriveVehicle
 
 _AGENT0 = np.zeros(1, dtype=np.intp)
-#: Bound of every joint-state entry (m, m/s); cases keep coordinates within
-#: crowdnav_gym.scenarios.MAX_COORD and speeds within MAX_SPEED, far inside it.
+#: Bound of the joint state's speeds and radii (m/s, m); cases keep speeds within
+#: crowdnav_gym.scenarios.MAX_SPEED and radii within 5 m, far inside it.
 OBS_BOUND = 1e4
+#: Bound of its distances and relative positions (m): any finite float32. Nothing keeps
+#: an agent driven away from its goal within a given distance before the time limit
+#: (up to 1e5 s, and longer by default for slow agents in a large area), and an infinite
+#: bound would draw gymnasium's checker's "probably too high" warning.
+DISTANCE_BOUND = float(np.finfo(np.float32).max)
 
 
 def observation_space(config: CrowdNavConfig) -> spaces.Box:
     """The Box of flattened joint states: angles in [-pi, pi], b_on in [0, 1],
-    distances, radii and speeds non-negative, everything within +-OBS_BOUND."""
+    distances, radii and speeds non-negative, speeds and radii within +-OBS_BOUND,
+    distances and relative positions within +-DISTANCE_BOUND (any finite float32)."""
     low = np.full(config.obs_dim, -OBS_BOUND, dtype=np.float32)
     high = np.full(config.obs_dim, OBS_BOUND, dtype=np.float32)
     for i in (DG, VPREF, R):
         low[i] = 0.0
+    high[DG] = DISTANCE_BOUND
     low[PSI], high[PSI] = -math.pi, math.pi
     for k in range(config.num_slots):
         base = EGO_DIM + OTHER_DIM * k
+        low[base + PX], high[base + PX] = -DISTANCE_BOUND, DISTANCE_BOUND
+        low[base + PY], high[base + PY] = -DISTANCE_BOUND, DISTANCE_BOUND
         low[base + OR] = 0.0
-        low[base + 5] = 0.0  # d~a
+        low[base + DA], high[base + DA] = 0.0, DISTANCE_BOUND
         low[base + PHI], high[base + PHI] = -math.pi, math.pi
         low[base + BON], high[base + BON] = 0.0, 1.0
     return spaces.Box(low, high, dtype=np.float32)

@@ -124,6 +124,26 @@ def test_observations_stay_in_the_space_and_info_describes_the_scene():
             break
 
 
+def test_an_agent_driven_away_from_its_goal_stays_in_the_space():
+    # 20 m/s for 600 s: 12 km from the start, past any bound the scene itself suggests.
+    env = gym.make(
+        "CrowdNav-v0",
+        action_type="continuous",
+        v_pref_range=(20.0, 20.0),
+        dt=1.0,
+        time_limit=1e5,
+        crowd="static",
+        num_agents=2,
+    )
+    obs, _ = env.reset(seed=0)
+    away = np.array([-1.0, 0.0], dtype=np.float32)
+    for _ in range(600):
+        obs, _, terminated, truncated, _ = env.step(away)
+        assert not (terminated or truncated)
+        assert env.observation_space.contains(obs), obs[:8]
+    assert obs[0] > 1.2e4 and obs[6 + 5] > 1.2e4  # d_g and the neighbour's distance
+
+
 def test_explicit_case_per_episode():
     env = CrowdNavEnv(num_agents=2, crowd="static")
     case = scenarios.crossing()
