@@ -16,6 +16,10 @@ import numpy as np
 
 #: Every case coordinate (m) lies within +-MAX_COORD (crowdnav_gym.scenarios.Case).
 MAX_COORD = 1e3
+#: Least value (s, m, m/s^2, rad/s, ...) of the config's positive physical quantities:
+#: smaller ones are no physical setting, and near the float range's end their quotients
+#: overflow (dt / penalty_interval: NaN rewards) or underflow (a braking distance of 0).
+SMALLEST = 1e-3
 
 NORMS = ("none", "left", "right")
 PROXIMITY_PENALTIES = ("monotone", "literal")
@@ -23,7 +27,9 @@ ACTION_TYPES = ("discrete", "continuous")
 VEHICLES = ("holonomic", "diff_drive")
 #: Scenarios with walls (their maps are in :mod:`crowdnav_gym.maps`).
 MAP_SCENARIOS = ("corridor", "doorway", "pillars")
-SCENARIOS = ("random", "passing", "crossing", "overtaking", "circle", "swap", *MAP_SCENARIOS)
+#: The canonical cases of the paper's Fig. 3, of two agents each.
+TWO_AGENT_SCENARIOS = ("passing", "crossing", "overtaking")
+SCENARIOS = ("random", *TWO_AGENT_SCENARIOS, "circle", "swap", *MAP_SCENARIOS)
 CROWDS = ("orca", "noncooperative", "static")
 #: The fields that define the reward a value network learns (R_col and R_norm's
 #: magnitudes; the norm itself is the policy's name). A weight file records them, so that
@@ -317,8 +323,9 @@ class CrowdNavConfig:
     Scene
         num_agents: agents in a scene, the controlled agent 0 included (default 4, the
             paper's four-agent system). 1..200.
-        min_agents: if set, each random scene draws its agent count uniformly from
-            [min_agents, num_agents] (Algorithm 1 draws p ~ U(2, n)); default None.
+        min_agents: if set, each scene draws its agent count uniformly from
+            [min_agents, num_agents] (Algorithm 1 draws p ~ U(2, n)); default None. For
+            every scenario but the two-agent canonical ones, where it is None or 2.
         scenario: ``"random"`` (the paper's random test cases), or one of the canonical
             cases ``"passing" | "crossing" | "overtaking" | "circle" | "swap"``.
         area_size: side of the square in which random starts and goals are drawn (m,
@@ -333,7 +340,7 @@ class CrowdNavConfig:
             paper).
 
     Time
-        dt: time step (s, default 0.1: the paper's vehicle runs at 10 Hz).
+        dt: time step (s, default 0.1: the paper's vehicle runs at 10 Hz). [0.001, 1].
         time_limit: episode length (s); None (default) means three times the slowest
             agent's straight-line time to goal, plus 5 s.
 
@@ -352,7 +359,7 @@ class CrowdNavConfig:
 
     Reward (R = R_col + R_norm)
         goal_tolerance: an agent has arrived when its path over a step comes within this
-            distance of its goal (m, default 0.1).
+            distance of its goal (m, default 0.1). [0.001, 10].
         comfort_distance: desired minimum separation (m, default 0.2, paper).
         reward_goal: R_col on arrival (default 1, CADRL).
         reward_collision: R_col on collision (default -0.25, CADRL).
@@ -370,6 +377,7 @@ class CrowdNavConfig:
             many seconds (default 0.5 s, with which the shipped policies were trained):
             a step of dt pays dt / penalty_interval of them, so that their weight against
             the goal and collision rewards does not depend on the step rate.
+            [0.001, 100].
 
     Actions
         action_type: ``"discrete"`` (the candidate velocity set, default) or
@@ -393,11 +401,11 @@ class CrowdNavConfig:
 
     Differential drive (``vehicle="diff_drive"`` only)
         max_linear_speed: top forward speed (m/s, default 1.2, the paper's vehicle);
-            agent 0's preferred speed is the case's v_pref capped at it. (0, 20].
-        max_angular_speed: top turn rate (rad/s, default 2.0). (0, 20].
-        max_linear_accel: |dv/dt| limit (m/s^2, default 1.0). (0, 100].
-        max_angular_accel: |d(omega)/dt| limit (rad/s^2, default 4.0). (0, 1000].
-        wheel_base: distance between the two drive wheels (m, default 0.5). (0, 5].
+            agent 0's preferred speed is the case's v_pref capped at it. [0.01, 20].
+        max_angular_speed: top turn rate (rad/s, default 2.0). [0.001, 20].
+        max_linear_accel: |dv/dt| limit (m/s^2, default 1.0). [0.001, 100].
+        max_angular_accel: |d(omega)/dt| limit (rad/s^2, default 4.0). [0.001, 1000].
+        wheel_base: distance between the two drive wheels (m, default 0.5). [0.001, 5].
         max_wheel_speed: top rim speed of either wheel (m/s, default 1.6): the vehicle
             keeps |v| + |omega| * wheel_base / 2 <= max_wheel_speed, so it turns at most
             1.6 rad/s at full speed. >= max_linear_speed, <= 40.
@@ -416,11 +424,11 @@ class CrowdNavConfig:
             :func:`crowdnav_gym.maps.segment`. Scenarios
             ``"corridor" | "doorway" | "pillars"`` bring their own walls.
         planning_horizon: range of the feasible-direction ray cast and the farthest a
-            subgoal lies (m, default 5, the paper's vehicle). (0, 100].
+            subgoal lies (m, default 5, the paper's vehicle). [0.001, 100].
         num_rays: rays of the feasible-direction scan over 360 deg (default 72). 4..3600.
         obstacle_time_horizon: a candidate action is feasible when agent 0 could keep
             it this long without touching a static obstacle, and the differential drive
-            then still brake to a halt (s, default 1.0). (0, 60].
+            then still brake to a halt (s, default 1.0). [0.001, 60].
         use_subgoals: with obstacles, agents head for a subgoal on the shortest path
             around them instead of straight for the goal (default True).
     """
@@ -484,8 +492,12 @@ class CrowdNavConfig:
         if self.min_agents is not None:
             _check_int("min_agents", self.min_agents, 1, self.num_agents)
         _check_choice("scenario", self.scenario, SCENARIOS)
-        if self.scenario in ("passing", "crossing", "overtaking") and self.num_agents != 2:
-            _fail("num_agents", self.num_agents, f"2 for scenario {self.scenario!r}")
+        if self.scenario in TWO_AGENT_SCENARIOS:
+            if self.num_agents != 2:
+                _fail("num_agents", self.num_agents, f"2 for scenario {self.scenario!r}")
+            if self.min_agents not in (None, 2):
+                # Its two agents are the case; one of them alone is no such case.
+                _fail("min_agents", self.min_agents, f"None or 2 for scenario {self.scenario!r}")
         # Case coordinates stay within +-MAX_COORD m: a larger area or circle would be
         # refused at every reset, naming the case's starts rather than this field.
         _check_number("area_size", self.area_size, 1.0, 2 * MAX_COORD)
@@ -493,21 +505,23 @@ class CrowdNavConfig:
         _check_number("circle_radius", self.circle_radius, 0.5, MAX_COORD / 2)
         _check_number("scenario_noise", self.scenario_noise, 0.0, 10.0)
         _check_range("radius_range", self.radius_range, 0.01, 5.0)
+        if self.scenario in MAP_SCENARIOS:
+            self._check_map_scene()
         _check_range("v_pref_range", self.v_pref_range, 0.01, 20.0)
-        _check_number("dt", self.dt, 0.0, 1.0, lo_open=True)
+        _check_number("dt", self.dt, SMALLEST, 1.0)
         if self.time_limit is not None:
             _check_number("time_limit", self.time_limit, 0.0, 1e5, lo_open=True)
         _check_int("num_slots", self.num_slots, 1, 64)
         _check_number("virtual_distance", self.virtual_distance, 1.0, 1e4)
         _check_int("velocity_window", self.velocity_window, 1, 100)
-        _check_number("goal_tolerance", self.goal_tolerance, 0.0, 10.0, lo_open=True)
+        _check_number("goal_tolerance", self.goal_tolerance, SMALLEST, 10.0)
         _check_number("comfort_distance", self.comfort_distance, 0.0, 10.0)
         _check_number("reward_goal", self.reward_goal, -100.0, 100.0)
         _check_number("reward_collision", self.reward_collision, -100.0, 100.0)
         _check_choice("norm", self.norm, NORMS)
         _check_choice("proximity_penalty", self.proximity_penalty, PROXIMITY_PENALTIES)
         _check_number("norm_penalty", self.norm_penalty, -100.0, 0.0)
-        _check_number("penalty_interval", self.penalty_interval, 0.0, 100.0, lo_open=True)
+        _check_number("penalty_interval", self.penalty_interval, SMALLEST, 100.0)
         _check_choice("action_type", self.action_type, ACTION_TYPES)
         speeds = self.action_speeds
         if (
@@ -523,19 +537,53 @@ class CrowdNavConfig:
         if not isinstance(self.robot_visible, bool):
             _fail("robot_visible", self.robot_visible, "True or False")
         _check_choice("vehicle", self.vehicle, VEHICLES)
-        _check_number("max_linear_speed", self.max_linear_speed, 0.0, 20.0, lo_open=True)
-        _check_number("max_angular_speed", self.max_angular_speed, 0.0, 20.0, lo_open=True)
-        _check_number("max_linear_accel", self.max_linear_accel, 0.0, 100.0, lo_open=True)
-        _check_number("max_angular_accel", self.max_angular_accel, 0.0, 1000.0, lo_open=True)
-        _check_number("wheel_base", self.wheel_base, 0.0, 5.0, lo_open=True)
+        _check_number("max_linear_speed", self.max_linear_speed, 0.01, 20.0)
+        _check_number("max_angular_speed", self.max_angular_speed, SMALLEST, 20.0)
+        _check_number("max_linear_accel", self.max_linear_accel, SMALLEST, 100.0)
+        _check_number("max_angular_accel", self.max_angular_accel, SMALLEST, 1000.0)
+        _check_number("wheel_base", self.wheel_base, SMALLEST, 5.0)
         _check_number("max_wheel_speed", self.max_wheel_speed, self.max_linear_speed, 40.0)
         _check_int("physics_substeps", self.physics_substeps, 1, 1000)
         object.__setattr__(self, "obstacles", _as_obstacles(self.obstacles))
-        _check_number("planning_horizon", self.planning_horizon, 0.0, 100.0, lo_open=True)
+        _check_number("planning_horizon", self.planning_horizon, SMALLEST, 100.0)
         _check_int("num_rays", self.num_rays, 4, 3600)
-        _check_number("obstacle_time_horizon", self.obstacle_time_horizon, 0.0, 60.0, lo_open=True)
+        _check_number("obstacle_time_horizon", self.obstacle_time_horizon, SMALLEST, 60.0)
         if not isinstance(self.use_subgoals, bool):
             _fail("use_subgoals", self.use_subgoals, "True or False")
+
+    def _check_map_scene(self) -> None:
+        """The map scenarios' own bounds: walls within +-MAX_COORD, and agents that fit
+        the corridor's lanes and the doorway's door (:mod:`crowdnav_gym.maps`)."""
+        from crowdnav_gym import maps
+
+        # The farthest wall lies this far beyond half the area.
+        beyond = 2.0 if self.scenario == "corridor" else maps.HALL_MARGIN
+        largest = 2.0 * (MAX_COORD - beyond)
+        if self.area_size > largest:
+            _fail(
+                "area_size",
+                self.area_size,
+                f"a finite number in [1.0, {largest:g}] for scenario {self.scenario!r}, "
+                f"whose walls lie {beyond:g} m beyond the area and within +-{MAX_COORD:g} m",
+            )
+        widest = self.radius_range[1]
+        if self.scenario == "corridor":
+            lane = maps.CORRIDOR_WIDTH / 2.0 - maps.WALL_CLEARANCE
+            if widest > lane:
+                _fail(
+                    "radius_range",
+                    self.radius_range,
+                    f"radii up to {lane:g} m for scenario 'corridor' (its walls are "
+                    f"{maps.CORRIDOR_WIDTH:g} m apart, and starts and goals keep "
+                    f"{maps.WALL_CLEARANCE:g} m from them)",
+                )
+        elif self.scenario == "doorway" and widest >= maps.DOOR_WIDTH / 2.0:
+            _fail(
+                "radius_range",
+                self.radius_range,
+                f"radii below {maps.DOOR_WIDTH / 2.0:g} m for scenario 'doorway' (every "
+                f"agent goes through its {maps.DOOR_WIDTH:g} m door)",
+            )
 
     @cached_property
     def obs_dim(self) -> int:

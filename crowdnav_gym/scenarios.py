@@ -16,6 +16,7 @@ import numpy as np
 from crowdnav_gym.config import (
     MAP_SCENARIOS,
     MAX_COORD,
+    TWO_AGENT_SCENARIOS,
     CrowdNavConfig,
     is_integer,
     is_number,
@@ -513,13 +514,7 @@ def circle(
             f"scenario 'circle') without overlapping at the start; allowed: num_agents <= "
             f"{fit} for this radius, or radius_m >= {need:.4g} m for {num_agents} agents"
         )
-    start = start + _jitter(noise, rng, start.shape)
-    if noise > 0.0 and (pair := overlapping_pair(start, r)) is not None:
-        raise ValueError(
-            f"circle: noise={noise:g} m moved the starts of agents {pair[0]} and {pair[1]} "
-            f"into contact (radius_m={radius_m:g} m, num_agents={num_agents}); allowed: "
-            "a smaller noise, a larger radius_m or fewer agents"
-        )
+    start = _jittered("circle", start, r, noise, rng, f"radius_m={radius_m:g} m")
     return Case(start, goal, r, np.full(num_agents, v_pref), name="circle")
 
 
@@ -579,8 +574,13 @@ def swap(
             f"distance >= {2 * agent_radius:g} m (2 x agent_radius) and, with 3 or more "
             f"agents, spacing >= {2 * agent_radius:g} m"
         )
-    start = start + _jitter(noise, rng, start.shape)
+    start = _jittered("swap", start, r, noise, rng, f"distance={distance:g} m")
     return Case(start, goal, r, np.full(num_agents, v_pref), name="swap")
+
+
+#: Draws of a canonical case's jitter before :func:`_jittered` gives up on starts clear
+#: of each other.
+JITTER_DRAWS = 100
 
 
 def _jitter(noise: float, rng: np.random.Generator | None, shape: tuple[int, ...]) -> np.ndarray:
@@ -591,18 +591,41 @@ def _jitter(noise: float, rng: np.random.Generator | None, shape: tuple[int, ...
     return rng.normal(0.0, noise, size=shape)
 
 
+def _jittered(
+    where: str,
+    start: np.ndarray,
+    radius: np.ndarray,
+    noise: float,
+    rng: np.random.Generator | None,
+    layout: str,
+) -> np.ndarray:
+    """``start`` jittered by ``noise`` (m), redrawn while two starts overlap, as the
+    random cases redraw theirs: a noise that moves two agents into contact on some draws
+    must not make some seeds' resets fail. The first clear draw is taken, so a draw that
+    was clear before is kept. ``ValueError`` after ``JITTER_DRAWS`` overlapping draws."""
+    if noise <= 0.0:
+        return start
+    for _ in range(JITTER_DRAWS):
+        moved = start + _jitter(noise, rng, start.shape)
+        pair = overlapping_pair(moved, radius)
+        if pair is None:
+            return moved
+    raise ValueError(
+        f"{where}: noise={noise:g} m (config scenario_noise) moved the starts of agents "
+        f"{pair[0]} and {pair[1]} into contact in each of {JITTER_DRAWS} draws ({layout}, "
+        f"{len(start)} agents); allowed: a smaller noise, a wider layout or fewer agents"
+    )
+
+
 def case_from_config(rng: np.random.Generator, config: CrowdNavConfig) -> Case:
     """Draw the configured scenario (random cases use ``rng``)."""
     n = config.num_agents
-    if config.min_agents is not None and config.scenario == "random":
-        n = int(rng.integers(config.min_agents, config.num_agents + 1))
     name = config.scenario
+    if config.min_agents is not None and name not in TWO_AGENT_SCENARIOS:
+        n = int(rng.integers(config.min_agents, config.num_agents + 1))
     if name in MAP_SCENARIOS:
         from crowdnav_gym.maps import map_case
 
-        n = config.num_agents
-        if config.min_agents is not None:
-            n = int(rng.integers(config.min_agents, config.num_agents + 1))
         return map_case(rng, name, n, config)
     if name == "random":
         return random_case(rng, n, config)
@@ -614,7 +637,8 @@ def case_from_config(rng: np.random.Generator, config: CrowdNavConfig) -> Case:
         distance=2 * config.circle_radius
     )
     if config.scenario_noise > 0:
-        start = base.start + _jitter(config.scenario_noise, rng, base.start.shape)
+        layout = f"distance={2 * config.circle_radius:g} m"
+        start = _jittered(name, base.start, base.radius, config.scenario_noise, rng, layout)
         base = Case(start, base.goal, base.radius, base.v_pref, base.name)
     return base
 
