@@ -2,9 +2,12 @@
 # environment first if it is missing.
 PYTHON ?= python3
 VENV ?= .venv
-# torch first and pinned, so pip does not resolve the open `torch>=2.3` requirement to
-# the newest (multi-GB CUDA) build; override, e.g. TORCH="torch==2.5.1".
+# torch first, pinned and from PyTorch's CPU index: on Linux, PyPI's torch wheels bundle
+# CUDA (several GB of nvidia packages), and the CPU index's "+cpu" builds outrank them
+# (a local version label sorts higher). Override, e.g. TORCH="torch==2.5.1", or
+# TORCH_INDEX= (empty) for PyPI's CUDA build on a machine with a GPU.
 TORCH ?= torch==2.13.0
+TORCH_INDEX ?= https://download.pytorch.org/whl/cpu
 BIN := $(VENV)/bin
 
 .PHONY: demo test lint bench table1 clean
@@ -13,7 +16,7 @@ $(BIN)/.installed: pyproject.toml setup.py agents/_norm_kernel.c agents/_step_ke
 		crowdnav_gym/_vehicle_kernel.c crowdnav_gym/_numpy_semantics.h
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet "$(TORCH)"
+	$(BIN)/pip install --quiet "$(TORCH)" $(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX))
 	$(BIN)/pip install --quiet -e ".[test]"
 	# The RVO2 reference binding, the ORCA test oracle; its declared dependency is unused.
 	$(BIN)/pip install --quiet --no-deps pyrvo==0.4.3

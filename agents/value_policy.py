@@ -194,12 +194,25 @@ class ValuePolicy(Policy):
         return via_torch
 
     def action_values(self, obs: Any) -> Any:
-        """(B, A) scores of the candidate actions of joint states (B, D): the lookahead's
-        R(s, u) + gamma^(horizon v_pref) V(s_next), less the smoothness cost, with
-        standing still in a state it leaves as it is scored by what follows it
-        (:meth:`_score_standing`). numpy in, numpy out (fast path); torch in, torch out
-        (differentiable)."""
-        return self._score_standing(obs, self._scores(obs))
+        """(B, A) scores of the candidate actions of joint states (B, D), or (A,) of one
+        joint state (D,): the lookahead's R(s, u) + gamma^(horizon v_pref) V(s_next),
+        less the smoothness cost, with standing still in a state it leaves as it is
+        scored by what follows it (:meth:`_score_standing`). numpy (or any array-like)
+        in, numpy out (fast path; checked as :meth:`act` checks observations); torch in,
+        torch out (differentiable; its shape checked)."""
+        if isinstance(obs, torch.Tensor):
+            d = self.config.obs_dim
+            if obs.ndim not in (1, 2) or obs.shape[-1] != d:
+                raise ValueError(
+                    f"{self.name}: observation shape {tuple(obs.shape)}; allowed: ({d},) "
+                    f"or (batch, {d})"
+                )
+            if obs.ndim == 1:
+                return self.action_values(obs[None])[0]
+            return self._score_standing(obs, self._scores(obs))
+        js, single = self.check_observations(obs)
+        q = self._score_standing(js, self._scores(js))
+        return q[0] if single else q
 
     def _scores(self, obs: Any) -> Any:
         """:meth:`action_values` before :meth:`_score_standing`."""

@@ -112,3 +112,29 @@ def test_a_bare_pytest_imports_the_packages_not_the_test_folders():
         text=True,
     )
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="needs make")
+def test_the_set_up_takes_torch_from_the_cpu_index_unless_told_otherwise():
+    # PyPI's Linux torch wheels bundle CUDA (several GB): the README's set-up must not
+    # resolve torch there by default. -n prints the recipe without running it.
+    def torch_line(*overrides: str) -> str:
+        out = subprocess.run(
+            ["make", "-n", "-B", ".venv/bin/.installed", *overrides],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout
+        (line,) = [x for x in out.splitlines() if '"torch' in x]
+        return line
+
+    cpu = "--extra-index-url https://download.pytorch.org/whl/cpu"
+    assert '"torch==2.13.0"' in torch_line() and cpu in torch_line()
+    assert '"torch==2.5.1"' in torch_line("TORCH=torch==2.5.1")
+    assert "--extra-index-url" not in torch_line("TORCH_INDEX=")
+    # The README's by-hand line installs the same way.
+    readme = (ROOT / "README.md").read_text().replace("\n", " ")
+    assert "pip install torch==2.13.0 --extra-index-url https://download.pytorch.org/whl/cpu" in (
+        readme
+    )

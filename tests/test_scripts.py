@@ -122,7 +122,7 @@ def _readme_python_blocks() -> list[str]:
 @pytest.mark.slow
 def test_the_readmes_python_snippets_run_as_written(tmp_path, monkeypatch):
     """Every Python block of the README, in order and in one namespace, as a user pastes
-    them; sized small only where a block trains (Algorithm 1 for 2 episodes, not 1000).
+    them; sized small only where a block trains (Algorithm 1 for 2 episodes, not 100).
     The weight file a block loads is put where it says, a copy of the shipped one."""
     import shutil
 
@@ -137,8 +137,10 @@ def test_the_readmes_python_snippets_run_as_written(tmp_path, monkeypatch):
     for block in blocks:
         if "batch_of_obs" in block:
             ns["batch_of_obs"] = np.stack([ns["obs"]] * 3)
-        sized = block.replace("model.learn(1000,", "model.learn(2,")
+        sized = block.replace("model.learn(100,", "model.learn(2,")
         exec(compile(sized, "README.md", "exec"), ns)
+    # The block that trains was found and sized down.
+    assert sum("model.learn(100," in block for block in blocks) == 1
     env = ns["env"]
     assert ns["obs"].shape == env.observation_space.shape
     assert env.action_space.contains(int(ns["action"]))

@@ -162,3 +162,29 @@ def test_orcas_continuous_velocities_pass_the_check() -> None:
         obs, _, terminated, truncated, _ = env.step(orca.act(obs))
         if terminated or truncated:
             obs, _ = env.reset()
+
+
+def test_action_values_takes_one_observation_or_a_batch_and_refuses_bad_ones() -> None:
+    import torch
+
+    import agents
+
+    env = gym.make("CrowdNav-v0")
+    obs, _ = env.reset(seed=0)
+    policy = agents.load_policy("sa-cadrl-right")
+    one, batch = policy.action_values(obs), policy.action_values(obs[None])
+    assert one.shape == (46,) and batch.shape == (1, 46)
+    # As act reads the observation: float64, so the argmax is act's choice here.
+    assert np.array_equal(one, batch[0]) and int(one.argmax()) == policy.act(obs)
+    as_list = policy.action_values(obs.tolist())
+    assert np.array_equal(as_list, one)
+    t = torch.as_tensor(obs)
+    assert torch.equal(policy.action_values(t), policy.action_values(t[None])[0])
+    for bad, message in (
+        (obs[:5], r"sa-cadrl-right: observation shape \(5,\); allowed: \(30,\) or \(batch, 30\)"),
+        (np.full_like(obs, np.nan), "sa-cadrl-right: observation contains NaN"),
+        (torch.zeros(3, 5), r"sa-cadrl-right: observation shape \(3, 5\); allowed: \(30,\)"),
+        (torch.zeros(2, 2, 30), r"observation shape \(2, 2, 30\)"),
+    ):
+        with pytest.raises(ValueError, match=message):
+            policy.action_values(bad)

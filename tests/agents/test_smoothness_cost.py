@@ -13,7 +13,7 @@ import agents
 from agents.lookahead import GAMMA_PER_METRE
 from agents.rollout import simulate
 from crowdnav_gym import CrowdNavConfig, scenarios
-from crowdnav_gym.joint_state import DG, PSI, VPREF, VX, VY
+from crowdnav_gym.joint_state import DG, PSI, VPREF, VX, VY, R
 
 EARLIER_NONE = Path(__file__).parent / "data" / "sa-cadrl-none-earlier.pt"
 #: The SA-CADRL(rh) weights shipped until q_n = -0.05 (trained at -0.25), with which the
@@ -24,7 +24,7 @@ EARLIER_RIGHT = Path(__file__).parent / "data" / "sa-cadrl-right-earlier.pt"
 
 def _obs(cfg, psi, speed, dg=5.0, vp=1.2):
     js = np.zeros((1, cfg.obs_dim))
-    js[0, [DG, VPREF, PSI]] = dg, vp, psi
+    js[0, [DG, VPREF, PSI, R]] = dg, vp, psi, 0.3
     js[0, [VX, VY]] = speed * math.cos(psi), speed * math.sin(psi)
     js[0, 6 + 7] = 0.0  # virtual neighbours only
     js[0, 6:8] = [-10.0, 0.0]
