@@ -16,7 +16,9 @@ $(BIN)/.installed: pyproject.toml setup.py agents/_norm_kernel.c agents/_step_ke
 		crowdnav_gym/_vehicle_kernel.c crowdnav_gym/_numpy_semantics.h
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
-	$(BIN)/pip install --quiet "$(TORCH)" $(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX))
+	# --no-deps: only torch itself is looked up on that index; its dependencies come
+	# from PyPI with the project's, in the next line.
+	$(BIN)/pip install --quiet --no-deps "$(TORCH)" $(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX))
 	$(BIN)/pip install --quiet -e ".[test]"
 	# The RVO2 reference binding, the ORCA test oracle; its declared dependency is unused.
 	$(BIN)/pip install --quiet --no-deps pyrvo==0.4.3

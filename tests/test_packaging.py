@@ -130,11 +130,12 @@ def test_the_set_up_takes_torch_from_the_cpu_index_unless_told_otherwise():
         return line
 
     cpu = "--extra-index-url https://download.pytorch.org/whl/cpu"
-    assert '"torch==2.13.0"' in torch_line() and cpu in torch_line()
+    assert '--no-deps "torch==2.13.0"' in torch_line() and cpu in torch_line()
     assert '"torch==2.5.1"' in torch_line("TORCH=torch==2.5.1")
     assert "--extra-index-url" not in torch_line("TORCH_INDEX=")
     # The README's by-hand line installs the same way.
     readme = (ROOT / "README.md").read_text().replace("\n", " ")
-    assert "pip install torch==2.13.0 --extra-index-url https://download.pytorch.org/whl/cpu" in (
-        readme
+    by_hand = (
+        "pip install --no-deps torch==2.13.0 --extra-index-url https://download.pytorch.org/whl/cpu"
     )
+    assert by_hand in readme
