@@ -342,7 +342,7 @@ class CrowdNavConfig:
     Time
         dt: time step (s, default 0.1: the paper's vehicle runs at 10 Hz). [0.001, 1].
         time_limit: episode length (s); None (default) means three times the slowest
-            agent's straight-line time to goal, plus 5 s.
+            agent's straight-line time to goal, plus 5 s. [dt, 1e5].
 
     Joint state
         num_slots: neighbour slots of the joint state (default 3: the paper's
@@ -510,7 +510,8 @@ class CrowdNavConfig:
         _check_range("v_pref_range", self.v_pref_range, 0.01, 20.0)
         _check_number("dt", self.dt, SMALLEST, 1.0)
         if self.time_limit is not None:
-            _check_number("time_limit", self.time_limit, 0.0, 1e5, lo_open=True)
+            # Shorter than one step, an episode would end before its first step did.
+            _check_number("time_limit", self.time_limit, self.dt, 1e5)
         _check_int("num_slots", self.num_slots, 1, 64)
         _check_number("virtual_distance", self.virtual_distance, 1.0, 1e4)
         _check_int("velocity_window", self.velocity_window, 1, 100)

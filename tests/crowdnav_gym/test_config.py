@@ -151,6 +151,13 @@ def test_min_agents_draws_the_count_of_circles_and_swaps(scenario):
     assert counts == {2, 3, 4, 5, 6}
 
 
+def test_a_time_limit_shorter_than_a_step_is_refused():
+    # An episode would end before its first step did; gymnasium's checker failed on it.
+    with pytest.raises(ValueError, match=r"'time_limit': got 0.05; allowed: .*\[0.1, 100000"):
+        CrowdNavConfig(time_limit=0.05)
+    assert CrowdNavConfig(time_limit=0.05, dt=0.05).time_limit == 0.05
+
+
 def test_min_agents_of_a_two_agent_case_is_none_or_two():
     with pytest.raises(ValueError, match=r"'min_agents': got 1; allowed: None or 2 .*'passing'"):
         CrowdNavConfig(scenario="passing", num_agents=2, min_agents=1)
