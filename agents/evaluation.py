@@ -9,7 +9,6 @@ bit for bit (each case has its own seeded generator).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 from collections.abc import Iterable
@@ -22,6 +21,7 @@ import numpy as np
 
 from agents import POLICY_NAMES, load_policy
 from agents.base import Policy
+from agents.json_records import write_json  # noqa: F401  (the scripts' JSON writer)
 from agents.paths import file_in_the_way
 from agents.rollout import simulate
 from crowdnav_gym import metrics
@@ -230,15 +230,3 @@ TABLE_HEADER = (
     "passing L / R (%) | crossing L / R (%) | overtaking L / R (%) | "
     "success / collision / timeout (%) |\n|---|---|---|---|---|---|---|---|"
 )
-
-
-def write_json(result: Any, path: str | Path) -> None:
-    Path(path).write_text(json.dumps(result, indent=1, default=_json_default))
-
-
-def _json_default(x: Any) -> Any:
-    if isinstance(x, (np.floating, np.integer)):
-        return x.item()
-    if isinstance(x, np.ndarray):
-        return x.tolist()
-    raise TypeError(f"not JSON-serialisable: {type(x).__name__}")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import subprocess
 import sys
@@ -15,6 +14,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
 
+from agents.json_records import dumps, json_ready
 from agents.lookahead import check_norm_window
 from agents.paths import file_in_the_way
 from agents.sb3.policies import LEGACY_LOOKAHEAD, NETWORKS
@@ -241,8 +241,8 @@ def train(
         "final_validation_metrics": final,
     }
     summary = {k: v for k, v in record.items() if k not in ("training_curve", *_RUN_FACTS)}
-    save_network(model.policy.value_net, out, metadata=_without_nan(summary))
-    out.with_suffix(".json").write_text(json.dumps(record, indent=1, default=str))
+    save_network(model.policy.value_net, out, metadata=json_ready(summary))
+    out.with_suffix(".json").write_text(dumps(record, default=str))
     return record
 
 
@@ -407,15 +407,3 @@ def _resume(
         for group in model.policy.optimizer.param_groups:
             group["lr"] = lr
     return model
-
-
-def _without_nan(value: Any) -> Any:
-    """``value`` with NaN floats (undefined shares, e.g. no overtaking seen) as None,
-    so that it stays strict JSON."""
-    if isinstance(value, dict):
-        return {k: _without_nan(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_without_nan(v) for v in value]
-    if isinstance(value, float) and value != value:
-        return None
-    return value

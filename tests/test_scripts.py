@@ -28,6 +28,10 @@ def test_the_demo_runs_every_shipped_policy_and_writes_its_picture(tmp_path, mon
     assert (tmp_path / "demo.png").stat().st_size > 10_000
 
 
+def _refuse_constant(token: str) -> None:
+    raise AssertionError(f"{token} in JSON: strict parsers refuse it")
+
+
 @pytest.mark.slow
 def test_table1_notes_the_papers_impossible_cell_under_its_table(tmp_path, monkeypatch, capsys):
     args = ["--cases", "1", "--agents", "4", "--processes", "1", "--out", str(tmp_path)]
@@ -52,7 +56,10 @@ def test_table1_writes_its_json_and_markdown_beside_the_papers(tmp_path, monkeyp
     args += ["--policies", "orca", "sa-cadrl-right"]
     out = _run("benchmarks/table1.py", *args, monkeypatch=monkeypatch, capsys=capsys)
     assert "Paper (Chen et al., IROS 2017, Table 1)" in out
-    results = json.loads((tmp_path / "table1.json").read_text())["results"]
+    text = (tmp_path / "table1.json").read_text()
+    # Strict JSON: undefined shares of 2 cases (no overtaking, say) are null, not NaN.
+    results = json.loads(text, parse_constant=_refuse_constant)["results"]
+    assert "null" in text
     assert set(results) == {"2-agents/orca", "2-agents/sa-cadrl-right"}
     # Each value policy's row records the lookahead it acted with: the weight file's.
     rh = results["2-agents/sa-cadrl-right"]

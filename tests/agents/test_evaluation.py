@@ -153,3 +153,21 @@ def test_weights_with_a_policy_object_are_refused_not_ignored():
     cases = scenarios.test_set(1, 2, 0)
     with pytest.raises(ValueError, match="weights='w.pt' with a policy object"):
         evaluate(policy, cases, weights="w.pt")
+
+
+def test_results_are_written_as_strict_json(tmp_path):
+    import json
+
+    from agents.json_records import write_json
+
+    # A share of no trajectories is NaN in the summary: null in the file, never NaN.
+    summary = {"norm": {"overtaking": [float("nan"), float("nan")]}, "inf": -np.inf}
+    summary["arrays"] = np.array([0.5, np.nan], dtype=np.float32)
+    write_json(summary, tmp_path / "r.json")
+    text = (tmp_path / "r.json").read_text()
+    refuse = lambda token: pytest.fail(f"{token} in JSON")  # noqa: E731
+    assert json.loads(text, parse_constant=refuse) == {
+        "norm": {"overtaking": [None, None]},
+        "inf": None,
+        "arrays": [0.5, None],
+    }

@@ -38,7 +38,8 @@ def test_a_run_resumes_from_its_checkpoint_with_the_commands_settings(tmp_path):
     assert model.num_timesteps == 3 and model.gradient_steps == 3 and model.mirror_both
     lrs = {g["lr"] for g in model.policy.optimizer.param_groups}
     assert lrs == {5e-5}
-    record = json.loads(out.with_suffix(".json").read_text())
+    text = out.with_suffix(".json").read_text()
+    record = json.loads(text, parse_constant=lambda token: pytest.fail(f"{token} in JSON"))
     assert record["episodes"] == 3 and "final_validation_metrics" in record
     # The record and the weight file carry the reward the network learnt, and the loaded
     # policy's lookahead scores with it.
