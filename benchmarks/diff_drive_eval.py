@@ -28,7 +28,7 @@ import numpy as np
 from agents.cli import HelpFormatter, description, integer
 from agents.evaluation import load_policy_or_usage_error
 from crowdnav_gym import CrowdNavConfig, CrowdNavEnv
-from crowdnav_gym.metrics import VIOLATION_TIME, norm_violation_times
+from crowdnav_gym.metrics import norm_violation_times, violates
 from crowdnav_gym.norms import NORM_KINDS
 from crowdnav_gym.scenarios import Case, case_from_config
 
@@ -64,8 +64,8 @@ def run_episode(env: CrowdNavEnv, policy, case: Case, seed: int) -> dict:
         "wall": vehicle is not None and vehicle.space.hit,
         "extra_time": traj.time_to_goal[0] - straight if info["event"] == "goal" else np.nan,
         # Violating the right-handed set is left-handed behaviour and vice versa.
-        "lefty": any(right[k] > VIOLATION_TIME for k in NORM_KINDS),
-        "righty": any(left[k] > VIOLATION_TIME for k in NORM_KINDS),
+        "lefty": any(violates(right[k]) for k in NORM_KINDS),
+        "righty": any(violates(left[k]) for k in NORM_KINDS),
     }
 
 

@@ -29,6 +29,15 @@ from crowdnav_gym.world import Trajectory, World
 
 #: A trajectory counts as following a norm kind after this long in its penalty set (s).
 VIOLATION_TIME = 0.5
+#: Rounding room (s) of "more than VIOLATION_TIME": steps * dt of exactly 0.5 s may
+#: round to 0.5000000000000001 at some step lengths.
+_VIOLATION_SLACK = 1e-9
+
+
+def violates(seconds: Any) -> Any:
+    """Whether time(s) in a penalty set (s, as :func:`norm_violation_times` gives them)
+    are more than ``VIOLATION_TIME``: bool, or a bool array for an array."""
+    return np.asarray(seconds) > VIOLATION_TIME + _VIOLATION_SLACK
 
 
 @dataclass(frozen=True)
@@ -123,7 +132,10 @@ def norm_violation_times(traj: Trajectory, norm: str) -> dict[str, np.ndarray]:
     """Time (s) each agent spends in each penalty set of ``norm`` ("left" | "right"),
     judged on the joint state with the closest neighbour at every recorded time, built
     from the recorded (true) velocities: the evaluator's view, not the agents' windowed
-    one (:attr:`crowdnav_gym.config.CrowdNavConfig.velocity_window`)."""
+    one (:attr:`crowdnav_gym.config.CrowdNavConfig.velocity_window`). A record in a set
+    counts for the step that follows it, so the last record, at the episode's end,
+    counts for nothing (an agent timed out in a set is not charged beyond the time
+    limit), and each agent's time is its count of such steps times dt."""
     check_trajectory(traj, "norm_violation_times")
     # Checked before any step: norms.violations refuses it only once a step is judged.
     if not isinstance(norm, str) or norm not in SIDES:
@@ -131,9 +143,9 @@ def norm_violation_times(traj: Trajectory, norm: str) -> dict[str, np.ndarray]:
         raise ValueError(f"norm_violation_times: norm {norm!r}; allowed: {allowed}")
     steps, n = traj.active.shape
     case = traj.case
-    totals = {kind: np.zeros(n) for kind in NORM_KINDS}
+    counts = {kind: np.zeros(n, dtype=np.int64) for kind in NORM_KINDS}
     agents = np.arange(n)
-    for t in range(steps):
+    for t in range(steps - 1):
         active = traj.active[t]
         if not active.any():
             break
@@ -150,8 +162,9 @@ def norm_violation_times(traj: Trajectory, norm: str) -> dict[str, np.ndarray]:
         )
         hits = violations(js[:, :EGO_DIM], js[:, EGO_DIM : EGO_DIM + OTHER_DIM], norm)
         for kind in NORM_KINDS:
-            totals[kind] += (hits[kind] & active) * traj.dt
-    return totals
+            counts[kind] += hits[kind] & active
+    # One product, not a running sum of dt: the sum's rounding grows with the steps.
+    return {kind: c * traj.dt for kind, c in counts.items()}
 
 
 def passing_side(traj: Trajectory) -> str:
@@ -206,8 +219,8 @@ def case_metrics(traj: Trajectory) -> CaseMetrics:
         timeout=not success and not collision,
         extra_time=extra_time(traj),
         min_separation=float("nan") if collision else min_separation(traj),
-        left_violations={k: int((v > VIOLATION_TIME).sum()) for k, v in left.items()},
-        right_violations={k: int((v > VIOLATION_TIME).sum()) for k, v in right.items()},
+        left_violations={k: int(violates(v).sum()) for k, v in left.items()},
+        right_violations={k: int(violates(v).sum()) for k, v in right.items()},
     )
 
 

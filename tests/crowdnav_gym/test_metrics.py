@@ -70,6 +70,53 @@ def test_a_passing_violation_counts_only_after_half_a_second(steps, counts):
     assert m.timeout and not m.success and math.isnan(m.extra_time)
 
 
+def _standing_in_the_passing_set(dt: float, records_in: int) -> Trajectory:
+    """Agent 1 stands 2 m ahead of agent 0, 1 m to its right, facing it (the right-handed
+    passing set) at records 1..records_in, and faces across (out of every set) else."""
+    case = Case([[0.0, 0.0], [2.0, -1.0]], [[10.0, 0.0], [2.0, -2.5]], [0.3, 0.3], [1.0, 1.0])
+    steps = records_in + 3
+    inside = np.zeros(steps, bool)
+    inside[1 : records_in + 1] = True
+    vel = np.zeros((steps, 2, 2))
+    vel[:, 0] = [1.0, 0.0]
+    vel[:, 1] = np.where(inside[:, None], [-1.0, 0.0], [0.0, 0.5])
+    heading = np.zeros((steps, 2))
+    heading[:, 1] = np.where(inside, math.pi, math.pi / 2)
+    active = np.ones((steps, 2), bool)
+    active[-1] = False
+    pos = np.broadcast_to(case.start, (steps, 2, 2)).copy()
+    times = np.arange(steps) * dt
+    reached, collided = np.ones(2, bool), np.zeros(2, bool)
+    return Trajectory(times, pos, vel, heading, active, case, reached, collided, times[-1:] * 2, dt)
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.02, 0.025, 0.05, 0.1, 0.125])
+def test_exactly_half_a_second_in_a_set_is_no_violation_at_any_step_length(dt):
+    # A running sum of dt had made 0.5 s count at dt 0.01, 0.02 and 0.025, not at 0.1.
+    k = round(0.5 / dt)
+    exactly = metrics.case_metrics(_standing_in_the_passing_set(dt, k))
+    assert exactly.right_violations["passing"] == 0
+    assert metrics.norm_violation_times(_standing_in_the_passing_set(dt, k), "right")["passing"][
+        0
+    ] == pytest.approx(0.5, abs=1e-12)
+    assert (
+        metrics.case_metrics(_standing_in_the_passing_set(dt, k + 1)).right_violations["passing"]
+        == 1
+    )
+
+
+def test_an_agent_timed_out_in_a_set_is_charged_no_time_past_the_limit():
+    # Agent 1 comes head-on 1 m to agent 0's right for the whole 0.5 s episode: 0.5 s in
+    # the set, no violation. The record at the time limit had been charged a whole step.
+    case = Case([[0.0, 0.0], [3.5, -1.0]], [[10.0, 0.0], [-6.5, -1.0]], [0.3, 0.3], [0.5, 0.5])
+    tr = straight_run(case, CrowdNavConfig(num_agents=2, time_limit=0.5))
+    assert tr.time[-1] == pytest.approx(0.5) and tr.active[-1].all()
+    times = metrics.norm_violation_times(tr, "right")["passing"]
+    assert times.tolist() == pytest.approx([0.5, 0.5])
+    m = metrics.case_metrics(tr)
+    assert m.timeout and m.right_violations["passing"] == 0
+
+
 def test_summary_reports_left_handed_behaviour_for_right_set_violations():
     left_handed = metrics.case_metrics(hand_built(8))  # passes on the left of agent 1
     clean = metrics.case_metrics(hand_built(0))
