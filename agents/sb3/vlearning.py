@@ -439,6 +439,10 @@ class VLearning(BaseAlgorithm):
         if env is not None:
             check_load_env(name, data, env)
             check_open_space(crowdnav_config(env), "VLearning.load")
+            # Checked above in the model's terms (shape, slots, actions). The space's
+            # bounds are the env's: a model saved when they were narrower (distances
+            # within 1e4 m, as before) must not fail SB3's equality check.
+            custom_objects = {"observation_space": env.observation_space, **(custom_objects or {})}
         # SB3 sets ``kwargs`` on the loaded model as they are: check those with ranges.
         for key, value in kwargs.items():
             if key in SETTING_RANGES:

@@ -305,3 +305,24 @@ def test_cadrl_training_needs_two_agent_joint_states_and_says_so_at_construction
     model = quick_model(policy_kwargs={"network": "cadrl"})  # brisk_env: one slot
     model.learn(1)
     assert model.num_timesteps == 1
+
+
+def test_a_model_saved_with_narrower_observation_bounds_loads_with_an_env(tmp_path):
+    # Distances were bounded by 1e4 m in the observation space before: a model saved then
+    # holds that Box, which SB3's own check would refuse against today's env.
+    from gymnasium import spaces
+
+    env = brisk_env(time_limit=8.0)
+    space = env.observation_space
+    old = spaces.Box(np.maximum(space.low, -1e4), np.minimum(space.high, 1e4), dtype=np.float32)
+    assert old != space
+    model = quick_model()
+    model.observation_space = old
+    model.save(tmp_path / "old.zip")
+    loaded = VLearning.load(tmp_path / "old.zip", env=env)
+    assert loaded.observation_space == space
+    loaded.learn(1)  # and training goes on
+    assert loaded.num_timesteps == 1
+    # Another slot count is still refused, in the model's terms.
+    with pytest.raises(ValueError, match="num_slots"):
+        VLearning.load(tmp_path / "old.zip", env=gym.make("CrowdNav-v0", num_slots=2))
