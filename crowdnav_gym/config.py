@@ -6,6 +6,7 @@ field, the value and what is allowed, at construction, never later inside a step
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 from dataclasses import dataclass, fields, replace
@@ -131,7 +132,8 @@ SOLID_POLYGON = (
 class ObstacleError(ValueError):
     """A polygon of three or more vertices that is not solid: clockwise (RVO2 would
     make it an enclosure, which its agents keep inside, while agent 0's pymunk body
-    collides with its edges from either side) or of no area. Names the obstacle's
+    collides with its edges from either side), of no area, or with edges that cross,
+    touch or fold back on each other. Names the obstacle's
     ``index``, the ``polygon``, the ``problem`` and what is ``allowed``."""
 
     def __init__(self, index: int, polygon: tuple, problem: str) -> None:
@@ -199,6 +201,9 @@ def _self_intersection(verts: tuple[tuple[float, float], ...], eps: float) -> st
     return None
 
 
+# Cached: every reset rebuilds its scene's Case, which checks its polygons again, and the
+# self-intersection test is quadratic in the vertices (38 ms for 256).
+@functools.lru_cache(maxsize=4096)
 def polygon_orientation_problem(verts: tuple[tuple[float, float], ...]) -> str | None:
     """Why polygon ``verts`` (>= 3 (x, y) vertices, m) is not a solid obstacle, or
     None: "of zero area" (all vertices on one line), "self-intersecting" or
@@ -224,7 +229,8 @@ def polygon_orientation_problem(verts: tuple[tuple[float, float], ...]) -> str |
 
 def _as_obstacles(value: Any) -> tuple[tuple[tuple[float, float], ...], ...]:
     """Obstacle polygons as nested tuples of floats (hashable, JSON-able as lists);
-    :class:`ObstacleError` for a polygon of >= 3 vertices that is not counter-clockwise."""
+    :class:`ObstacleError` for a polygon of >= 3 vertices that is not solid
+    (:func:`polygon_orientation_problem`)."""
     allowed = (
         "a sequence of polygons, each a sequence of >= 2 (x, y) vertices in m, finite, "
         "within +-1000 m, no repeated consecutive vertex"
@@ -329,13 +335,16 @@ class CrowdNavConfig:
         scenario: ``"random"`` (the paper's random test cases), or one of the canonical
             cases ``"passing" | "crossing" | "overtaking" | "circle" | "swap"``.
         area_size: side of the square in which random starts and goals are drawn (m,
-            default 10, at most 2000: cases lie within +-1000 m).
+            default 10, at most 2000: cases lie within +-1000 m; with the walls of
+            ``"corridor"`` at most 1996, of ``"doorway"`` and ``"pillars"`` 1998).
         min_travel: least start-to-goal distance of a random agent (m, default 4).
         circle_radius: radius of the ``"circle"`` scenario and half-length of the
             canonical cases (m, default 4, at most 500).
         scenario_noise: std of the Gaussian jitter added to canonical starts (m,
             default 0); ORCA deadlocks for good on exactly symmetric starts.
-        radius_range: agent radius range of random cases (m, default (0.2, 0.5), paper).
+        radius_range: agent radius range of random and map cases (m, default (0.2, 0.5),
+            paper; within [0.01, 5], up to 1.2 in ``"corridor"``'s lanes and below 0.6
+            for ``"doorway"``'s 1.2 m door).
         v_pref_range: preferred speed range of random cases (m/s, default (0.3, 1.8),
             paper).
 
