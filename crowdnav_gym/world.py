@@ -41,7 +41,7 @@ class StepEvents:
     hit_obstacle: bool = False
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Trajectory:
     """A finished (or running) episode: arrays over time steps 0..T."""
 
@@ -74,7 +74,8 @@ class Trajectory:
                 return False
         return True
 
-    #: Arrays are mutable: a trajectory is compared by value but not hashed.
+    #: Arrays are mutable: a trajectory is compared by value but not hashed (with
+    #: eq=False, the dataclass leaves this and __eq__ as they are).
     __hash__ = None  # type: ignore[assignment]
 
 

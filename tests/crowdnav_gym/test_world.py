@@ -109,7 +109,7 @@ def test_trajectories_compare_by_value_nan_times_included():
     moved[-1, 2, 0] += 1e-12
     assert a != replace(a, position=moved)
     assert a != replace(a, time_limit=None) and a != "a trajectory"
-    with pytest.raises(TypeError, match="unhashable"):
+    with pytest.raises(TypeError, match="unhashable type: 'Trajectory'"):
         hash(a)
 
 
