@@ -198,8 +198,9 @@ class ValuePolicy(Policy):
         joint state (D,): the lookahead's R(s, u) + gamma^(horizon v_pref) V(s_next),
         less the smoothness cost, with standing still in a state it leaves as it is
         scored by what follows it (:meth:`_score_standing`). numpy (or any array-like)
-        in, numpy out (fast path; checked as :meth:`act` checks observations); torch in,
-        torch out (differentiable; its shape checked)."""
+        in, numpy out (fast path; checked and read as float64, as :meth:`act` reads
+        observations, so its argmax is the choice :meth:`act` scores); torch in, torch
+        out (differentiable; its shape checked)."""
         if isinstance(obs, torch.Tensor):
             d = self.config.obs_dim
             if obs.ndim not in (1, 2) or obs.shape[-1] != d:

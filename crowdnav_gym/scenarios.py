@@ -514,7 +514,8 @@ def circle(
             f"scenario 'circle') without overlapping at the start; allowed: num_agents <= "
             f"{fit} for this radius, or radius_m >= {need:.4g} m for {num_agents} agents"
         )
-    start = _jittered("circle", start, r, noise, rng, f"radius_m={radius_m:g} m")
+    allowed = "a smaller noise (scenario_noise), a larger radius_m (circle_radius) or fewer agents"
+    start = _jittered("circle", start, r, noise, rng, f"radius_m={radius_m:g} m", allowed)
     return Case(start, goal, r, np.full(num_agents, v_pref), name="circle")
 
 
@@ -574,7 +575,10 @@ def swap(
             f"distance >= {2 * agent_radius:g} m (2 x agent_radius) and, with 3 or more "
             f"agents, spacing >= {2 * agent_radius:g} m"
         )
-    start = _jittered("swap", start, r, noise, rng, f"distance={distance:g} m")
+    allowed = (
+        "a smaller noise (scenario_noise), a larger distance (2 x circle_radius) or fewer agents"
+    )
+    start = _jittered("swap", start, r, noise, rng, f"distance={distance:g} m", allowed)
     return Case(start, goal, r, np.full(num_agents, v_pref), name="swap")
 
 
@@ -598,6 +602,7 @@ def _jittered(
     noise: float,
     rng: np.random.Generator | None,
     layout: str,
+    allowed: str,
 ) -> np.ndarray:
     """``start`` jittered by ``noise`` (m), redrawn while two starts overlap, as the
     random cases redraw theirs: a noise that moves two agents into contact on some draws
@@ -611,9 +616,9 @@ def _jittered(
         if pair is None:
             return moved
     raise ValueError(
-        f"{where}: noise={noise:g} m (config scenario_noise) moved the starts of agents "
-        f"{pair[0]} and {pair[1]} into contact in each of {JITTER_DRAWS} draws ({layout}, "
-        f"{len(start)} agents); allowed: a smaller noise, a wider layout or fewer agents"
+        f"{where}: noise={noise:g} m moved the starts of agents {pair[0]} and {pair[1]} into "
+        f"contact in each of {JITTER_DRAWS} draws ({layout}, {len(start)} agents); "
+        f"allowed: {allowed}"
     )
 
 
@@ -638,7 +643,9 @@ def case_from_config(rng: np.random.Generator, config: CrowdNavConfig) -> Case:
     )
     if config.scenario_noise > 0:
         layout = f"distance={2 * config.circle_radius:g} m"
-        start = _jittered(name, base.start, base.radius, config.scenario_noise, rng, layout)
+        allowed = "a smaller scenario_noise or a larger circle_radius (half the distance)"
+        noise = config.scenario_noise
+        start = _jittered(name, base.start, base.radius, noise, rng, layout, allowed)
         base = Case(start, base.goal, base.radius, base.v_pref, base.name)
     return base
 

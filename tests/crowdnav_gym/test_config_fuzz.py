@@ -75,6 +75,24 @@ def _episode(kw: dict, seed: int, steps: int) -> list:
     return record
 
 
+#: What a reset of an accepted config may fail on: too many agents for the area or the
+#: circle, or a jitter that keeps putting two of a canonical case's starts in contact.
+_DRAWS_THAT_MAY_FAIL = (
+    "cannot place",
+    "no interacting case",
+    "do not fit on a circle",
+    "put the starts of",
+    "into contact in each of",
+)
+
+
+def test_every_scenario_with_the_defaults_is_accepted():
+    # The property test takes any refusal at construction: it must not be every one.
+    for scenario in SCENARIOS:
+        n = 2 if scenario in TWO_AGENT_SCENARIOS else 4
+        CrowdNavConfig(scenario=scenario, num_agents=n, vehicle="diff_drive", norm="right")
+
+
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(configs(), st.integers(0, 2**16))
 def test_accepted_configs_reset_step_and_replay(kw, seed):
@@ -88,9 +106,9 @@ def test_accepted_configs_reset_step_and_replay(kw, seed):
     try:
         first = _episode(kw, seed, 15)
     except ValueError as err:
-        # Only the random draws of starts and goals may fail for a config, and then in
-        # the scenario's own terms (a crowded area, say), never from inside numpy.
-        assert "area_size" in str(err) or "circle" in str(err) or "swap" in str(err), err
+        # Only the draws of starts and goals may fail for a config, and then in the
+        # scenario's own terms, never from inside numpy.
+        assert any(reason in str(err) for reason in _DRAWS_THAT_MAY_FAIL), err
         event("no case drawn")
         return
     event("ran")

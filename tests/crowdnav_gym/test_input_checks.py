@@ -147,34 +147,46 @@ def test_a_circle_too_small_for_its_agents_names_num_agents_and_the_radius() -> 
 
 def test_jitter_that_always_puts_circle_starts_in_contact_is_refused() -> None:
     # 41 agents of 0.3 m touch on a 4 m circle: any jitter brings some pair into contact.
-    with pytest.raises(ValueError, match=r"circle: noise=0.01 m .*scenario_noise.* each of 100"):
+    with pytest.raises(
+        ValueError,
+        match=r"circle: noise=0.01 m .* each of 100 .*allowed: .*\(scenario_noise\), a larger "
+        r"radius_m \(circle_radius\)",
+    ):
         scenarios.circle(41, noise=0.01, rng=np.random.default_rng(0))
 
 
 @pytest.mark.parametrize(
-    ("scenario", "num_agents"),
-    [("overtaking", 2), ("passing", 2), ("crossing", 2), ("swap", 6), ("circle", 8)],
+    ("scenario", "num_agents", "noise", "radius"),
+    [
+        ("overtaking", 2, 0.5, 4.0),
+        ("passing", 2, 1.0, 1.0),
+        ("crossing", 2, 1.0, 1.0),
+        ("swap", 6, 0.5, 4.0),
+    ],
 )
-def test_jittered_canonical_starts_are_redrawn_not_refused(scenario, num_agents) -> None:
-    # 0.5 m of noise brings two starts into contact on some draws (6 of 200 seeds of
-    # "overtaking" had raised at reset); every seed now resets.
-    cfg = {"scenario": scenario, "num_agents": num_agents, "scenario_noise": 0.5}
-    env = gym.make("CrowdNav-v0", **cfg)
+def test_jittered_canonical_starts_are_redrawn_not_refused(
+    scenario, num_agents, noise, radius
+) -> None:
+    # Such noise brings two starts into contact on some draws (6 of 200 seeds of
+    # "overtaking" at 0.5 m had raised at reset); every seed now resets, and where the
+    # first draw is clear, it is taken: those seeds' cases are unchanged.
+    cfg = CrowdNavConfig(
+        scenario=scenario, num_agents=num_agents, scenario_noise=noise, circle_radius=radius
+    )
+    env = gym.make("CrowdNav-v0", config=cfg)
+    base = scenarios.case_from_config(None, cfg.replace(scenario_noise=0.0))
+    kept = redrawn = 0
     for seed in range(200):
         env.reset(seed=seed)  # a Case refuses starts in contact
-    # Where the first draw is clear, it is taken: those seeds' cases are unchanged.
-    base = scenarios.case_from_config(None, CrowdNavConfig(**dict(cfg, scenario_noise=0.0)))
-    kept = redrawn = 0
-    for seed in range(20):
-        case = scenarios.case_from_config(np.random.default_rng(seed), CrowdNavConfig(**cfg))
-        first = base.start + np.random.default_rng(seed).normal(0.0, 0.5, base.start.shape)
+        case = scenarios.case_from_config(np.random.default_rng(seed), cfg)
+        first = base.start + np.random.default_rng(seed).normal(0.0, noise, base.start.shape)
         if scenarios.overlapping_pair(first, base.radius) is None:
             assert np.array_equal(case.start, first)
             kept += 1
         else:
-            assert not np.array_equal(case.start, first)
+            assert scenarios.overlapping_pair(case.start, base.radius) is None
             redrawn += 1
-    assert kept > 0
+    assert kept > 0 and redrawn > 0
 
 
 def test_swap_columns_that_overlap_are_refused() -> None:
