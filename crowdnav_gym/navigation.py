@@ -10,6 +10,11 @@ among polygons for a disc:
   45 deg apart, pushed out by 1 / cos(22.5 deg) so that the straight chords between
   neighbouring nodes keep the full offset from the corner; nodes too close to another
   wall are dropped. Concave corners are never on a shortest path and get no nodes.
+  Along a finely divided outline (corners turning less than ``FINE_TURN``, 22.5 deg:
+  a round pillar as a many-sided polygon), the nodes are thinned to chords that keep
+  the clearance, which lengthens paths by at most a few tenths of a percent (0.12 %
+  round a 64-sided pillar) and keeps the graph small: a 256-sided pillar's took 14 s
+  to build, and takes 0.1 s.
 - edges: node pairs the disc can slide between with at least ``radius + NODE_MARGIN/2``
   clearance (:func:`crowdnav_gym.raycast.visible`), weighted by length.
 - per episode and agent, Dijkstra from the goal gives every node's cost-to-go.
@@ -42,16 +47,26 @@ _ARC_STEP = math.pi / 4
 _PUSH = 1.0 / math.cos(_ARC_STEP / 2)
 
 
-def _corner_arcs(polygons: Polygons) -> list[tuple[np.ndarray, float, float]]:
-    """(corner, start angle, sweep) of the free-space arc around each convex corner."""
+#: Convex corners turning less than this (rad) are the fine corners of a finely divided
+#: outline (a round pillar as a many-sided polygon); their nodes are thinned (:func:`_graph`).
+FINE_TURN = _ARC_STEP / 2
+
+
+def _corner_arcs(polygons: Polygons) -> list[tuple[np.ndarray, float, float, int]]:
+    """(corner, start angle, sweep, run) of the free-space arc around each convex
+    corner. Consecutive fine corners (turning less than ``FINE_TURN``) of one polygon
+    share a run number; every other corner has one of its own."""
     out = []
+    run = 0
     for poly in polygons:
         v = np.asarray(poly, dtype=np.float64)
+        run += 1
         if len(v) == 2:
             u = v[1] - v[0]
             a = math.atan2(u[1], u[0])
-            out.append((v[1], a - math.pi / 2, math.pi))  # the tip beyond v[1]
-            out.append((v[0], a + math.pi / 2, math.pi))  # the tip beyond v[0]
+            out.append((v[1], a - math.pi / 2, math.pi, run))  # the tip beyond v[1]
+            out.append((v[0], a + math.pi / 2, math.pi, run + 1))  # the tip beyond v[0]
+            run += 2
             continue
         m = len(v)
         for i in range(m):
@@ -59,11 +74,38 @@ def _corner_arcs(polygons: Polygons) -> list[tuple[np.ndarray, float, float]]:
             e1, e2 = cur - prev, nxt - cur
             turn = math.atan2(e1[0] * e2[1] - e1[1] * e2[0], e1 @ e2)
             if turn <= 0.0:  # concave (or flat) for a counter-clockwise polygon
+                run += 1
                 continue
             # Outward normals of the incoming and outgoing edges (right of travel).
             a1 = math.atan2(e1[1], e1[0]) - math.pi / 2
-            out.append((cur, a1, turn))
+            # The margin keeps a 16-sided outline (turns of exactly pi/8) unthinned.
+            if turn >= FINE_TURN - 1e-9:
+                run += 1  # a corner of its own, and the end of any fine run
+                out.append((cur, a1, turn, run))
+                run += 1
+            else:
+                out.append((cur, a1, turn, run))
     return out
+
+
+def _thinned(nodes: np.ndarray, runs: np.ndarray, spacing: float) -> np.ndarray:
+    """(V,) bool: the nodes kept of ``nodes`` (V, 2), listed in order along their runs:
+    every node of a run of one corner; of a run of fine corners its first and last, and
+    in between each node at least ``spacing`` (m) from the last one kept."""
+    keep = np.ones(len(nodes), dtype=bool)
+    start = 0
+    while start < len(nodes):
+        end = start
+        while end + 1 < len(nodes) and runs[end + 1] == runs[start]:
+            end += 1
+        last = start
+        for i in range(start + 1, end):
+            if math.hypot(*(nodes[i] - nodes[last])) >= spacing:
+                last = i
+            else:
+                keep[i] = False
+        start = end + 1
+    return keep
 
 
 @lru_cache(maxsize=64)
@@ -72,12 +114,24 @@ def _graph(polygons: Polygons, radius_bin: int) -> tuple[np.ndarray, np.ndarray]
     r = radius_bin * RADIUS_STEP
     e = edges(polygons)
     off = (r + NODE_MARGIN) * _PUSH
-    pts = []
-    for corner, start, sweep in _corner_arcs(polygons):
+    pts, runs = [], []
+    arcs = _corner_arcs(polygons)
+    for corner, start, sweep, run in arcs:
         k = max(1, math.ceil(sweep / _ARC_STEP - 1e-9))
         for ang in start + sweep * np.arange(k + 1) / k:
             pts.append(corner + off * np.array([math.cos(ang), math.sin(ang)]))
+            runs.append(run)
     nodes = np.array(pts).reshape(-1, 2)
+    if len(nodes) and len(arcs) > len(set(runs)):
+        # A finely divided outline gives two nodes per corner a few cm apart, and the
+        # visibility test is quadratic in the nodes: a 256-sided pillar took 7 s a
+        # reset. Along a fine run the nodes lie on a convex curve of radius >= off, so a
+        # chord of length c between kept nodes comes at most c^2 / (8 off) closer to the
+        # outline than they are: with c = sqrt(off * slack), an eighth of the slack the
+        # nodes have over the visibility clearance, consecutive kept nodes still see
+        # each other.
+        slack = off - (r + NODE_MARGIN / 2)
+        nodes = nodes[_thinned(nodes, np.array(runs), math.sqrt(off * slack))]
     if len(nodes):
         keep = point_edge_distance(nodes, e).min(axis=1) >= r + NODE_MARGIN - 1e-9
         keep &= ~inside_solid(nodes, polygons)

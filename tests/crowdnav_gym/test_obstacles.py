@@ -427,3 +427,49 @@ def test_paths_clear_refuses_paths_with_nan_and_takes_no_rows():
     with pytest.raises(ValueError, match="with NaN or inf"):
         paths_clear(touching, 0.3, wall)
     assert paths_clear(np.zeros((0, 5, 2)), 0.3, wall).shape == (0,)
+
+
+def _round_pillar(sides: int, radius: float = 1.0) -> tuple:
+    return tuple(
+        (radius * math.cos(2 * math.pi * k / sides), radius * math.sin(2 * math.pi * k / sides))
+        for k in range(sides)
+    )
+
+
+def test_a_finely_divided_outline_plans_on_thinned_nodes_as_well(monkeypatch):
+    # A round pillar of 64 sides: two nodes per corner a few cm apart made the
+    # visibility graph quadratic in them (a 256-sided one took 7 s a reset).
+    from crowdnav_gym import navigation
+
+    pillar = (_round_pillar(64),)
+    starts = np.array([[-4.0, 0.0], [-3.0, -2.5]])
+    goals = np.array([[4.0, 0.05], [3.0, 3.0]])
+
+    def plan():
+        navigation._graph.cache_clear()
+        nav = Navigator(pillar, np.array([0.3, 0.3]), goals, 5.0)
+        _, length = nav.subgoals(starts, np.array([0, 1]))
+        return len(navigation._graph(pillar, 6)[0]), length
+
+    thinned, length = plan()
+    monkeypatch.setattr(navigation, "FINE_TURN", 0.0)  # every corner a corner of its own
+    every, exact = plan()
+    navigation._graph.cache_clear()
+    assert every == 128 and thinned <= 40
+    # Paths round the pillar, no shorter than on every node and within 0.2 % of it.
+    assert np.isfinite(length).all()
+    assert (length >= exact - 1e-9).all() and (length <= exact * 1.002).all()
+
+
+@pytest.mark.parametrize("scenario", ["corridor", "doorway", "pillars"])
+def test_the_built_in_maps_have_no_fine_corners_to_thin(scenario, monkeypatch):
+    from crowdnav_gym import navigation
+
+    polys = maps.scenario_map(scenario, CrowdNavConfig(scenario=scenario))
+    navigation._graph.cache_clear()
+    nodes, dist = navigation._graph(polys, 6)
+    monkeypatch.setattr(navigation, "FINE_TURN", 0.0)
+    navigation._graph.cache_clear()
+    every, every_dist = navigation._graph(polys, 6)
+    navigation._graph.cache_clear()
+    assert np.array_equal(nodes, every) and np.array_equal(dist, every_dist)
