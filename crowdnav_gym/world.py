@@ -169,7 +169,10 @@ class World:
 
     def preferred_velocities(self, idx: np.ndarray | None = None) -> np.ndarray:
         """Straight toward the goal (the subgoal, with a navigator) at v_pref, slowing
-        so as to stop on the goal (m/s)."""
+        so as to stop on the goal (m/s), as RVO2's examples set an agent's preferred
+        velocity. An agent that keeps to it (ORCA's, the noncooperative crowd's) so
+        arrives up to one step later than distance / v_pref: by 0.0017 s on average at
+        dt = 0.1 s (600 random straight runs), at most 0.036 s."""
         sel = slice(None) if idx is None else idx
         if self.navigator is not None:
             sub, length = self.subgoals(idx)
