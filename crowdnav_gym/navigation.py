@@ -12,9 +12,10 @@ among polygons for a disc:
   wall are dropped. Concave corners are never on a shortest path and get no nodes.
   Along a finely divided outline (corners turning less than ``FINE_TURN``, 22.5 deg:
   a round pillar as a many-sided polygon), the nodes are thinned to chords that keep
-  the clearance, which lengthens paths by at most a few tenths of a percent (0.12 %
-  round a 64-sided pillar) and keeps the graph small: a 256-sided pillar's took 14 s
-  to build, and takes 0.1 s.
+  the clearance (after the nodes too close to other walls are dropped), which keeps
+  the graph small (a 256-sided pillar's took 14 s to build, and takes 0.1 s) and
+  lengthens paths a little: by up to 0.6-1.0 % at worst over thousands of random start
+  and goal pairs round 32- and 64-sided pillars, 0.12 % on a straight way past one.
 - edges: node pairs the disc can slide between with at least ``radius + NODE_MARGIN/2``
   clearance (:func:`crowdnav_gym.raycast.visible`), weighted by length.
 - per episode and agent, Dijkstra from the goal gives every node's cost-to-go.
@@ -122,20 +123,26 @@ def _graph(polygons: Polygons, radius_bin: int) -> tuple[np.ndarray, np.ndarray]
             pts.append(corner + off * np.array([math.cos(ang), math.sin(ang)]))
             runs.append(run)
     nodes = np.array(pts).reshape(-1, 2)
-    if len(nodes) and len(arcs) > len(set(runs)):
-        # A finely divided outline gives two nodes per corner a few cm apart, and the
-        # visibility test is quadratic in the nodes: a 256-sided pillar took 7 s a
-        # reset. Along a fine run the nodes lie on a convex curve of radius >= off, so a
-        # chord of length c between kept nodes comes at most c^2 / (8 off) closer to the
-        # outline than they are: with c = sqrt(off * slack), an eighth of the slack the
-        # nodes have over the visibility clearance, consecutive kept nodes still see
-        # each other.
-        slack = off - (r + NODE_MARGIN / 2)
-        nodes = nodes[_thinned(nodes, np.array(runs), math.sqrt(off * slack))]
     if len(nodes):
         keep = point_edge_distance(nodes, e).min(axis=1) >= r + NODE_MARGIN - 1e-9
         keep &= ~inside_solid(nodes, polygons)
+        runs_kept = np.array(runs)[keep]
         nodes = nodes[keep]
+        if len(arcs) > len(set(runs)):
+            # A finely divided outline gives two nodes per corner a few cm apart, and the
+            # visibility test is quadratic in the nodes: a 256-sided pillar took 7 s a
+            # reset. Along a fine run the nodes lie on a convex curve of radius >= off,
+            # so a chord of length c between kept nodes comes at most c^2 / (8 off)
+            # closer to the outline than they are: with c = sqrt(off * slack), an eighth
+            # of the slack the nodes have over the visibility clearance, consecutive
+            # kept nodes still see each other. Thinned after the nodes too close to other
+            # walls are dropped, and a run split where one was: the nodes either side of
+            # such a gap are the ones that see past it.
+            dropped_before = np.cumsum(~keep)[keep]
+            split = np.concatenate([[True], dropped_before[1:] != dropped_before[:-1]])
+            split |= np.concatenate([[True], runs_kept[1:] != runs_kept[:-1]])
+            slack = off - (r + NODE_MARGIN / 2)
+            nodes = nodes[_thinned(nodes, np.cumsum(split), math.sqrt(off * slack))]
     v = len(nodes)
     dist = np.full((v, v), np.inf)
     if v:

@@ -473,3 +473,27 @@ def test_the_built_in_maps_have_no_fine_corners_to_thin(scenario, monkeypatch):
     every, every_dist = navigation._graph(polys, 6)
     navigation._graph.cache_clear()
     assert np.array_equal(nodes, every) and np.array_equal(dist, every_dist)
+
+
+def test_thinning_keeps_the_way_past_a_fine_outline_beside_a_wall(monkeypatch):
+    # A 64-sided pillar of 0.5 m in a 2.7 m corridor: a 0.3 m agent fits past either side
+    # (0.85 m gaps). Thinned before the nodes too near the walls were dropped, the graph
+    # lost the way past and sent the agent round the corridor's ends (19.3 m, not 8.2 m).
+    from crowdnav_gym import navigation
+
+    walls = (((-6.0, 1.35), (6.0, 1.35)), ((6.0, -1.35), (-6.0, -1.35)))
+    polys = (*walls, _round_pillar(64, 0.5))
+    start, goal = np.array([[-3.0, 0.0]]), np.array([[3.0, 0.0]])
+
+    def path():
+        navigation._graph.cache_clear()
+        nav = Navigator(polys, np.array([0.3]), goal, 5.0)
+        sub, length = nav.subgoals(start, np.array([0]))
+        return sub[0], float(length[0])
+
+    sub, length = path()
+    monkeypatch.setattr(navigation, "FINE_TURN", 0.0)
+    every_sub, every_length = path()
+    navigation._graph.cache_clear()
+    assert length == pytest.approx(every_length, rel=2e-3) and length < 6.5
+    assert abs(sub[0]) < 1.0 and abs(sub[1]) < 1.35  # past the pillar, inside the corridor
