@@ -201,14 +201,18 @@ def _self_intersection(verts: tuple[tuple[float, float], ...], eps: float) -> st
     return None
 
 
-# Cached: every reset rebuilds its scene's Case, which checks its polygons again, and the
-# self-intersection test is quadratic in the vertices (38 ms for 256).
-@functools.lru_cache(maxsize=4096)
-def polygon_orientation_problem(verts: tuple[tuple[float, float], ...]) -> str | None:
+def polygon_orientation_problem(verts: Any) -> str | None:
     """Why polygon ``verts`` (>= 3 (x, y) vertices, m) is not a solid obstacle, or
     None: "of zero area" (all vertices on one line), "self-intersecting" or
     "self-overlapping" (its boundary meets itself: no inside that RVO2's obstacle
     lines and agent 0's pymunk edges would agree on), or "clockwise"."""
+    return _polygon_problem(tuple((float(x), float(y)) for x, y in verts))
+
+
+# Cached: every reset rebuilds its scene's Case, which checks its polygons again, and the
+# self-intersection test is quadratic in the vertices (38 ms for 256).
+@functools.lru_cache(maxsize=256)
+def _polygon_problem(verts: tuple[tuple[float, float], ...]) -> str | None:
     x0, y0 = verts[0]
     twice = 0.0
     # Relative to the first vertex: far from the origin the products would cancel.
@@ -519,8 +523,10 @@ class CrowdNavConfig:
         _check_range("v_pref_range", self.v_pref_range, 0.01, 20.0)
         _check_number("dt", self.dt, SMALLEST, 1.0)
         if self.time_limit is not None:
-            # Shorter than one step, an episode would end before its first step did.
-            _check_number("time_limit", self.time_limit, self.dt, 1e5)
+            _check_number("time_limit", self.time_limit, 0.0, 1e5, lo_open=True)
+            if self.time_limit < self.dt:
+                # Shorter than one step, an episode would end before its first step did.
+                _fail("time_limit", self.time_limit, f"at least dt ({self.dt:g} s), up to 1e5 s")
         _check_int("num_slots", self.num_slots, 1, 64)
         _check_number("virtual_distance", self.virtual_distance, 1.0, 1e4)
         _check_int("velocity_window", self.velocity_window, 1, 100)

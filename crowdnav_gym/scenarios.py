@@ -575,9 +575,8 @@ def swap(
             f"distance >= {2 * agent_radius:g} m (2 x agent_radius) and, with 3 or more "
             f"agents, spacing >= {2 * agent_radius:g} m"
         )
-    allowed = (
-        "a smaller noise (scenario_noise), a larger distance (2 x circle_radius) or fewer agents"
-    )
+    # Agents of one column are 1.2 m apart whatever the distance between the columns.
+    allowed = "a smaller noise (scenario_noise) or fewer agents"
     start = _jittered("swap", start, r, noise, rng, f"distance={distance:g} m", allowed)
     return Case(start, goal, r, np.full(num_agents, v_pref), name="swap")
 

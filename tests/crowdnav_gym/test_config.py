@@ -153,7 +153,7 @@ def test_min_agents_draws_the_count_of_circles_and_swaps(scenario):
 
 def test_a_time_limit_shorter_than_a_step_is_refused():
     # An episode would end before its first step did; gymnasium's checker failed on it.
-    with pytest.raises(ValueError, match=r"'time_limit': got 0.05; allowed: .*\[0.1, 100000"):
+    with pytest.raises(ValueError, match=r"'time_limit': got 0.05; allowed: at least dt \(0.1 s\)"):
         CrowdNavConfig(time_limit=0.05)
     assert CrowdNavConfig(time_limit=0.05, dt=0.05).time_limit == 0.05
 

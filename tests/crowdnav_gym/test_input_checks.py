@@ -162,6 +162,7 @@ def test_jitter_that_always_puts_circle_starts_in_contact_is_refused() -> None:
         ("passing", 2, 1.0, 1.0),
         ("crossing", 2, 1.0, 1.0),
         ("swap", 6, 0.5, 4.0),
+        ("circle", 12, 0.5, 3.0),
     ],
 )
 def test_jittered_canonical_starts_are_redrawn_not_refused(
