@@ -25,6 +25,7 @@ typedef struct {
     double cross_lo, cross_hi;                 /* strict bounds on phi~ - psi (eq. 8) */
     double three_quarter_pi, quarter_pi, pi, two_pi;
     double goal_margin, norm_reach;
+    double rounding; /* |p~y|, |dv~y| this small are a rotation's rounding: 0 */
 } Consts;
 
 /* One call's arrays and sizes for count_core. */
@@ -152,7 +153,9 @@ static long count_core(const Query *q, const Consts *cp)
                 const double cvx = NB(b, pick, fovx), cvy = NB(b, pick, fovy);
                 const double cphi = NB(b, pick, fphi);
                 const double wx = cvx - u, wy = cvy - v;
-                const double py = cs * ryc - sn * rxc;
+                const double py_raw = cs * ryc - sn * rxc;
+                /* As violations_of: py_raw * (|py_raw| > rounding), signed zero included. */
+                const double py = py_raw * (double)(fabs(py_raw) > c.rounding);
                 const double dphi = np_remainder((cphi - heading[i]) + c.pi, c.two_pi) - c.pi;
                 const double adphi = fabs(dphi);
                 const int passing = ahead & (px > 1) & (py > c.pass_lo) & (py < c.pass_hi) &
@@ -167,7 +170,7 @@ static long count_core(const Query *q, const Consts *cp)
                      * violations_of forms it with v = 0, signed zeros included). */
                     const double ovx = cs * wx + sn * wy, ovy = cs * wy - sn * wx;
                     const double dvy = side > 0 ? ovy - 0.0 : 0.0 - ovy;
-                    crossing = (ovx - 0.0) / dvy > 0;
+                    crossing = (fabs(dvy) > c.rounding) && ((ovx - 0.0) / dvy > 0);
                 }
                 count += passing | overtaking | crossing;
             }
@@ -207,13 +210,13 @@ static PyObject *counts(PyObject *self, PyObject *args)
     double side, horizon;
     int per_agent, filter_slots;
     Consts c;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*(nnnnnnn)(nnnnnnnn)dppd(dddddddddddd)", &js_b,
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*(nnnnnnn)(nnnnnnnn)dppd(ddddddddddddd)", &js_b,
                           &head_b, &ux_b, &uy_b, &t_b, &dt_b, &out_b, &B, &A, &K, &T, &D,
                           &ego, &other, &fpx, &fpy, &fovx, &fovy, &fda, &fphi, &fbon, &fdg,
                           &side, &per_agent, &filter_slots, &horizon, &c.pass_lo, &c.pass_hi,
                           &c.ovtk_lo, &c.ovtk_hi, &c.cross_lo, &c.cross_hi,
                           &c.three_quarter_pi, &c.quarter_pi, &c.pi, &c.two_pi,
-                          &c.goal_margin, &c.norm_reach)) {
+                          &c.goal_margin, &c.norm_reach, &c.rounding)) {
         return NULL;
     }
     PyObject *result = NULL;
@@ -272,14 +275,14 @@ static PyObject *penalties(PyObject *self, PyObject *args)
     double side, horizon, distance, interval, fewest, most, window, charge;
     int per_agent, filter_slots;
     Consts c;
-    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*(nnnnnnnn)(nnnnnnnn)dpp(dddddd)d(dddddddddddd)",
+    if (!PyArg_ParseTuple(args, "y*y*y*y*y*y*w*(nnnnnnnn)(nnnnnnnn)dpp(dddddd)d(ddddddddddddd)",
                           &js_b, &ax_b, &ay_b, &head_b, &mov_b, &t_b, &out_b, &B, &A, &K, &D,
                           &ego, &other, &fvp, &fpsi, &fpx, &fpy, &fovx, &fovy, &fda, &fphi,
                           &fbon, &fdg, &side, &per_agent, &filter_slots, &horizon, &distance,
                           &interval, &fewest, &most, &window, &charge, &c.pass_lo, &c.pass_hi,
                           &c.ovtk_lo, &c.ovtk_hi, &c.cross_lo, &c.cross_hi,
                           &c.three_quarter_pi, &c.quarter_pi, &c.pi, &c.two_pi,
-                          &c.goal_margin, &c.norm_reach)) {
+                          &c.goal_margin, &c.norm_reach, &c.rounding)) {
         return NULL;
     }
     PyObject *result = NULL;
@@ -440,11 +443,11 @@ static PyObject *free_runs_meet_sets(PyObject *self, PyObject *args)
     Py_ssize_t fpx, fpy, fovx, fovy, fphi, fbon, fdg, fvp;
     double side, rest;
     Consts c;
-    if (!PyArg_ParseTuple(args, "y*y*w*(nnnnn)(nnnnnnnn)dd(dddddddddddd)", &nxt_b, &dist_b,
+    if (!PyArg_ParseTuple(args, "y*y*w*(nnnnn)(nnnnnnnn)dd(ddddddddddddd)", &nxt_b, &dist_b,
                           &clear_b, &N, &K, &D, &ego, &other, &fpx, &fpy, &fovx, &fovy, &fphi,
                           &fbon, &fdg, &fvp, &side, &rest, &c.pass_lo, &c.pass_hi, &c.ovtk_lo,
                           &c.ovtk_hi, &c.cross_lo, &c.cross_hi, &c.three_quarter_pi,
-                          &c.quarter_pi, &c.pi, &c.two_pi, &c.goal_margin, &c.norm_reach)) {
+                          &c.quarter_pi, &c.pi, &c.two_pi, &c.goal_margin, &c.norm_reach, &c.rounding)) {
         return NULL;
     }
     PyObject *result = NULL;

@@ -89,6 +89,7 @@ from crowdnav_gym.norms import (
     CROSSING_DPHI,
     GOAL_MARGIN,
     PY_BOUNDS,
+    ROUNDING,
     SIDES,
     straight_run_meets_sets,
     violations_of,
@@ -128,7 +129,7 @@ _STEP_NB_FIELDS = (PX, PY, OVX, OVY, OR, DA, PHI, BON)
 _CLEAR_FIELDS = (DG, VPREF, R, PX, PY, OVX, OVY, OR, DA, BON)
 _KERNEL_CONSTANTS = {
     side: (*PY_BOUNDS[side][0], *PY_BOUNDS[side][1], *CROSSING_DPHI[side])
-    + (3 * math.pi / 4, math.pi / 4, math.pi, TWO_PI, GOAL_MARGIN, NORM_REACH)
+    + (3 * math.pi / 4, math.pi / 4, math.pi, TWO_PI, GOAL_MARGIN, NORM_REACH, ROUNDING)
     for side in SIDES.values()
 }
 #: Surface gap (m) that an agent's straight run to its goal must keep from every real

@@ -39,6 +39,12 @@ def mirror(ego: Array, other: Array) -> tuple[Array, Array]:
 PY_BOUNDS = {1.0: ((-2.0, 0.0), (0.0, 1.0)), -1.0: ((0.0, 2.0), (-1.0, 0.0))}
 #: Eq. 8's -3 pi / 4 < phi~ - psi < -pi / 4, per side (the left side reflects phi~ - psi).
 CROSSING_DPHI = {1.0: (-3 * math.pi / 4, -math.pi / 4), -1.0: (math.pi / 4, 3 * math.pi / 4)}
+#: A lateral offset p~y (m) or lateral velocity difference v~y - v_y (m/s) this small is
+#: the goal frame's rounding (sin(pi) is 1.2e-16, not 0), not a side: it counts as 0, in
+#: neither strict set of eq. 6-7 and with no sense of rotation for eq. 8. Without it, a
+#: neighbour dead ahead fell in the left or the right passing set by the scene's
+#: orientation, and a standing one in the crossing set by the sign of a zero.
+ROUNDING = 1e-9
 
 
 def _violations(ego: Array, other: Array, side: float) -> dict[str, Array]:
@@ -87,6 +93,7 @@ def violations_of(
     the paper's strict bounds, so the left sets are the right sets' mirror image exactly.
     """
     far = (dg > GOAL_MARGIN) & (bon > 0.5)
+    py = py * (abs(py) > ROUNDING)  # rounding is 0, signed (see ROUNDING)
     # Where nobody is in front (passing, overtaking) or within 2 m (crossing), the
     # remaining tests cannot hold: skipping them is most of the saving on a query.
     ahead = far & (px > 0) & (px < 4)
@@ -115,7 +122,7 @@ def violations_of(
         # included.
         with np.errstate(divide="ignore", invalid="ignore"):
             dvy = ovy - vy if side > 0 else vy - ovy
-            crossing = crossing & ((ovx - vx) / dvy > 0)
+            crossing = crossing & (abs(dvy) > ROUNDING) & ((ovx - vx) / dvy > 0)
     return {"passing": passing, "overtaking": overtaking, "crossing": crossing}
 
 

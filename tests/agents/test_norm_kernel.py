@@ -108,7 +108,7 @@ def test_the_kernel_refuses_buffers_of_the_wrong_size():
     b, na, k, t, d = 2, 3, 1, 2, EGO_DIM + OTHER_DIM
     args = [np.zeros(b * d), np.zeros(b * na), np.zeros(b * na), np.zeros(b * na)]
     args += [np.zeros(t), np.zeros(0), np.zeros(b * na), (b, na, k, t, d, EGO_DIM, OTHER_DIM)]
-    args += [(PX, PY, OVX, OVY, DA, PHI, BON, DG), 1.0, False, False, 2.0, (0.0,) * 12]
+    args += [(PX, PY, OVX, OVY, DA, PHI, BON, DG), 1.0, False, False, 2.0, (0.0,) * 13]
     assert kernel.counts(*args) == 0
     short = list(args)
     short[1] = np.zeros(b * na - 1)
@@ -174,7 +174,7 @@ def _counts_call(shape, fields=FIELDS, b=2, na=3, t=2):
     """kernel.counts' arguments for buffers of b states, na actions and t samples."""
     return (
         np.zeros(b * D), *(np.zeros(b * na),) * 3, np.zeros(t), np.zeros(0), np.zeros(b * na),
-        shape, fields, 1.0, False, False, 2.0, (0.0,) * 12,
+        shape, fields, 1.0, False, False, 2.0, (0.0,) * 13,
     )  # fmt: skip
 
 
@@ -183,14 +183,14 @@ def _penalties_call(shape, b=2, na=3, per_agent=False, interval=0.25):
     return (
         np.zeros(b * D), *(np.zeros(na),) * 3, np.zeros(na, bool), np.zeros(2), np.zeros(b * na),
         shape, FIELDS, 1.0, per_agent, False, (2.0, 2.0, interval, 1.0, 8.0, 0.0), 1.0,
-        (0.0,) * 12,
+        (0.0,) * 13,
     )  # fmt: skip
 
 
 def _meet_call(shape, fields=(PX, PY, OVX, OVY, PHI, BON, DG, VPREF), n=2):
     js = np.zeros(n * D)
     js[DG::D] = 5.0  # beyond the goal margin: every neighbour is looked at
-    return (js, np.zeros(n), np.ones(n, bool), shape, fields, 1.0, 1e-12, (0.0,) * 12)
+    return (js, np.zeros(n), np.ones(n, bool), shape, fields, 1.0, 1e-12, (0.0,) * 13)
 
 
 #: Calls whose buffers match their dimensions only as the unguarded kernel computed the
@@ -276,3 +276,26 @@ def test_the_kernel_refuses_negative_or_inconsistent_dimensions_by_name(name):
     call, message = INCONSISTENT_CALLS[name]
     with pytest.raises(ValueError, match=message):
         call()
+
+
+@needs_kernel
+@pytest.mark.parametrize("norm", ["left", "right"])
+def test_the_kernel_reads_rounding_as_no_side_as_numpy_does(norm, monkeypatch):
+    # A neighbour dead ahead but for the goal frame's rounding (p~y = +-1e-16), coming
+    # head-on, and one standing across the agent's path 1 m ahead (v~ = 0): neither is on
+    # a side, so walking straight on pays no R_norm, in C as in numpy.
+    from crowdnav_gym.joint_state import EGO_DIM, OR, VPREF, R
+
+    cfg = CrowdNavConfig(num_agents=2, num_slots=1, norm=norm)
+    la = Lookahead(cfg, horizon=2.0)
+    js = np.zeros((4, EGO_DIM + 8))
+    js[:, DG], js[:, VPREF], js[:, R] = 8.0, 1.0, 0.3
+    nb = js[:, EGO_DIM:]
+    nb[:, OR], nb[:, BON] = 0.3, 1.0
+    nb[:2, PX], nb[:2, PY], nb[:2, OVX], nb[:2, PHI] = 4.0, [1e-16, -1e-16], -1.0, np.pi
+    nb[2:, PX], nb[2:, PY], nb[2:, PHI] = 1.0, [1e-16, -0.0], [-np.pi / 2, np.pi / 2]
+    nb[:, DA] = np.hypot(nb[:, PX], nb[:, PY])
+    straight = int(np.flatnonzero((la.actions_np[:, 0] == 1.0) & (la.actions_np[:, 1] == 0.0))[0])
+    compiled, numpy = both_paths(monkeypatch, lambda: la.norm_penalty(js))
+    assert np.array_equal(compiled, numpy)
+    assert not compiled[:, straight].any()

@@ -181,3 +181,61 @@ def test_an_env_episode_cut_short_by_agent_0_is_not_scored_as_time_outs():
             break
     assert metrics.case_metrics(single.unwrapped.trajectory()).success
     assert metrics.case_metrics(hand_built(4)).timeout
+
+
+_QUARTER_TURNS = {
+    0: np.array([[1.0, 0.0], [0.0, 1.0]]),
+    90: np.array([[0.0, -1.0], [1.0, 0.0]]),
+    180: np.array([[-1.0, 0.0], [0.0, -1.0]]),
+    270: np.array([[0.0, 1.0], [-1.0, 0.0]]),
+}
+
+
+@pytest.mark.parametrize("deg", sorted(_QUARTER_TURNS))
+def test_a_neighbour_dead_ahead_is_on_neither_side_at_any_orientation(deg):
+    # Agent 1 walks head-on at agent 0, which stops 0.5 m short of the meeting (it
+    # arrives and leaves): p~y = 0, in neither strict passing set. The goal frame's
+    # rounding (sin(pi) = 1.2e-16) had put it in the left or the right set by the
+    # scene's orientation.
+    rot = _QUARTER_TURNS[deg]
+    start = np.array([[-4.0, 0.0], [4.0, 0.0]]) @ rot.T + 0.0
+    goal = np.array([[-0.5, 0.0], [-4.0, 0.0]]) @ rot.T + 0.0
+    case = Case(start, goal, [0.3, 0.3], [1.0, 1.0])
+    w = World(CrowdNavConfig(num_agents=2), case)
+    while w.active.any() and not w.timed_out:
+        w.step(w.preferred_velocities())
+    for traj in (w.trajectory(), straight_run(case.reflected(), CrowdNavConfig(num_agents=2))):
+        for norm in ("left", "right"):
+            assert not metrics.norm_violation_times(traj, norm)["passing"].any()
+
+
+@pytest.mark.parametrize("deg", sorted(_QUARTER_TURNS))
+def test_a_standing_neighbour_gives_no_sense_of_rotation_at_any_orientation(deg):
+    # Agent 0 walks straight on; agent 1 stands 1 m to its left, facing across its path.
+    # eq. 8's phi~_rot divided by v~y - v_y = +-0 (or 6e-17), whose sign had decided the
+    # crossing verdict by the scene's orientation.
+    rot, steps, dt = _QUARTER_TURNS[deg], 11, 0.1
+    start = np.array([[0.0, 0.0], [0.5, 1.0]]) @ rot.T + 0.0
+    goal = np.array([[8.0, 0.0], [0.5, -1.5]]) @ rot.T + 0.0
+    case = Case(start, goal, [0.2, 0.2], [1.0, 1.0])
+    vel = np.zeros((steps, 2, 2))
+    vel[:, 0] = np.array([1.0, 0.0]) @ rot.T + 0.0
+    heading = np.zeros((steps, 2))
+    heading[:, 0] = math.atan2(vel[0, 0, 1], vel[0, 0, 0])
+    across = np.array([0.0, -1.0]) @ rot.T
+    heading[:, 1] = math.atan2(across[1], across[0])
+    traj = Trajectory(
+        np.arange(steps) * dt,
+        np.broadcast_to(start, (steps, 2, 2)).copy(),
+        vel,
+        heading,
+        np.ones((steps, 2), bool),
+        case,
+        np.zeros(2, bool),
+        np.zeros(2, bool),
+        np.full(2, np.nan),
+        dt,
+        time_limit=(steps - 1) * dt,
+    )
+    for norm in ("left", "right"):
+        assert not metrics.norm_violation_times(traj, norm)["crossing"].any()
