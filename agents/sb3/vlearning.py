@@ -560,6 +560,13 @@ class VLearning(BaseAlgorithm):
                     "allowed: an env with the model's config. To go on under another config, "
                     "save the model and VLearning.load(path, env=env)"
                 )
+        space = env.observation_space
+        if getattr(space, "shape", None) == self.observation_space.shape and space != (
+            self.observation_space
+        ):
+            # The same joint state (the config is the model's) under other bounds: a model
+            # saved while distances were bounded by 1e4 m takes the env's, as in load.
+            self.observation_space = self.policy.observation_space = space
         super().set_env(env, force_reset)
         if not hasattr(self, "experience"):
             self.config = self.policy.config

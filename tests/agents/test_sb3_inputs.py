@@ -323,6 +323,11 @@ def test_a_model_saved_with_narrower_observation_bounds_loads_with_an_env(tmp_pa
     assert loaded.observation_space == space
     loaded.learn(1)  # and training goes on
     assert loaded.num_timesteps == 1
+    # Loaded without an env and given one after, it takes the env's bounds too.
+    bare = VLearning.load(tmp_path / "old.zip")
+    bare.set_env(brisk_env(time_limit=8.0))
+    assert bare.observation_space == space and bare.policy.observation_space == space
+    bare.learn(1)
     # Another slot count is still refused, in the model's terms.
     with pytest.raises(ValueError, match="num_slots"):
         VLearning.load(tmp_path / "old.zip", env=gym.make("CrowdNav-v0", num_slots=2))
