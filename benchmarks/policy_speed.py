@@ -59,7 +59,7 @@ def median_ms(fn, repeats: int, clock=time.perf_counter) -> float:
 
 def rollout_states(config: CrowdNavConfig, cases: int = 10) -> np.ndarray:
     """Every third joint state agent 0 meets in ``cases`` 4-agent test cases (interacting,
-    30 % symmetric) run by SA-CADRL(none)."""
+    30 % symmetric) and their reflections, run by SA-CADRL(none)."""
     runner = agents.load_policy(
         "sa-cadrl-none", config, untrained=not agents.weights_path("sa-cadrl-none").exists()
     )

@@ -381,11 +381,11 @@ class CrowdNavConfig:
             to -0.2 at contact, so that, as the paper says, R_col "penalizes an agent for
             getting too close"; ``"literal"`` -0.1 - d / 2, the formula as CADRL prints it,
             which within the comfort distance pays more the wider the gap (the shipped
-            SA-CADRL(lh) weights were trained with it; the others with the default).
+            weights were all trained with the monotone default).
         norm: ``"none" | "left" | "right"`` (default ``"none"``).
         norm_penalty: q_n of eq. 6, paid while the joint state with the closest
             neighbour is inside S_norm (default -0.25; the paper gives no value; the
-            shipped SA-CADRL policies were trained with it). <= 0.
+            shipped SA-CADRL(lh) and (rh) learnt -0.05, `--norm-penalty -0.05`). <= 0.
         penalty_interval: the proximity penalty of R_col and R_norm are counted per this
             many seconds (default 0.5 s, with which the shipped policies were trained):
             a step of dt pays dt / penalty_interval of them, so that their weight against
