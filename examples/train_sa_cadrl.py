@@ -20,7 +20,9 @@ from agents.cli import HelpFormatter, description, number
 from agents.training import SettingsError, train
 
 
-def main() -> None:
+def parser() -> argparse.ArgumentParser:
+    """The command line; ``examples/retrain_shipped.py``'s tests check that every shipped
+    record's commands still parse."""
     ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
     ap.add_argument(
         "--norm",
@@ -167,6 +169,11 @@ def main() -> None:
         help="share of random symmetric training cases (head-on swaps, circles); "
         "the lab's generator: 0.3",
     )
+    return ap
+
+
+def main() -> None:
+    ap = parser()
     a = ap.parse_args()
     env_kwargs = {
         k: v
