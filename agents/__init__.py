@@ -8,6 +8,7 @@ env observations to env actions, and the object can drive the env's crowd
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -31,7 +32,7 @@ def load_policy(
     config: CrowdNavConfig | None = None,
     weights: str | Path | None = None,
     untrained: bool = False,
-    lookahead_reward: dict | None = None,
+    lookahead_reward: dict[str, Any] | None = None,
     norm_window: float | None = None,
     seed: int | None = None,
 ) -> Policy:
@@ -159,7 +160,7 @@ def _policy_for(net: object, trained: str) -> str:
     )
 
 
-def _reward_fields(part: object, what: str) -> dict:
+def _reward_fields(part: object, what: str) -> dict[str, Any]:
     """``part`` as a dict of reward fields; a ``ValueError`` naming the allowed fields
     otherwise."""
     from crowdnav_gym.config import REWARD_FIELDS
@@ -172,7 +173,7 @@ def _reward_fields(part: object, what: str) -> dict:
     return dict(part)
 
 
-def _recorded_norm_window(meta: dict, path: Path) -> float | None:
+def _recorded_norm_window(meta: dict[str, Any], path: Path) -> float | None:
     """The R_norm window (s) a weight file's ``"lookahead"`` metadata records, or None;
     a ``ValueError`` naming the file for a record that is not one."""
     options = meta.get("lookahead", {})
@@ -190,12 +191,14 @@ def _recorded_norm_window(meta: dict, path: Path) -> float | None:
     return window
 
 
-def _with_trained_reward(config: CrowdNavConfig, meta: dict, path: Path) -> CrowdNavConfig:
+def _with_trained_reward(
+    config: CrowdNavConfig, meta: dict[str, Any], path: Path
+) -> CrowdNavConfig:
     """``config`` with the reward a weight file's metadata records: ``"reward"``, the
     reward the network learnt, then ``"lookahead_reward"``, fields its lookahead
     deliberately scores otherwise (the shipped weights' lookahead charges the proximity
     penalty within 0.3 m rather than the 0.2 m they learnt, which keeps wider gaps)."""
-    merged: dict = {}
+    merged: dict[str, Any] = {}
     for key in ("reward", "lookahead_reward"):
         merged.update(_reward_fields(meta.get(key, {}), f"{path}: metadata {key!r}"))
     try:

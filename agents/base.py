@@ -62,7 +62,9 @@ class Policy(ABC):
         elif action_mask is None:
             a = self.act_batch(obs)
         else:
-            a = self.act_batch(obs, action_mask=action_mask)
+            # Only policies with supports_action_mask get here, and their act_batch takes
+            # it; the abstract signature leaves it out so that subclasses need not.
+            a = self.act_batch(obs, action_mask=action_mask)  # type: ignore[call-arg]
         if len(obs):
             self.check_actions(a, len(obs))
         if self.config.action_type == "continuous":

@@ -11,7 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 import os
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict
 from pathlib import Path
@@ -26,7 +26,7 @@ from agents.paths import file_in_the_way
 from agents.rollout import simulate
 from crowdnav_gym import metrics
 from crowdnav_gym.config import CrowdNavConfig, is_integer
-from crowdnav_gym.crowd import Crowd
+from crowdnav_gym.crowd import SupportsVelocities
 from crowdnav_gym.scenarios import Case
 
 _WORKER: dict[str, Any] = {}
@@ -85,7 +85,7 @@ def _name(policy: Any) -> str:
 
 
 def evaluate(
-    policy: str | Policy | Crowd,
+    policy: str | Policy | SupportsVelocities,
     cases: Iterable[Case],
     config: CrowdNavConfig | None = None,
     processes: int = 1,
@@ -205,7 +205,7 @@ def format_cell(x: float | None, digits: int = 2) -> str:
     return "-" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.{digits}f}"
 
 
-def markdown_row(label: str, agents: int, s: dict[str, Any]) -> str:
+def markdown_row(label: str, agents: int, s: Mapping[str, Any]) -> str:
     """One Table 1 row: extra time avg/75th/90th, min separation 10th/avg, norm
     preference left/right per kind, and success / collision / time-out rates."""
     pref = s["norm_preference"]

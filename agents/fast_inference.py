@@ -113,7 +113,7 @@ class NumpyValueNet:
                         layer.units,
                     )
                 )
-        self._k_cache: dict[int, list] = {}
+        self._k_cache: dict[int | tuple[str, int], tuple[Any, ...]] = {}
         self._version = self._versions()
 
     def _layer_weights(self, k: int) -> tuple[list, list]:

@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, Literal, overload
 
 import gymnasium as gym
 import torch
@@ -117,6 +117,12 @@ class JointStateNorm(nn.Module):
     The four vectors are buffers: saved in the state dict, never trained. Scales must be
     positive.
     """
+
+    # Registered as buffers by name, which nn.Module's attribute typing cannot follow.
+    ego_offset: torch.Tensor
+    ego_scale: torch.Tensor
+    other_offset: torch.Tensor
+    other_scale: torch.Tensor
 
     def __init__(
         self,
@@ -421,7 +427,19 @@ class SymmetricFeaturesExtractor(BaseFeaturesExtractor):
         return self.proj(self.encoder(observations.float()))
 
 
-def fresh_network(cadrl: bool, num_slots: int = 1, seed: int = 0) -> nn.Module:
+@overload
+def fresh_network(cadrl: Literal[True], num_slots: int = 1, seed: int = 0) -> CADRLValueNet: ...
+@overload
+def fresh_network(
+    cadrl: Literal[False], num_slots: int = 1, seed: int = 0
+) -> SymmetricValueNet: ...
+@overload
+def fresh_network(
+    cadrl: bool, num_slots: int = 1, seed: int = 0
+) -> CADRLValueNet | SymmetricValueNet: ...
+def fresh_network(
+    cadrl: bool, num_slots: int = 1, seed: int = 0
+) -> CADRLValueNet | SymmetricValueNet:
     """A new, untrained value network: :class:`CADRLValueNet` if ``cadrl``, else a
     :class:`SymmetricValueNet` for ``num_slots``. Its initial weights depend on ``seed``
     alone; torch's global random state is neither used nor changed."""

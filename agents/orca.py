@@ -13,7 +13,6 @@ import numpy as np
 
 from agents.base import Policy, check_joint_state_fields
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.crowd import Crowd
 from crowdnav_gym.joint_state import (
     BON,
     DG,
@@ -55,11 +54,11 @@ class ORCAPolicy(Policy):
     ) -> None:
         super().__init__(config)
         self.params = params or ORCAParams(safety_margin=BASELINE_MARGIN)
-        self.crowd: Crowd = ORCACrowd(self.params, perturb=perturb, backend=backend)
+        self.crowd = ORCACrowd(self.params, perturb=perturb, backend=backend)
         # One ORCA crowd per set of static obstacles, kept: rebuilding one when the map
         # changed dropped the worlds' generators it held, and with them each env's own
         # noise where several envs share this policy as their crowd.
-        self._crowds: dict[tuple, Crowd] = {(): self.crowd}
+        self._crowds: dict[tuple, ORCACrowd] = {(): self.crowd}
 
     #: Driving a crowd it runs ORCA on the world itself, with the world's obstacles.
     sees_obstacles = True
@@ -70,7 +69,7 @@ class ORCAPolicy(Policy):
     def velocities(self, world: World, agents: np.ndarray) -> np.ndarray:
         return self._crowd_for(world).velocities(world, agents)
 
-    def _crowd_for(self, world: World) -> Crowd:
+    def _crowd_for(self, world: World) -> ORCACrowd:
         """The ORCA crowd with ``world``'s static obstacles (one per set of them), so
         that its agents avoid walls as the env's own ORCA crowd does."""
         crowd = self._crowds.get(world.polygons)

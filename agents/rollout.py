@@ -8,7 +8,7 @@ import numpy as np
 
 from agents.base import Policy
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.crowd import Crowd, crowd_velocities, reset_crowd
+from crowdnav_gym.crowd import SupportsVelocities, crowd_velocities, reset_crowd
 from crowdnav_gym.joint_state import world_joint_states
 from crowdnav_gym.scenarios import Case
 from crowdnav_gym.world import Trajectory, World
@@ -29,7 +29,11 @@ class _Episode:
     """One case's world and what its rollout records, step by step."""
 
     def __init__(
-        self, case: Case, crowd: Crowd, config: CrowdNavConfig, rng: np.random.Generator
+        self,
+        case: Case,
+        crowd: SupportsVelocities,
+        config: CrowdNavConfig,
+        rng: np.random.Generator,
     ) -> None:
         self.config = config
         self.world = World(config, case)
@@ -71,7 +75,7 @@ class _Episode:
 
 def simulate(
     case: Case,
-    crowd: Crowd,
+    crowd: SupportsVelocities,
     config: CrowdNavConfig,
     rng: np.random.Generator | None = None,
     record_states: bool = False,
@@ -90,7 +94,7 @@ def simulate(
 
 def simulate_many(
     cases: list[Case],
-    crowd: Crowd,
+    crowd: SupportsVelocities,
     config: CrowdNavConfig,
     rng: np.random.Generator | None = None,
     record_states: bool = False,

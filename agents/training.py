@@ -65,15 +65,20 @@ _RUN_FACTS = ("seconds_this_run", "resumed_at_episode", "episodes_per_minute")
 
 
 def git_commit() -> str:
+    """The checkout's commit, with ``+dirty`` (as ``git describe --dirty`` marks it) where
+    tracked files differ from it, since the record's commit then does not name the code
+    that ran; ``"unknown"`` outside a git checkout (an installed wheel)."""
+    here = Path(__file__).parent
+
+    def git(*args: str) -> str:
+        run = subprocess.run(["git", *args], capture_output=True, text=True, cwd=here, timeout=5)
+        return run.stdout.strip() if run.returncode == 0 else ""
+
     try:
-        out = subprocess.run(
-            ["git", "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            cwd=Path(__file__).parent,
-            timeout=5,
-        )
-        return out.stdout.strip() or "unknown"
+        commit = git("rev-parse", "HEAD")
+        if not commit:
+            return "unknown"
+        return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
 

@@ -9,6 +9,7 @@ scales to n > 2 agents. Both act for any number of agents in one batched forward
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -179,7 +180,7 @@ class ValuePolicy(Policy):
             norm_window=self.norm_window,
         )
 
-    def value_fn(self, like: Any):
+    def value_fn(self, like: Any) -> Callable[[Any], Any]:
         """The value network for inputs like ``like``: torch module for tensors, its
         numpy mirror for arrays (a torch call wrapped in numpy for other networks)."""
         if isinstance(like, torch.Tensor):

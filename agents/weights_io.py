@@ -30,7 +30,7 @@ __all__ = ["FORMAT", "NETWORK_CLASSES", "VERSION", "check_slots", "load_network"
 FORMAT = "crowdnav-gym-weights"
 VERSION = 1
 #: Networks a weight file may hold, by class name.
-NETWORK_CLASSES: dict[str, type[nn.Module]] = {
+NETWORK_CLASSES: dict[str, type[SymmetricValueNet] | type[CADRLValueNet]] = {
     "SymmetricValueNet": SymmetricValueNet,
     "CADRLValueNet": CADRLValueNet,
 }
@@ -54,7 +54,11 @@ def _new_file_mode() -> int:
     return 0o666 & ~mask
 
 
-def save_network(net: nn.Module, path: str | os.PathLike, metadata: dict | None = None) -> Path:
+def save_network(
+    net: SymmetricValueNet | CADRLValueNet,
+    path: str | os.PathLike[str],
+    metadata: dict[str, Any] | None = None,
+) -> Path:
     """Write ``net`` (a :data:`NETWORK_CLASSES` network) and ``metadata`` to ``path``.
 
     The file is written to a temporary name and renamed, so a reader never sees half a
@@ -93,7 +97,9 @@ def save_network(net: nn.Module, path: str | os.PathLike, metadata: dict | None 
     return path
 
 
-def load_network(path: str | os.PathLike, num_slots: int | None = None) -> tuple[nn.Module, dict]:
+def load_network(
+    path: str | os.PathLike[str], num_slots: int | None = None
+) -> tuple[SymmetricValueNet | CADRLValueNet, dict[str, Any]]:
     """Rebuild the network saved in ``path``; returns ``(net, metadata)``, net in eval mode.
 
     With ``num_slots`` given, also :func:`check_slots` against it.
@@ -152,7 +158,9 @@ def load_network(path: str | os.PathLike, num_slots: int | None = None) -> tuple
     return net, metadata
 
 
-def check_slots(net: nn.Module, num_slots: int, source: str | os.PathLike | None = None) -> None:
+def check_slots(
+    net: nn.Module, num_slots: int, source: str | os.PathLike[str] | None = None
+) -> None:
     """Raise :class:`ValueError` if ``net`` was built for another neighbour-slot count.
 
     ``num_slots`` is the env's (``CrowdNavConfig.num_slots``). Networks whose

@@ -35,6 +35,16 @@ class Crowd(Protocol):
         """Velocities (len(agents), 2) in m/s for the agents with indices ``agents``."""
 
 
+class SupportsVelocities(Protocol):
+    """What every crowd has: :class:`Crowd`'s ``velocities`` without its optional
+    ``reset``. Functions that take any crowd are typed with it, since a protocol cannot
+    mark a method optional, and with :class:`Crowd` a velocities-only crowd, which the env
+    and the rollouts run, would fail a type checker."""
+
+    def velocities(self, world: World, agents: np.ndarray) -> np.ndarray:
+        """Velocities (len(agents), 2) in m/s for the agents with indices ``agents``."""
+
+
 class NonCooperative:
     """Straight to the goal at preferred speed, ignoring everybody."""
 
@@ -102,7 +112,7 @@ def reset_crowd(crowd: Any, world: World, rng: np.random.Generator) -> None:
         reset(world, rng)
 
 
-def make_crowd(spec: object) -> Crowd:
+def make_crowd(spec: object) -> SupportsVelocities:
     """A crowd from a name (``"orca" | "noncooperative" | "static"``) or an object;
     ``ValueError`` for a class (not an instance) or an object without ``velocities``."""
     if not isinstance(spec, str):

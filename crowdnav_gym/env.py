@@ -40,7 +40,7 @@ from gymnasium import spaces
 
 from crowdnav_gym import actions as act
 from crowdnav_gym.config import CrowdNavConfig
-from crowdnav_gym.crowd import Crowd, crowd_velocities, make_crowd, reset_crowd
+from crowdnav_gym.crowd import SupportsVelocities, crowd_velocities, make_crowd, reset_crowd
 from crowdnav_gym.joint_state import (
     BON,
     DA,
@@ -63,6 +63,7 @@ from crowdnav_gym.scenarios import Case, case_from_config
 from crowdnav_gym.world import Trajectory, World
 
 if TYPE_CHECKING:  # pymunk is loaded only for scenes that need it
+    from crowdnav_gym.render import FrameRenderer
     from crowdnav_gym.vehicle import DiffDriveVehicle
 
 _AGENT0 = np.zeros(1, dtype=np.intp)
@@ -97,7 +98,7 @@ def observation_space(config: CrowdNavConfig) -> spaces.Box:
     return spaces.Box(low, high, dtype=np.float32)
 
 
-class CrowdNavEnv(gym.Env):
+class CrowdNavEnv(gym.Env[np.ndarray, Any]):
     """Socially aware navigation among a crowd (Chen et al., IROS 2017).
 
     Construct with a :class:`CrowdNavConfig` (``config=``) or its fields as keyword
@@ -123,6 +124,8 @@ class CrowdNavEnv(gym.Env):
     #: Config fields that this env class sets unless ``config=`` is given (a
     #: registered id's defaults, see :data:`crowdnav_gym.ENV_IDS`).
     id_defaults: ClassVar[dict[str, Any]] = {}
+    # Always a Box of joint states; gymnasium declares only a Space.
+    observation_space: spaces.Box
 
     def __init__(
         self,
@@ -150,7 +153,7 @@ class CrowdNavEnv(gym.Env):
         self.render_mode = render_mode
         self.fixed_case = case
         self.metadata = {**self.metadata, "render_fps": round(1.0 / config.dt)}
-        self.crowd: Crowd = make_crowd(config.crowd)
+        self.crowd: SupportsVelocities = make_crowd(config.crowd)
         self.observation_space = observation_space(config)
         if config.action_type == "discrete":
             self.action_space = spaces.Discrete(act.num_actions(config))
@@ -163,10 +166,12 @@ class CrowdNavEnv(gym.Env):
         self._ray_angles = 2.0 * math.pi * np.arange(config.num_rays) / config.num_rays
         # The built-in ORCA crowd, per obstacle map (its obstacles are fixed at creation).
         builtin_orca = isinstance(config.crowd, str) and config.crowd == "orca"
-        self._orca_by_map: dict[tuple, Crowd] = {(): self.crowd} if builtin_orca else {}
+        self._orca_by_map: dict[tuple, SupportsVelocities] = (
+            {(): self.crowd} if builtin_orca else {}
+        )
         self._edges_of: tuple[tuple, np.ndarray] | None = None
         self.world: World | None = None
-        self._renderer = None
+        self._renderer: FrameRenderer | None = None
         self._window: Any = None
         # Decided at once, not at the first frame. Without a window, a warning instead
         # of an error: gymnasium's check_env makes the env in every declared mode, and
@@ -457,7 +462,14 @@ class CrowdNavEnv(gym.Env):
                 )
         return None, 0.0
 
-    def _info(self, obs, kind, r_col, r_norm, event) -> dict[str, Any]:
+    def _info(
+        self,
+        obs: np.ndarray,
+        kind: str | None,
+        r_col: float,
+        r_norm: float,
+        event: str | None,
+    ) -> dict[str, Any]:
         w = self.world
         info = {
             "positions": w.pos.copy(),

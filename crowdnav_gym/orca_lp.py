@@ -177,7 +177,7 @@ def lp2(
 
 def _lp2_full(
     P: np.ndarray, D: np.ndarray, opt: np.ndarray, R: np.ndarray, n_obst: int = 0
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, np.ndarray]:
     """:func:`lp2` on every agent, without the shortcut."""
     n, m = P.shape
     c0 = opt * np.minimum(1.0, R / np.abs(opt))
@@ -293,7 +293,7 @@ def lp3(
 
 def solve(
     P: np.ndarray, D: np.ndarray, n_obst: int, opt: np.ndarray, R: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """New velocities (n,) complex for lines P, D (n, m), obstacle lines first.
 
     Returns ``(velocity, fallback, exact)``: fallback marks agents that needed the

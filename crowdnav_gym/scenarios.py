@@ -8,10 +8,12 @@ and preferred speeds (m/s) of every agent, agent 0 first. Generators take an exp
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from crowdnav_gym.config import (
     MAP_SCENARIOS,
@@ -48,6 +50,19 @@ class Case:
     v_pref: np.ndarray
     name: str = "case"
     obstacles: tuple = ()
+
+    if TYPE_CHECKING:
+        # What the constructor takes: array-likes and any iterable of polygons, stored
+        # as the read-only arrays and the tuple the fields declare.
+        def __init__(
+            self,
+            start: ArrayLike,
+            goal: ArrayLike,
+            radius: ArrayLike,
+            v_pref: ArrayLike,
+            name: str = "case",
+            obstacles: Iterable[ArrayLike] | None = (),
+        ) -> None: ...
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str):

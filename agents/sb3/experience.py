@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from agents.rollout import Rollout
@@ -40,7 +42,7 @@ def find_values(
     rollout: Rollout,
     config: CrowdNavConfig,
     gamma: float,
-    bootstrap,
+    bootstrap: Callable[[np.ndarray], np.ndarray],
     mirror: bool = False,
     n_step: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -119,7 +119,9 @@ class ValueNetPolicy(BasePolicy):
         self.speed_cost = speed_cost
         self.net_kwargs = dict(net_kwargs or {})
         if network == "symmetric":
-            self.value_net = SymmetricValueNet(num_slots=self.config.num_slots, **self.net_kwargs)
+            self.value_net: SymmetricValueNet | CADRLValueNet = SymmetricValueNet(
+                num_slots=self.config.num_slots, **self.net_kwargs
+            )
             self.agent_policy: ValuePolicy = SACADRLPolicy(
                 self.value_net,
                 self.config,
@@ -164,7 +166,11 @@ class ValueNetPolicy(BasePolicy):
         self.agent_policy.check_observations(observation)
         return super().predict(observation, state, episode_start, deterministic)
 
-    def _predict(self, observation: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
+    # SB3 declares dict observations too; ValueNetPolicy refuses any space but the Box of
+    # joint states at construction, so none reach here.
+    def _predict(  # type: ignore[override]
+        self, observation: torch.Tensor, deterministic: bool = True
+    ) -> torch.Tensor:
         """Greedy actions (B,) of joint states (B, D); exploration is the algorithm's."""
         # ``forward`` reaches here without ``predict``: the same check, as cheap as it is
         # beside the lookahead.

@@ -30,7 +30,7 @@ import time
 import warnings
 import zipfile
 from contextvars import ContextVar
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, cast
 
 import numpy as np
 import torch
@@ -39,7 +39,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.save_util import load_from_zip_file
-from stable_baselines3.common.type_aliases import MaybeCallback
+from stable_baselines3.common.type_aliases import MaybeCallback, Schedule
 
 from agents.lookahead import GAMMA_PER_METRE
 from agents.rollout import Rollout, simulate, simulate_many
@@ -50,6 +50,9 @@ from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import MAP_SCENARIOS, SCENARIOS, CrowdNavConfig, is_integer
 from crowdnav_gym.crowd import make_crowd
 from crowdnav_gym.scenarios import Case
+
+if TYPE_CHECKING:
+    from agents.value_policy import ValuePolicy
 
 
 def _check_seed(seed: Any) -> None:
@@ -240,12 +243,37 @@ class VLearning(BaseAlgorithm):
     """
 
     policy_aliases = {"ValueNetPolicy": ValueNetPolicy}
+    policy_class: type[ValueNetPolicy]
+    policy: ValueNetPolicy
+    # The settings, set from their checked values by name (update_settings and the
+    # constructor), which a type checker would not see otherwise.
+    cases_per_episode: int
+    exploration_initial_eps: float
+    exploration_final_eps: float
+    batch_size: int
+    gradient_steps: int
+    bad_fraction: float
+    eval_interval: int
+    n_step: int | None
+    interacting_fraction: float
+    symmetric_fraction: float
+    mirror_prob: float
+    mirror_both: bool
+    exploration_fraction: float
+    experience_size: int
+    bad_experience_size: int
+    init_cases: int
+    init_epochs: int
+    num_validation_cases: int
+    # None (the env's num_agents) is resolved to a count when the model is set up.
+    max_agents: int
+    gamma: float
 
     def __init__(
         self,
         policy: str | type[ValueNetPolicy],
         env: Any,
-        learning_rate: float = 1e-3,
+        learning_rate: float | Schedule = 1e-3,
         cases_per_episode: int = 5,
         max_agents: int | None = None,
         exploration_initial_eps: float = 0.5,
@@ -270,7 +298,7 @@ class VLearning(BaseAlgorithm):
         tensorboard_log: str | None = None,
         verbose: int = 0,
         seed: int | None = None,
-        device: str = "cpu",
+        device: torch.device | str = "cpu",
         _init_setup_model: bool = True,
     ) -> None:
         # Every setting is checked before SB3 wraps the env or anything is built, so a bad
@@ -574,7 +602,7 @@ class VLearning(BaseAlgorithm):
 
     # -- Algorithm 1 ----------------------------------------------------------------
     @property
-    def value_policy(self):
+    def value_policy(self) -> ValuePolicy:
         """The agents-level policy (SA-CADRL or CADRL) sharing the trained network."""
         return self.policy.agent_policy
 
@@ -677,7 +705,11 @@ class VLearning(BaseAlgorithm):
     def evaluate(self) -> dict[str, Any]:
         """Greedy rollouts on the validation set: Table 1 metrics and canonical sides."""
         rollouts = self._rollouts(self.validation, epsilon=0.0)
-        summary = metrics.summarize([metrics.case_metrics(r.trajectory) for r in rollouts])
+        # Not a Summary from here on: the canonical sides go in beside its figures.
+        summary = cast(
+            "dict[str, Any]",
+            metrics.summarize([metrics.case_metrics(r.trajectory) for r in rollouts]),
+        )
         canonical = {
             c.name: r
             for c, r in zip(self.validation, rollouts, strict=True)
@@ -900,7 +932,7 @@ def _plain(value: Any) -> Any:
 
 
 def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
-    out = {}
+    out: dict[str, Any] = {}
     for k, v in d.items():
         if isinstance(v, dict):
             out[k] = _jsonable(v)

@@ -397,3 +397,25 @@ def test_a_checkpoint_killed_while_saving_leaves_the_last_one_whole(tmp_path):
     cb.model = SimpleNamespace(num_timesteps=4, save=lambda path: path.write_bytes(b"new"))
     cb._on_step()
     assert ckpt.read_bytes() == b"new" and sorted(p.name for p in tmp_path.iterdir()) == ["m.zip"]
+
+
+@pytest.mark.parametrize(
+    "status, expected",
+    [(" M agents/lookahead.py\n", "ab12+dirty"), ("", "ab12"), (None, "unknown")],
+)
+def test_the_recorded_commit_says_when_tracked_files_differ_from_it(status, expected, monkeypatch):
+    import subprocess
+
+    from agents import training
+
+    def fake_git(argv, **kwargs):
+        if status is None:  # not a git checkout
+            return subprocess.CompletedProcess(argv, 128, "", "fatal: not a git repository")
+        answers = {
+            ("git", "rev-parse", "HEAD"): "ab12\n",
+            ("git", "status", "--porcelain", "--untracked-files=no"): status,
+        }
+        return subprocess.CompletedProcess(argv, 0, answers[tuple(argv)], "")
+
+    monkeypatch.setattr(training.subprocess, "run", fake_git)
+    assert training.git_commit() == expected

@@ -1,0 +1,49 @@
+"""The packages ship py.typed, so users' type checkers read their hints: the README's
+usage, written as a user would (tests/data/typed_usage.py), must pass mypy --strict."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mypy import api
+
+from agents.sb3.vlearning import FIXED_RANGES, SETTING_RANGES, VLearning
+from crowdnav_gym import metrics
+from crowdnav_gym.norms import NORM_KINDS
+
+ROOT = Path(__file__).resolve().parents[1]
+USAGE = ROOT / "tests" / "data" / "typed_usage.py"
+
+
+def test_readme_usage_type_checks_strictly(tmp_path: Path) -> None:
+    # The editable install's import hook is invisible to mypy: the checkout goes on its
+    # path. Errors inside the packages are not reported (follow_imports = silent), as a
+    # user's checker reports none in installed packages; their hints are what counts.
+    config = tmp_path / "mypy.ini"
+    config.write_text(f"[mypy]\nmypy_path = {ROOT}\nfollow_imports = silent\n")
+    stdout, stderr, status = api.run(
+        [
+            "--config-file",
+            str(config),
+            "--strict",
+            "--cache-dir",
+            str(tmp_path / "cache"),
+            "--no-error-summary",
+            str(USAGE),
+        ]
+    )
+    assert status == 0, f"mypy --strict {USAGE.name} (exit {status}):\n{stdout}{stderr}"
+
+
+def test_summary_type_has_the_keys_summarize_writes() -> None:
+    # Summary spells out the per-kind keys that summarize builds in a loop.
+    counts = {kind: 0 for kind in NORM_KINDS}
+    case = metrics.CaseMetrics(True, False, False, 0.1, 0.3, counts, counts)
+    assert set(metrics.summarize([case])) == set(metrics.Summary.__required_keys__)
+
+
+def test_vlearning_declares_every_setting_it_sets_by_name() -> None:
+    # The constructor and update_settings set these with setattr; the class annotations
+    # are what a type checker knows of them.
+    declared = set(VLearning.__annotations__)
+    assert set(SETTING_RANGES) | set(FIXED_RANGES) <= declared
