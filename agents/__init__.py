@@ -197,7 +197,8 @@ def _with_trained_reward(
     """``config`` with the reward a weight file's metadata records: ``"reward"``, the
     reward the network learnt, then ``"lookahead_reward"``, fields its lookahead
     deliberately scores otherwise (the shipped weights' lookahead charges the proximity
-    penalty within 0.3 m rather than the 0.2 m they learnt, which keeps wider gaps)."""
+    penalty within 0.3 m rather than the 0.2 m they learnt, which keeps wider gaps, and
+    SA-CADRL(lh) and (rh) charge R_norm at q_n -0.25 rather than the -0.05 they learnt)."""
     merged: dict[str, Any] = {}
     for key in ("reward", "lookahead_reward"):
         merged.update(_reward_fields(meta.get(key, {}), f"{path}: metadata {key!r}"))

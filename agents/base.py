@@ -74,7 +74,9 @@ class Policy(ABC):
 
     @abstractmethod
     def act_batch(self, obs: np.ndarray) -> np.ndarray:
-        """Discrete action indices (B,) for joint states (B, D) (float64)."""
+        """Discrete action indices (B,) for joint states (B, D) (float64); for a
+        continuous config, goal-frame velocities (B, 2) in units of v_pref instead may
+        be returned (as :class:`agents.orca.ORCAPolicy` does), see :meth:`check_actions`."""
 
     # -- the Crowd protocol -------------------------------------------------------
     def reset(self, world: World, rng: np.random.Generator) -> None:  # noqa: B027

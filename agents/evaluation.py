@@ -98,7 +98,10 @@ def evaluate(
     processes need a policy name. ``TypeError`` for anything else, before any case runs.
     ``policy_options`` are :func:`agents.load_policy`'s ``lookahead_reward`` and
     ``norm_window`` for a policy given by name, e.g. ``{"lookahead_reward":
-    {"norm_penalty": -0.1}}``."""
+    {"norm_penalty": -0.1}}``, and ``weights`` its weight file. ``config`` defaults to
+    the default config with the most agents of any case; case i runs with generator seed
+    ``seed + i``, so ``processes`` (worker processes) changes no figure. Returns
+    ``{"policy": name, "summary": metrics.summarize(...), "cases": [per-case dicts]}``."""
     _check_policy(policy)
     options = dict(policy_options or {})
     unknown = sorted(set(options) - {"lookahead_reward", "norm_window"})

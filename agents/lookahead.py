@@ -3,7 +3,8 @@
 For a batch of joint states (B, 6 + 8K) and the env's A candidate actions, one call
 builds every next joint state (B, A, 6 + 8K), the reward of the step R_col + R_norm
 (with the least surface gap over the step, judged as the world judges it) and the
-discount gamma^(dt * v_pref); the value of an action is then
+discount gamma^(horizon * v_pref), over each agent's lookahead time
+(:meth:`Lookahead.horizons`); the value of an action is then
 ``reward + discount * V(next state)``, with no future value after arrival or collision.
 
 Neighbours are propagated at their observed velocity (the paper's constant-velocity
@@ -115,9 +116,11 @@ NORM_REACH = math.hypot(4.0, 2.0)
 _FEW_SLOTS = 3
 #: The neighbour fields that stay as observed over the horizon and that eq. 6-8 read.
 _HELD_FIELDS = [OVX, OVY, PHI, BON]
-#: The compiled kernel's arguments that never change: its horizons where every agent has
-#: the same one (unread), the joint state's fields its two functions read, and per side
-#: the bounds of eq. 6-8 as :func:`crowdnav_gym.norms.violations_of` tests them, with its
+#: The compiled kernels' arguments that never change: the per-agent horizons where every
+#: agent has the same one (``_NO_DT``, unread), no network estimates for
+#: ``_step_kernel.scores`` where none are asked for (``_NO_ESTIMATES``), the joint-state
+#: fields the R_norm kernel's functions and its free-run test read, and per side the
+#: bounds of eq. 6-8 as :func:`crowdnav_gym.norms.violations_of` tests them, with its
 #: constants.
 _NO_DT = np.empty(0)
 _NO_ESTIMATES = np.empty(0)
@@ -390,9 +393,10 @@ class Lookahead:
         close_for = dt
         if self._long and bool((min_gap < cfg.comfort_distance).any()):
             # A near miss lasts only part of a long horizon: charged for the whole of
-            # it, the proximity penalty (-0.1 - gap/2 per penalty interval) would reach
-            # -0.8 over 2 s and outweigh a collision (-0.25), so the lookahead would
-            # prefer contact to a close pass. Charge the time actually spent close.
+            # it, the proximity penalty (up to -0.2 per penalty interval at contact, the
+            # default monotone form) would reach -0.8 over 2 s and outweigh a collision
+            # (-0.25), so the lookahead would prefer contact to a close pass. Charge the
+            # time actually spent close.
             near = time_within(
                 px,
                 py,

@@ -206,10 +206,11 @@ class SymmetricLayer(nn.Module):
 
 
 class SymmetricEncoder(nn.Module):
-    """Normalisation, two symmetric layers (ReLU) and the max-pool of Fig. 4b.
+    """Normalisation, ``num_layers`` symmetric layers (ReLU; default two, as Fig. 4b)
+    and the max-pool of Fig. 4b.
 
     Maps joint states ``(..., 6 + 8 K)`` to ``(..., 2 * block_units)`` features: the
-    layer-2 ego block concatenated with the element-wise maximum over the K layer-2
+    last layer's ego block concatenated with the element-wise maximum over its K
     neighbour blocks. The output does not depend on the order of the neighbour slots.
     """
 
@@ -282,8 +283,7 @@ class SymmetricValueNet(nn.Module):
     unchanged (up to float rounding of the sums).
 
     The defaults (50 units per block, then 100 -> 50 -> 1) follow the lab's public
-    SA-CADRL network (see ``REFERENCE.md``, "The lab's public code"); the paper itself
-    gives only the structure.
+    SA-CADRL network; the paper itself gives only the structure.
 
     Virtual agents (``b~on = 0``) are not masked: the env fills empty slots with copies
     of the closest neighbour, so they bring no new geometry into the max-pool or the

@@ -33,7 +33,9 @@ from crowdnav_gym.world import World
 
 #: The baseline's safety margin (m, added to each radius): ORCA then keeps the 0.2 m
 #: desired minimum separation the learned policies are rewarded for. The env's ORCA
-#: crowd keeps RVO2's plain behaviour (no margin).
+#: crowd keeps RVO2's settings with only a 1 cm margin
+#: (:data:`crowdnav_gym.orca.CROWD_SAFETY_MARGIN`), which keeps its agents out of exact
+#: contact.
 BASELINE_MARGIN = 0.1
 
 

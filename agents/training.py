@@ -52,9 +52,9 @@ class SettingsError(ValueError):
     and what is allowed."""
 
 
-#: What a resumed run must share with its checkpoint: the env its network was trained
-#: in and the reward it learnt (the rest of the config is the env's geometry and timing,
-#: which shape the joint states as well).
+#: Beside the reward it learnt (compared on its own, field by field), what a resumed run
+#: must share with its checkpoint's config: the norm, agent and slot counts (the rest of
+#: the config is the env's geometry and timing, which shape the joint states as well).
 _CHECKPOINT_FIXED = ("norm", "num_agents", "num_slots")
 
 #: Record entries that are facts of one invocation (the machine's speed, where it took
@@ -104,7 +104,11 @@ def train(
     """Train (or resume) a value network and write ``out`` (weights), ``out`` with
     ``.json`` (the record) and ``out`` with ``.zip`` (the resumable checkpoint).
     ``norm`` defaults to ``"right"`` for the symmetric network and ``"none"`` for CADRL,
-    which takes no other.
+    which takes no other. ``algo_kwargs`` are :class:`VLearning`'s settings and
+    ``env_kwargs`` the env's config fields; ``horizon`` and ``horizon_distance`` set the
+    policy's lookahead (``horizon_distance=0``: one fixed horizon for every agent);
+    ``checkpoint_every`` episodes between checkpoints (0: only at the end); ``threads``
+    torch's threads.
 
     Raises :class:`SettingsError` before any training for a setting out of range (of
     this function, the env's config or :class:`VLearning`) and for a checkpoint that
@@ -323,8 +327,8 @@ def _refuse_other_settings(
     seed: int,
 ) -> None:
     """``SettingsError`` naming each setting the checkpoint was trained with otherwise
-    than asked: the network first, then the norm, agent and slot counts, the reward, the
-    lookahead and the seed (a checkpoint carries on its own seed's run; the record would
+    than asked: the network and the lookahead first, then the norm, agent and slot
+    counts, the reward and the seed (a checkpoint carries on its own seed's run; the record would
     name the other)."""
     differ = [
         f"{key} {trained_with.get(key)!r} (asked: {value!r})"

@@ -336,8 +336,10 @@ class CrowdNavConfig:
         min_agents: if set, each scene draws its agent count uniformly from
             [min_agents, num_agents] (Algorithm 1 draws p ~ U(2, n)); default None. For
             every scenario but the two-agent canonical ones, where it is None or 2.
-        scenario: ``"random"`` (the paper's random test cases), or one of the canonical
-            cases ``"passing" | "crossing" | "overtaking" | "circle" | "swap"``.
+        scenario: ``"random"`` (the paper's random test cases), one of the canonical
+            cases ``"passing" | "crossing" | "overtaking" | "circle" | "swap"``, or a
+            scenario with walls ``"corridor" | "doorway" | "pillars"``
+            (:mod:`crowdnav_gym.maps`); default ``"random"``.
         area_size: side of the square in which random starts and goals are drawn (m,
             default 10, at most 2000: cases lie within +-1000 m; with the walls of
             ``"corridor"`` at most 1996, of ``"doorway"`` and ``"pillars"`` 1998).

@@ -27,6 +27,9 @@ runs exactly the code it always ran. With obstacles:
   allowed; :meth:`CrowdNavEnv.action_mask`). Value policies take it as
   ``act(obs, action_mask=...)``.
   The default observation is unchanged, so checkpoints fit either env.
+
+Wherever agent 0 has a vehicle model (obstacles or ``vehicle="diff_drive"``), ``info``
+also holds ``"heading"``, agent 0's heading (rad, world frame).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 Obstacle edges are static ``pymunk.Segment`` shapes of zero thickness (a polygon of
 any shape, concave ones included, is the set of its edges). Agent 0 is a dynamic disc
 with infinite moment, so contacts never spin it: its vehicle model sets its velocity
-and angular velocity every substep (REFERENCE: pymunk 7.x).
+and angular velocity every substep (pymunk 7.x).
 
 pymunk has no continuous collision detection, so a body could jump over a zero-width
 wall between two substeps; :func:`substeps_for` picks enough substeps that the disc

@@ -3,8 +3,8 @@
 Edges are (E, 4) rows ``[x1, y1, x2, y2]`` in m (:func:`crowdnav_gym.maps.edges`). Every
 function works on whole batches with numpy broadcasting: a lidar-like scan of K rays
 against E edges is one (K, E) computation, about ten times faster than K pymunk
-segment queries (REFERENCE: pymunk 7.x), and the same code casts the few rays of the
-candidate actions.
+segment queries (pymunk 7.x), and the same code casts the few rays of the candidate
+actions.
 
 The feasible directions of agent 0 are :func:`disc_free_range` over ``num_rays``
 headings: how far its disc (not just its centre) can travel along each heading before

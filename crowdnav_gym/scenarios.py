@@ -590,7 +590,8 @@ def swap(
             f"distance >= {2 * agent_radius:g} m (2 x agent_radius) and, with 3 or more "
             f"agents, spacing >= {2 * agent_radius:g} m"
         )
-    # Agents of one column are 1.2 m apart whatever the distance between the columns.
+    # Agents of one column are ``spacing`` apart whatever the distance between the
+    # columns, so a larger distance would not separate them.
     allowed = "a smaller noise (scenario_noise) or fewer agents"
     start = _jittered("swap", start, r, noise, rng, f"distance={distance:g} m", allowed)
     return Case(start, goal, r, np.full(num_agents, v_pref), name="swap")
@@ -637,7 +638,8 @@ def _jittered(
 
 
 def case_from_config(rng: np.random.Generator, config: CrowdNavConfig) -> Case:
-    """Draw the configured scenario (random cases use ``rng``)."""
+    """Draw the configured scenario: ``rng`` draws the random and map cases, the agent
+    count with ``min_agents`` and the canonical cases' ``scenario_noise``."""
     n = config.num_agents
     name = config.scenario
     if config.min_agents is not None and name not in TWO_AGENT_SCENARIOS:

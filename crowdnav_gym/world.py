@@ -103,7 +103,6 @@ class World:
         self.t = 0.0
         self.steps = 0
         self.time_limit = config.time_limit or self.default_time_limit(case)
-        self.last_gap = np.full(n, np.inf)
         self._eye = np.eye(n, dtype=bool)
         #: static obstacle polygons of the scene (m); () for none
         self.polygons = case.obstacles
@@ -246,7 +245,6 @@ class World:
         self.active &= ~done
         v[done] = 0.0
         self.vel = v
-        self.last_gap = gap
         self._record()
         return StepEvents(gap, reached_now, collided_now, hit)
 

@@ -42,7 +42,8 @@ LEGACY_LOOKAHEAD: dict[str, Any] = {
 
 
 class ValueNetPolicy(BasePolicy):
-    """SB3 policy whose action is the argmax of R(s, u) + gamma^(dt v_pref) V(s_next).
+    """SB3 policy whose action is the argmax of R(s, u) + gamma^(horizon v_pref) V(s_next)
+    (the lookahead of :class:`agents.value_policy.ValuePolicy`).
 
     ``network="symmetric"`` is SA-CADRL's multiagent network (Fig. 4); ``"cadrl"`` the
     two-agent CADRL network with minimax over neighbours. ``config`` (a
@@ -52,8 +53,9 @@ class ValueNetPolicy(BasePolicy):
 
     ``predict`` scores the lookahead with that config's reward, the one Algorithm 1's
     episodes are driven and trained with. The weight file the training script writes
-    records the deliberate margin of the shipped policies' lookahead as well
-    (``lookahead_reward``: the proximity penalty within 0.3 m); load it with
+    records the deliberate settings of the shipped policies' lookahead as well
+    (``lookahead_reward``: the proximity penalty within 0.3 m and, where asked, the q_n
+    it charges; ``lookahead``: its R_norm window); load it with
     :func:`agents.load_policy` (``weights=PATH``) to act as they do.
     """
 

@@ -205,7 +205,8 @@ def check_open_space(config: CrowdNavConfig, where: str) -> None:
 
 def validation_cases(config: CrowdNavConfig, num_random: int = 10, seed: int = 12345) -> list[Case]:
     """The fixed validation set: the symmetric canonical cases (passing, crossing,
-    overtaking, a 4-agent swap) and ``num_random`` random cases with their reflections."""
+    overtaking and, for a config of 4 or more agents, a 4-agent swap) and ``num_random``
+    random cases of up to 4 agents with their reflections."""
     cases = [scenarios.passing(), scenarios.crossing(), scenarios.overtaking()]
     if config.num_agents >= 4:
         cases.append(scenarios.swap(4))
@@ -231,6 +232,8 @@ class VLearning(BaseAlgorithm):
         experience_size, bad_experience_size: capacities of E and E_b.
         eval_interval: C, episodes between evaluation and V' <- V.
         init_cases, init_epochs: ORCA trajectories and regression epochs of line 1.
+        num_validation_cases: random cases of the validation set, each also reflected
+            (:func:`validation_cases`).
         gamma: discount per metre travelled at preferred speed.
         n_step: value targets from n-step returns bootstrapped with V' (default: whole
             returns, bootstrapped only at a time-out).
@@ -367,9 +370,9 @@ class VLearning(BaseAlgorithm):
             self._setup_model()
 
     def update_settings(self, **settings: Any) -> None:
-        """Set any of ``SETTING_RANGES``' settings (``n_step`` may also be None: one-step
-        targets); a resumed run changes them this way. Raises ``ValueError`` naming the
-        setting and its range, before changing any."""
+        """Set any of ``SETTING_RANGES``' settings (``n_step`` may also be None: whole
+        returns, bootstrapped only at a time-out); a resumed run changes them this way.
+        Raises ``ValueError`` naming the setting and its range, before changing any."""
         _check_settings(settings)
         for name, value in settings.items():
             setattr(self, name, _plain(value))
@@ -853,7 +856,8 @@ SETTING_RANGES: dict[str, Range] = {
 
 #: The settings fixed when a model is made: used up at the start (line 1's ORCA
 #: regression), or shaping the buffers, the case draw and the value targets for the whole
-#: run. A resumed run keeps them (``agents.training`` refuses a change).
+#: run. A resumed run keeps them (``agents.training`` refuses a change), but for
+#: ``mirror_both``, which only chooses how each later episode is assimilated.
 FIXED_RANGES: dict[str, Range] = {
     "mirror_prob": Range(0.0, 1.0),
     "mirror_both": Range(False, True),
