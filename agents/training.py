@@ -61,7 +61,36 @@ _CHECKPOINT_FIXED = ("norm", "num_agents", "num_slots")
 #: over), not of the weights: kept in the ``.json`` record, left out of the weight file's
 #: metadata, so that the same run, interrupted or not, on any machine, writes the same
 #: weight file byte for byte.
-_RUN_FACTS = ("seconds_this_run", "resumed_at_episode", "episodes_per_minute")
+_RUN_FACTS = ("seconds_this_run", "resumed_at_episode", "episodes_per_minute", "software")
+
+
+def software() -> dict[str, str]:
+    """The software and processor a run computed on. Same seed and command give the same
+    run bit for bit on one of these; another torch build or processor rounds float32
+    sums otherwise (the first fit of line 1 already differs by about 3e-7) and the run
+    drifts from there, so a record names what its figures came from."""
+    import platform
+
+    import numpy
+    import stable_baselines3
+
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next(
+                (ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu
+            )
+    except OSError:
+        pass
+    return {
+        "python": platform.python_version(),
+        "torch": torch.__version__,
+        "numpy": numpy.__version__,
+        "gymnasium": gym.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "platform": platform.platform(),
+        "cpu": cpu or "unknown",
+    }
 
 
 def git_commit() -> str:
@@ -234,6 +263,7 @@ def train(
         # The model's own (a resumed run is refused unless it is the one asked for).
         "seed": model.seed,
         "commit": commit,
+        "software": software(),
         "seconds_this_run": round(seconds, 1),
         "resumed_at_episode": resumed_at,
         "episodes_per_minute": round(60 * (model.num_timesteps - resumed_at) / seconds, 2)

@@ -69,6 +69,10 @@ def test_a_replay_stopped_after_a_phase_resumes_and_ends_as_one_never_stopped(tm
     assert all(str(tmp_path / "whole" / "net.pt") in p["command"] for p in whole["phases"])
     assert whole["episodes"] == 3 and whole["lookahead"] == {"norm_window": 0.5}
     assert whole["lookahead_reward"]["norm_penalty"] == -0.2
+    # The record names the stack it ran on; the weight file leaves it out, so that the
+    # same run on another machine writes the same metadata.
+    assert whole["software"]["torch"] == torch.__version__ and whole["software"]["cpu"]
+    assert "software" not in load_network(tmp_path / "whole" / "net.pt")[1]
     # Stopped after the first phase, then run whole: the first is skipped.
     out = tmp_path / "stopped" / "net.pt"
     retrain({**TINY_RECORD, "phases": TINY_RECORD["phases"][:1]}, out)
