@@ -35,6 +35,27 @@ def dumps(value: Any, default: Any = None) -> str:
     return json.dumps(json_ready(value), indent=1, allow_nan=False, default=default)
 
 
+def read_json(path: str | Path, what: str = "record") -> Any:
+    """The JSON value in the file at ``path``; ``ValueError`` naming ``what`` and the
+    file when it is a folder, missing, not text (a weight file given for its record is
+    the usual mix-up), unreadable or not JSON."""
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{what} {path} is a folder")
+    if not path.is_file():
+        raise ValueError(f"{what} {path}: no such file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise ValueError(f"{what} {path} is not text (a weight file?)") from None
+    except OSError as e:
+        raise ValueError(f"{what} {path} cannot be read ({e.strerror})") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{what} {path} is not valid JSON ({e})") from None
+
+
 def write_json(value: Any, path: str | Path) -> None:
     """``value`` written to ``path`` as strict JSON (:func:`dumps`)."""
     Path(path).write_text(dumps(value))

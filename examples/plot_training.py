@@ -9,7 +9,6 @@ share of passing, crossing and overtaking, against Algorithm 1 episodes.
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 from typing import Any
@@ -20,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 from agents.cli import HelpFormatter, description
+from agents.json_records import read_json
 
 WEIGHTS = Path(__file__).resolve().parents[1] / "agents" / "weights"
 #: The picture written unless ``--out`` names another: not the shipped figure in
@@ -119,21 +119,10 @@ def read_curve(path: Path, ap: argparse.ArgumentParser) -> list[dict[str, Any]]:
     """The training curve of the record at ``path``, or a usage error naming why it has
     none (each of these was once a traceback)."""
     allowed = "the .json record written beside a weight file (e.g. agents/weights/cadrl.json)"
-    if path.is_dir():
-        ap.error(f"record {path} is a folder; allowed: {allowed}")
-    if not path.is_file():
-        ap.error(f"record {path}: no such file; allowed: {allowed}")
     try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        # A weight file (.pt) is a zip, not text: the commonest mix-up.
-        ap.error(f"record {path} is not text (a weight file?); allowed: {allowed}")
-    except OSError as e:
-        ap.error(f"record {path} cannot be read ({e.strerror}); allowed: {allowed}")
-    try:
-        rec = json.loads(text)
-    except json.JSONDecodeError as e:
-        ap.error(f"record {path} is not valid JSON ({e}); allowed: {allowed}")
+        rec = read_json(path)
+    except ValueError as e:
+        ap.error(f"{e}; allowed: {allowed}")
     curve = rec.get("training_curve") if isinstance(rec, dict) else None
     if not isinstance(curve, list):
         ap.error(f"record {path} has no training_curve list; allowed: {allowed}")

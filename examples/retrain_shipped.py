@@ -21,7 +21,6 @@ record, a run of one command (no ``phases``) included.
 from __future__ import annotations
 
 import argparse
-import json
 import shlex
 import subprocess
 import sys
@@ -31,7 +30,7 @@ from typing import Any
 
 from agents import POLICY_NAMES, weights_path
 from agents.cli import HelpFormatter, description
-from agents.json_records import dumps
+from agents.json_records import dumps, read_json
 
 TRAIN_SCRIPT = Path(__file__).resolve().with_name("train_sa_cadrl.py")
 #: The shipped policies that were trained (ORCA has no weights).
@@ -42,15 +41,10 @@ _PLACE_FLAGS = ("--out", "--tensorboard")
 
 def read_record(path: Path) -> dict[str, Any]:
     """The training record at ``path``; ``ValueError`` naming the file when it cannot be
-    read as one (not JSON, or without a command)."""
-    try:
-        record = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no such record") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"{path}: not a training record ({e})") from e
+    read as one (:func:`agents.json_records.read_json`, or without a command)."""
+    record = read_json(path)
     if not isinstance(record, dict) or not isinstance(record.get("command"), str):
-        raise ValueError(f"{path}: not a training record (no 'command')")
+        raise ValueError(f"record {path} is not a training record (no 'command')")
     return record
 
 

@@ -101,7 +101,7 @@ def test_a_replay_run_again_when_done_trains_nothing(tmp_path, monkeypatch):
     [
         (["cadrl", "orca"], None, "unknown policy orca; allowed: cadrl, sa-cadrl-none"),
         ([], None, "give shipped policy names or --record"),
-        (["--record", "{rec}"], "not json", "not a training record"),
+        (["--record", "{rec}"], "not json", "rec.json is not valid JSON"),
         (["--record", "{rec}"], '{"episodes": 3}', "not a training record (no 'command')"),
         (
             ["--record", "{rec}"],
@@ -113,7 +113,8 @@ def test_a_replay_run_again_when_done_trains_nothing(tmp_path, monkeypatch):
             json.dumps({"command": "train_sa_cadrl.py --episodes 2"}),
             "phase 0 of the record: episodes [0, None]; allowed: [first, last]",
         ),
-        (["--record", "{tmp}/missing.json"], None, "no such record"),
+        (["--record", "{tmp}/missing.json"], None, "missing.json: no such file"),
+        (["--record", "{tmp}"], None, "is a folder"),
     ],
 )
 def test_bad_requests_are_usage_errors_naming_what_is_wrong(
