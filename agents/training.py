@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -105,11 +106,16 @@ def git_commit() -> str:
 
     try:
         commit = git("rev-parse", "HEAD")
-        if not commit:
-            return "unknown"
-        return commit + ("+dirty" if git("status", "--porcelain", "--untracked-files=no") else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
+    if not commit:
+        return "unknown"
+    try:
+        # No optional locks: a status must not rewrite the user's index under them.
+        changed = git("--no-optional-locks", "status", "--porcelain", "--untracked-files=no")
+    except (OSError, subprocess.SubprocessError):
+        return commit  # the commit is known; whether the tree differs is not
+    return commit + ("+dirty" if changed else "")
 
 
 def train(
@@ -255,7 +261,8 @@ def train(
     seconds = time.perf_counter() - start
     final = model.evaluate()
     record = {
-        "command": " ".join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        # Quoted as a shell would need it, so that a path with a space reads back whole.
+        "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
         "network": network,
         "norm": norm,
         "agents": agents,

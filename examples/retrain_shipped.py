@@ -9,28 +9,35 @@ commands of ``examples/train_sa_cadrl.py`` in turn on one output file, each phas
 resuming the checkpoint of the one before, with the record's acting lookahead
 (``--lookahead-norm-penalty``, ``--lookahead-norm-window``) on every phase, so that the
 retrained file acts as the shipped one does. It writes ``OUT/NAME.pt`` with its record
-and checkpoint, the record's ``phases`` listing this run's. Run the same command again
-after a kill and it carries on: phases the record shows done are skipped and the
-checkpoint resumes the one that was running.
+and checkpoint, the record's ``phases`` listing this run's, and ``OUT/NAME.replay.json``,
+the replay's log. Run the same command again after a kill and it carries on: phases the
+log shows done are skipped and the checkpoint resumes the one that was running. A folder
+holding NAME's files from another run, or a log of another plan, is refused before
+anything runs, as is a record whose phases do not follow on from episode 0 or whose
+commands do not parse.
 
-The weights match the shipped ones bit for bit only at the commit the record names;
-with later code the rollouts differ and so do the weights. ``--record`` replays any
-record, a run of one command (no ``phases``) included.
+A replay repeats the shipped run bit for bit only with the commit the record names and
+the same software and processor; with later code the rollouts differ and so do the
+weights. ``--record`` replays any record, a run of one command (no ``phases``)
+included.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
+import runpy
 import shlex
 import subprocess
 import sys
-import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 from agents import POLICY_NAMES, weights_path
 from agents.cli import HelpFormatter, description
-from agents.json_records import dumps, read_json
+from agents.json_records import dumps, read_json, write_json
+from agents.paths import file_in_the_way
+from crowdnav_gym.config import is_number
 
 TRAIN_SCRIPT = Path(__file__).resolve().with_name("train_sa_cadrl.py")
 #: The shipped policies that were trained (ORCA has no weights).
@@ -48,32 +55,22 @@ def read_record(path: Path) -> dict[str, Any]:
     return record
 
 
-def phases_of(record: dict[str, Any]) -> list[tuple[int, int, list[str]]]:
-    """The record's phases as (first episode, last episode, arguments of
-    ``train_sa_cadrl.py``); a record without ``phases`` is one phase, its command."""
-    # One command trains from episode 0 when no checkpoint is there, resumed or not.
-    listed = record.get("phases") or [
-        {"episodes": [0, record.get("episodes")], "command": record["command"]}
-    ]
-    out = []
-    for i, phase in enumerate(listed):
-        try:
-            argv = shlex.split(phase["command"])
-        except (KeyError, TypeError, ValueError) as e:
-            raise ValueError(f"phase {i} of the record has no readable command: {phase!r}") from e
-        if not argv or Path(argv[0]).name != TRAIN_SCRIPT.name:
-            raise ValueError(
-                f"phase {i} of the record runs {argv[:1]}; allowed: {TRAIN_SCRIPT.name}"
-            )
-        try:
-            first, last = (int(e) for e in phase["episodes"])
-        except (KeyError, TypeError, ValueError):
-            raise ValueError(
-                f"phase {i} of the record: episodes {phase.get('episodes')!r}; allowed: "
-                "[first, last], two whole numbers"
-            ) from None
-        out.append((first, last, argv[1:]))
-    return out
+def _raise(message: str) -> NoReturn:
+    raise ValueError(message)
+
+
+@functools.cache
+def _train_parser() -> Any:
+    return runpy.run_path(str(TRAIN_SCRIPT))["parser"]
+
+
+def _train_args(argv: list[str], where: str) -> argparse.Namespace:
+    """``argv`` parsed as ``train_sa_cadrl.py`` parses it, abbreviations refused (a
+    shortened ``--out`` would escape the replacement); ``ValueError`` naming ``where``."""
+    ap = _train_parser()()
+    ap.allow_abbrev = False
+    ap.error = lambda message: _raise(f"{where}: {message}")  # type: ignore[method-assign]
+    return ap.parse_args(argv)
 
 
 def _without(argv: list[str], flags: tuple[str, ...]) -> list[str]:
@@ -90,54 +87,156 @@ def _without(argv: list[str], flags: tuple[str, ...]) -> list[str]:
 
 
 def acting_flags(record: dict[str, Any]) -> list[str]:
-    """The flags that give the retrained file the record's acting lookahead."""
+    """The flags that give the retrained file the record's acting lookahead; ``ValueError``
+    naming the record's field where it is not a number."""
     flags = []
-    q = (record.get("lookahead_reward") or {}).get("norm_penalty")
-    if q is not None:
-        flags += ["--lookahead-norm-penalty", repr(float(q))]
-    window = (record.get("lookahead") or {}).get("norm_window")
-    if window is not None:
-        flags += ["--lookahead-norm-window", repr(float(window))]
+    for key, field, flag in (
+        ("lookahead_reward", "norm_penalty", "--lookahead-norm-penalty"),
+        ("lookahead", "norm_window", "--lookahead-norm-window"),
+    ):
+        part = record.get(key) or {}
+        if not isinstance(part, dict):
+            raise ValueError(f"the record's {key}: {part!r}; allowed: an object")
+        value = part.get(field)
+        if value is not None and not is_number(value):
+            raise ValueError(f"the record's {key}.{field}: {value!r}; allowed: a number")
+        if value is not None:
+            flags += [flag, repr(float(value))]
     return flags
 
 
 def plan(record: dict[str, Any], out: Path) -> list[tuple[int, int, list[str]]]:
-    """Each phase's episodes and its ``train_sa_cadrl.py`` arguments, writing to ``out``."""
-    acting = acting_flags(record)
-    own = ("--lookahead-norm-penalty", "--lookahead-norm-window")
-    return [
-        (first, last, [*_without(argv, _PLACE_FLAGS + own), "--out", str(out), *acting])
-        for first, last, argv in phases_of(record)
-    ]
+    """Each phase's first and last episode and its ``train_sa_cadrl.py`` arguments,
+    writing to ``out``; a record without ``phases`` is one phase, its command, from
+    episode 0. ``ValueError`` naming the phase where the record cannot be replayed: its
+    command is not the training script's or does not parse, its ``--episodes`` is not
+    its last episode, or it does not start where the phase before it ended."""
+    listed = record.get("phases")
+    if listed is None:
+        listed = [{"episodes": [0, record.get("episodes")], "command": record["command"]}]
+    if not isinstance(listed, list) or not listed:
+        raise ValueError(f"the record's phases: {listed!r}; allowed: a list of phases")
+    acting, own = acting_flags(record), ("--lookahead-norm-penalty", "--lookahead-norm-window")
+    steps, previous = [], 0
+    for i, phase in enumerate(listed):
+        command = phase.get("command") if isinstance(phase, dict) else None
+        if not isinstance(command, str):
+            raise ValueError(f"phase {i} of the record has no command: {phase!r}")
+        try:
+            argv = shlex.split(command)
+        except ValueError as e:
+            raise ValueError(f"phase {i} of the record: command {command!r}: {e}") from None
+        if not argv or Path(argv[0]).name != TRAIN_SCRIPT.name:
+            raise ValueError(
+                f"phase {i} of the record runs {argv[:1]}; allowed: {TRAIN_SCRIPT.name}"
+            )
+        try:
+            first, last = (int(e) for e in phase["episodes"])
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(
+                f"phase {i} of the record: episodes {phase.get('episodes')!r}; allowed: "
+                "[first, last], two whole numbers"
+            ) from None
+        if first != previous:
+            raise ValueError(
+                f"phase {i} of the record starts at episode {first}, where the one before "
+                f"ended at {previous}; allowed: phases that follow on from episode 0"
+            )
+        args = [*_without(argv[1:], _PLACE_FLAGS + own), "--out", str(out), *acting]
+        asked = _train_args(args, f"phase {i} of the record").episodes
+        if asked != last:
+            raise ValueError(
+                f"phase {i} of the record trains to --episodes {asked} but lists episodes "
+                f"[{first}, {last}]; allowed: --episodes equal to the phase's last episode"
+            )
+        steps.append((first, last, args))
+        previous = last
+    return steps
+
+
+def _command_args(record: dict[str, Any] | None) -> list[str] | None:
+    """The training script's arguments in a record's command (None without one)."""
+    command = (record or {}).get("command")
+    return shlex.split(command)[1:] if isinstance(command, str) else None
+
+
+def progress(out: Path, steps: list[tuple[int, int, list[str]]]) -> list[dict[str, Any]]:
+    """The entries of the phases already replayed onto ``out`` (a prefix of ``steps``),
+    from the replay's own log beside it (``NAME.replay.json``) and, for a phase whose
+    training ended just before the replay was stopped, its record. ``ValueError`` where
+    ``out``'s files come from another run or another plan, since resuming them would
+    make a file that is neither, or where a later phase's checkpoint is missing."""
+    log, written, ckpt = (out.with_suffix(s) for s in (".replay.json", ".json", ".zip"))
+    if not log.exists():
+        if written.exists() or ckpt.exists():
+            raise ValueError(
+                f"{out.parent} already holds {out.stem}'s files from another run; allowed: "
+                "a folder without them, or one this replay wrote"
+            )
+        return []
+    kept = read_json(log, "replay log")
+    plans = [[a, b, c] for a, b, c in steps]
+    if not isinstance(kept, dict) or kept.get("plan") != plans:
+        raise ValueError(
+            f"replay log {log} is of another plan; allowed: the same record and --out, or "
+            "a folder without it"
+        )
+    entries = list(kept.get("phases") or [])
+    record = read_record(written) if written.exists() else None
+    k = len(entries)
+    if k < len(steps) and _command_args(record) == steps[k][2]:
+        if (record or {}).get("episodes") == steps[k][1]:
+            entries.append(_entry(record, steps[k]))  # trained, then stopped before the log
+    if len(entries) < len(steps) and steps[len(entries)][0] > 0 and not ckpt.exists():
+        raise ValueError(
+            f"{ckpt} is missing: phase {steps[len(entries)][0]}-{steps[len(entries)][1]} "
+            "resumes it; allowed: delete the folder's files to start afresh"
+        )
+    return entries
+
+
+def _entry(record: dict[str, Any] | None, step: tuple[int, int, list[str]]) -> dict[str, Any]:
+    record = record or {}
+    return {
+        "episodes": [step[0], step[1]],
+        "command": record.get("command"),
+        "commit": record.get("commit"),
+        "seconds": record.get("seconds_this_run"),
+        "episodes_per_minute": record.get("episodes_per_minute"),
+        "software": record.get("software"),
+    }
 
 
 def retrain(record: dict[str, Any], out: Path, dry_run: bool = False) -> dict[str, Any] | None:
     """Run the record's phases on ``out`` (see the module's docstring); the new record, or
     None for ``dry_run``, which only prints the commands."""
     steps = plan(record, out)
-    written = out.with_suffix(".json")
-    for first, last, argv in steps:
-        done = read_record(written) if written.exists() else None
-        if done is not None and int(done.get("episodes") or 0) >= last:
-            print(f"phase {first}-{last}: done ({written} at episode {done['episodes']})")
+    entries = progress(out, steps)
+    log, written = out.with_suffix(".replay.json"), out.with_suffix(".json")
+    plans = [[a, b, c] for a, b, c in steps]
+    for k, (first, last, argv) in enumerate(steps):
+        if k < len(entries):
+            print(f"phase {first}-{last}: done")
             continue
-        command = [sys.executable, str(TRAIN_SCRIPT), *argv]
-        print(f"phase {first}-{last}: {shlex.join(command[1:])}", flush=True)
+        print(f"phase {first}-{last}: {shlex.join([TRAIN_SCRIPT.name, *argv])}", flush=True)
         if dry_run:
             continue
-        start = time.perf_counter()
-        subprocess.run(command, check=True)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_json({"plan": plans, "phases": entries}, log)  # before anything trains
+        done = subprocess.run([sys.executable, str(TRAIN_SCRIPT), *argv], check=False)
+        if done.returncode != 0:
+            how = (
+                f"was killed (signal {-done.returncode})"
+                if done.returncode < 0
+                else f"failed (exit status {done.returncode})"
+            )
+            raise RuntimeError(f"phase {first}-{last} {how}; run the same command to carry on")
         new = read_record(written)
-        new["phases"] = [
-            *((done or {}).get("phases") or []),
-            {
-                "episodes": [first, last],
-                "command": new["command"],
-                "commit": new["commit"],
-                "seconds": round(time.perf_counter() - start, 1),
-                "episodes_per_minute": new.get("episodes_per_minute"),
-            },
-        ]
+        if new.get("episodes") != last or not first <= new.get("resumed_at_episode", -1) < last:
+            raise RuntimeError(f"phase {first}-{last} did not train episodes {first}-{last}")
+        entries.append(_entry(new, steps[k]))
+        write_json({"plan": plans, "phases": entries}, log)
+        new["phases"] = entries
         written.write_text(dumps(new, default=str))
     return None if dry_run else read_record(written)
 
@@ -159,27 +258,34 @@ def main() -> None:
     unknown = [n for n in a.names if n not in TRAINED]
     if unknown:
         ap.error(f"unknown policy {', '.join(unknown)}; allowed: {', '.join(TRAINED)}")
-    if a.out.exists() and not a.out.is_dir():
-        ap.error(f"--out {a.out}: not a folder")
+    blocked = file_in_the_way(a.out)
+    if blocked is not None:
+        ap.error(
+            f"--out {a.out}: {blocked} is a file; allowed: a folder that exists or can be made"
+        )
     jobs = (
         [(a.record.stem, a.record)]
         if a.record is not None
         else [(n, weights_path(n).with_suffix(".json")) for n in dict.fromkeys(a.names)]
     )
     try:
-        # Every record is read and planned before the first phase runs.
+        # Every record is read and planned, and the folder's state checked, before the
+        # first phase runs.
         records = [(name, read_record(path)) for name, path in jobs]
-        for _, record in records:
-            plan(record, a.out / "x.pt")
+        for name, record in records:
+            progress(a.out / f"{name}.pt", plan(record, a.out / f"{name}.pt"))
     except ValueError as e:
         ap.error(str(e))
-    if not a.dry_run:
-        a.out.mkdir(parents=True, exist_ok=True)
     for name, record in records:
+        if "phases" not in record and record.get("resumed_at_episode"):
+            print(
+                f"{name}: the record is of a resumed run and lists no phases; its last "
+                "command is replayed from episode 0"
+            )
         try:
             retrain(record, a.out / f"{name}.pt", dry_run=a.dry_run)
-        except subprocess.CalledProcessError as e:
-            sys.exit(f"{name}: a training phase failed (exit status {e.returncode})")
+        except RuntimeError as e:
+            sys.exit(f"{name}: {e}")
 
 
 if __name__ == "__main__":

@@ -4,6 +4,7 @@
         --seed 0 --out runs/sa-cadrl-right.pt
 
 Writes the weights (``--out``), a JSON record beside them (command, seed, commit,
+``+dirty`` when tracked files differed from it, the software and processor it ran on,
 training curve, final validation metrics) and a resumable checkpoint (``.zip``): run the
 same command again after a kill and it carries on from the last checkpoint. Settings out
 of range, an output path that cannot be written (or whose checkpoint would overwrite

@@ -2,7 +2,9 @@
 script, a replay resumes where it stopped, and bad records are usage errors."""
 
 import json
+import re
 import runpy
+import shlex
 import subprocess
 from pathlib import Path
 
@@ -62,7 +64,9 @@ def test_a_record_without_phases_is_its_one_command():
 
 
 @pytest.mark.slow
-def test_a_replay_stopped_after_a_phase_resumes_and_ends_as_one_never_stopped(tmp_path):
+def test_a_replay_stopped_after_a_phase_resumes_and_ends_as_one_never_stopped(
+    tmp_path, monkeypatch
+):
     retrain = retrain_shipped["retrain"]
     whole = retrain(TINY_RECORD, tmp_path / "whole" / "net.pt")
     assert [p["episodes"] for p in whole["phases"]] == [[0, 2], [2, 3]]
@@ -73,9 +77,20 @@ def test_a_replay_stopped_after_a_phase_resumes_and_ends_as_one_never_stopped(tm
     # same run on another machine writes the same metadata.
     assert whole["software"]["torch"] == torch.__version__ and whole["software"]["cpu"]
     assert "software" not in load_network(tmp_path / "whole" / "net.pt")[1]
-    # Stopped after the first phase, then run whole: the first is skipped.
+    # Stopped as the second phase starts, then run again: the first is skipped.
     out = tmp_path / "stopped" / "net.pt"
-    retrain({**TINY_RECORD, "phases": TINY_RECORD["phases"][:1]}, out)
+    real_run, calls = subprocess.run, []
+
+    def stop_at_the_second(argv, **kwargs):
+        calls.append(argv)
+        if len(calls) == 2:
+            raise KeyboardInterrupt
+        return real_run(argv, **kwargs)
+
+    monkeypatch.setattr(subprocess, "run", stop_at_the_second)
+    with pytest.raises(KeyboardInterrupt):
+        retrain(TINY_RECORD, out)
+    monkeypatch.setattr(subprocess, "run", real_run)
     resumed = retrain(TINY_RECORD, out)
     assert [p["episodes"] for p in resumed["phases"]] == [[0, 2], [2, 3]]
     a, b = (load_network(p)[0].state_dict() for p in (tmp_path / "whole" / "net.pt", out))
@@ -84,16 +99,102 @@ def test_a_replay_stopped_after_a_phase_resumes_and_ends_as_one_never_stopped(tm
     assert policy.lookahead.norm_window == 0.5  # acts as the record says
 
 
+def _replayed(out: Path, done: int) -> None:
+    """``out``'s files as a replay of TINY_RECORD leaves them after ``done`` phases."""
+    steps = retrain_shipped["plan"](TINY_RECORD, out)
+    entries = [{"episodes": [a, b], "command": "x"} for a, b, _ in steps[:done]]
+    log = {"plan": [[a, b, c] for a, b, c in steps], "phases": entries}
+    out.with_suffix(".replay.json").write_text(json.dumps(log))
+    last = steps[done - 1]
+    record = {"command": shlex.join(["train_sa_cadrl.py", *last[2]]), "episodes": last[1]}
+    out.with_suffix(".json").write_text(json.dumps(record))
+    out.with_suffix(".zip").write_bytes(b"checkpoint")
+
+
+def _refuse(*args, **kwargs):
+    raise AssertionError(f"a phase ran: {args}")
+
+
 def test_a_replay_run_again_when_done_trains_nothing(tmp_path, monkeypatch):
     out = tmp_path / "net.pt"
-    done = {**TINY_RECORD, "command": "train_sa_cadrl.py --episodes 3", "commit": "x"}
-    out.with_suffix(".json").write_text(json.dumps(done))
-
-    def refuse(*args, **kwargs):
-        raise AssertionError(f"a phase ran: {args}")
-
-    monkeypatch.setattr(subprocess, "run", refuse)
+    _replayed(out, 2)
+    monkeypatch.setattr(subprocess, "run", _refuse)
     assert retrain_shipped["retrain"](TINY_RECORD, out)["episodes"] == 3
+
+
+def test_a_phase_trained_but_not_yet_logged_counts_as_done(tmp_path):
+    out = tmp_path / "net.pt"
+    _replayed(out, 1)
+    steps = retrain_shipped["plan"](TINY_RECORD, out)
+    # Stopped between the training script's record and the replay's log: phase 2's
+    # record is there, the log lists phase 1 only.
+    record = {"command": shlex.join(["train_sa_cadrl.py", *steps[1][2]]), "episodes": 3}
+    out.with_suffix(".json").write_text(json.dumps(record))
+    entries = retrain_shipped["progress"](out, steps)
+    assert [e["episodes"] for e in entries] == [[0, 2], [2, 3]]
+
+
+@pytest.mark.parametrize(
+    "leave, expected",
+    [
+        ("record", "already holds net's files from another run"),
+        ("checkpoint", "already holds net's files from another run"),
+        ("other plan", "is of another plan"),
+        ("no checkpoint", "net.zip is missing: phase 2-3 resumes it"),
+    ],
+)
+def test_a_folder_a_replay_cannot_carry_on_is_refused_before_anything_runs(
+    leave, expected, tmp_path, monkeypatch
+):
+    out = tmp_path / "net.pt"
+    if leave == "record":  # e.g. the README's training run, written to the same folder
+        out.with_suffix(".json").write_text(json.dumps({"command": "x", "episodes": 1000}))
+    elif leave == "checkpoint":
+        out.with_suffix(".zip").write_bytes(b"checkpoint")
+    else:
+        _replayed(out, 1)
+    record = TINY_RECORD
+    if leave == "other plan":
+        record = {**TINY_RECORD, "phases": TINY_RECORD["phases"][:1], "episodes": 2}
+    if leave == "no checkpoint":
+        out.with_suffix(".zip").unlink()
+    monkeypatch.setattr(subprocess, "run", _refuse)
+    with pytest.raises(ValueError, match=expected):
+        retrain_shipped["retrain"](record, out)
+
+
+def _phase(first: int, last: int, extra: str = "") -> dict:
+    return {"episodes": [first, last], "command": TINY.format(n=last) + extra}
+
+
+@pytest.mark.parametrize(
+    "change, expected",
+    [
+        ({"phases": [_phase(0, 2), _phase(3, 4)]}, "starts at episode 3, where the one before"),
+        ({"phases": [_phase(1, 2)]}, "starts at episode 1, where the one before ended at 0"),
+        (
+            {"phases": [{"episodes": [0, 2], "command": TINY.format(n=5)}]},
+            "trains to --episodes 5 but lists episodes [0, 2]",
+        ),
+        ({"phases": [_phase(0, 2, " --no-such-flag")]}, "unrecognized arguments: --no-such"),
+        # Shortened, --out would escape the replacement and write to the old place.
+        ({"phases": [_phase(0, 2, " --tensorb /old/tb")]}, "unrecognized arguments: --tensorb"),
+        ({"phases": 3}, "the record's phases: 3; allowed: a list of phases"),
+        ({"phases": [{"episodes": [0, 2], "command": None}]}, "phase 0 of the record has no"),
+        ({"phases": [{"episodes": [0, 2], "command": 3}]}, "phase 0 of the record has no"),
+        ({"lookahead_reward": ["x"]}, "the record's lookahead_reward: ['x']; allowed: an"),
+        ({"lookahead": {"norm_window": "abc"}}, "lookahead.norm_window: 'abc'; allowed: a"),
+    ],
+)
+def test_a_record_that_cannot_be_replayed_is_refused_naming_why(change, expected):
+    with pytest.raises(ValueError, match=re.escape(expected)):
+        retrain_shipped["plan"]({**TINY_RECORD, **change}, Path("/tmp/x.pt"))
+
+
+def test_a_record_whose_paths_hold_spaces_replays_them_whole():
+    command = shlex.join(["train_sa_cadrl.py", *TINY.format(n=3).split()[1:], "--out", "/a b/c.pt"])
+    [(_, _, argv)] = retrain_shipped["plan"]({"command": command, "episodes": 3}, Path("/x/y.pt"))
+    assert "b/c.pt" not in " ".join(argv) and argv[-2:] == ["--out", "/x/y.pt"]
 
 
 @pytest.mark.parametrize(
@@ -114,6 +215,7 @@ def test_a_replay_run_again_when_done_trains_nothing(tmp_path, monkeypatch):
             "phase 0 of the record: episodes [0, None]; allowed: [first, last]",
         ),
         (["--record", "{tmp}/missing.json"], None, "missing.json: no such file"),
+        (["cadrl", "--out", "{rec}/sub"], "a file", "rec.json is a file; allowed: a folder"),
         (["--record", "{tmp}"], None, "is a folder"),
     ],
 )
@@ -124,6 +226,7 @@ def test_bad_requests_are_usage_errors_naming_what_is_wrong(
     if text is not None:
         rec.write_text(text)
     argv = [a.format(rec=rec, tmp=tmp_path) for a in args]
-    code, err = run_script(SCRIPT, *argv, "--out", str(tmp_path / "out"))
+    out = [] if "--out" in argv else ["--out", str(tmp_path / "out")]
+    code, err = run_script(SCRIPT, *argv, *out)
     assert code == 2 and expected in err
     assert not (tmp_path / "out").exists()  # refused before anything is written

@@ -413,7 +413,7 @@ def test_the_recorded_commit_says_when_tracked_files_differ_from_it(status, expe
             return subprocess.CompletedProcess(argv, 128, "", "fatal: not a git repository")
         answers = {
             ("git", "rev-parse", "HEAD"): "ab12\n",
-            ("git", "status", "--porcelain", "--untracked-files=no"): status,
+            ("git", "--no-optional-locks", "status", "--porcelain", "--untracked-files=no"): status,
         }
         return subprocess.CompletedProcess(argv, 0, answers[tuple(argv)], "")
 
