@@ -55,7 +55,8 @@ def _new_file_mode() -> int:
 
 
 def save_network(
-    net: SymmetricValueNet | CADRLValueNet,
+    # Any module: a policy's network is typed as one, and others are refused by name.
+    net: nn.Module,
     path: str | os.PathLike[str],
     metadata: dict[str, Any] | None = None,
 ) -> Path:

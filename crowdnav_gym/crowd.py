@@ -9,7 +9,7 @@ env calls once per episode where the object has it (:func:`reset_crowd`).
 
 from __future__ import annotations
 
-from typing import Any, Protocol, runtime_checkable
+from typing import Any, Protocol, overload, runtime_checkable
 
 import numpy as np
 
@@ -112,6 +112,10 @@ def reset_crowd(crowd: Any, world: World, rng: np.random.Generator) -> None:
         reset(world, rng)
 
 
+@overload
+def make_crowd(spec: str) -> Crowd: ...
+@overload
+def make_crowd(spec: object) -> SupportsVelocities: ...
 def make_crowd(spec: object) -> SupportsVelocities:
     """A crowd from a name (``"orca" | "noncooperative" | "static"``) or an object;
     ``ValueError`` for a class (not an instance) or an object without ``velocities``."""

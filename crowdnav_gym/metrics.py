@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, fields
-from typing import Any, TypedDict, cast
+from typing import Any
 
 import numpy as np
 
@@ -52,28 +52,6 @@ class CaseMetrics:
     # per kind: number of agent trajectories that violate the left / right-handed set
     left_violations: dict[str, int]
     right_violations: dict[str, int]
-
-
-class Summary(TypedDict):
-    """Table 1 figures over a test set, as :func:`summarize` returns them: rates and
-    shares in %, times in s, separations in m; NaN where no case has the figure.
-    ``norm_preference`` maps each kind of :data:`crowdnav_gym.norms.NORM_KINDS` to
-    [left, right] (%), and each ``<kind>_trajectories`` counts the trajectories that
-    violate either side of that kind."""
-
-    cases: int
-    success_rate: float
-    collision_rate: float
-    timeout_rate: float
-    extra_time_avg: float
-    extra_time_p75: float
-    extra_time_p90: float
-    min_sep_p10: float
-    min_sep_avg: float
-    norm_preference: dict[str, list[float]]
-    passing_trajectories: int
-    overtaking_trajectories: int
-    crossing_trajectories: int
 
 
 #: The fields of :class:`CaseMetrics`, as ``dataclasses.asdict`` (and so ``evaluate``'s
@@ -278,7 +256,7 @@ def as_case_metrics(item: Any, where: str = "summarize") -> CaseMetrics:
     return m
 
 
-def summarize(cases: Iterable[CaseMetrics | Mapping[str, Any]]) -> Summary:
+def summarize(cases: Iterable[CaseMetrics | Mapping[str, Any]]) -> dict[str, Any]:
     """Table 1 figures over a test set: extra time avg / 75th / 90th percentile (s),
     minimum separation 10th percentile / average (m), norm preference [left, right] (%)
     per kind, and success / collision / time-out rates (%).
@@ -325,5 +303,4 @@ def summarize(cases: Iterable[CaseMetrics | Mapping[str, Any]]) -> Summary:
             [100.0 * lefty / total, 100.0 * righty / total] if total else [float("nan")] * 2
         )
         out[f"{kind}_trajectories"] = total
-    # Its keys are built per norm kind, which a TypedDict literal cannot spell.
-    return cast(Summary, out)
+    return out

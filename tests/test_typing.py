@@ -8,8 +8,6 @@ from pathlib import Path
 from mypy import api
 
 from agents.sb3.vlearning import FIXED_RANGES, SETTING_RANGES, VLearning
-from crowdnav_gym import metrics
-from crowdnav_gym.norms import NORM_KINDS
 
 ROOT = Path(__file__).resolve().parents[1]
 USAGE = ROOT / "tests" / "data" / "typed_usage.py"
@@ -33,13 +31,6 @@ def test_readme_usage_type_checks_strictly(tmp_path: Path) -> None:
         ]
     )
     assert status == 0, f"mypy --strict {USAGE.name} (exit {status}):\n{stdout}{stderr}"
-
-
-def test_summary_type_has_the_keys_summarize_writes() -> None:
-    # Summary spells out the per-kind keys that summarize builds in a loop.
-    counts = {kind: 0 for kind in NORM_KINDS}
-    case = metrics.CaseMetrics(True, False, False, 0.1, 0.3, counts, counts)
-    assert set(metrics.summarize([case])) == set(metrics.Summary.__required_keys__)
 
 
 def test_vlearning_declares_every_setting_it_sets_by_name() -> None:

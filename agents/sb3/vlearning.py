@@ -30,7 +30,7 @@ import time
 import warnings
 import zipfile
 from contextvars import ContextVar
-from typing import TYPE_CHECKING, Any, NamedTuple, cast
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 import torch
@@ -708,11 +708,7 @@ class VLearning(BaseAlgorithm):
     def evaluate(self) -> dict[str, Any]:
         """Greedy rollouts on the validation set: Table 1 metrics and canonical sides."""
         rollouts = self._rollouts(self.validation, epsilon=0.0)
-        # Not a Summary from here on: the canonical sides go in beside its figures.
-        summary = cast(
-            "dict[str, Any]",
-            metrics.summarize([metrics.case_metrics(r.trajectory) for r in rollouts]),
-        )
+        summary = metrics.summarize([metrics.case_metrics(r.trajectory) for r in rollouts])
         canonical = {
             c.name: r
             for c, r in zip(self.validation, rollouts, strict=True)

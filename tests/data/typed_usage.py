@@ -32,7 +32,7 @@ from agents.sb3 import ValueNetPolicy, VLearning
 from agents.value_policy import CADRLPolicy, SACADRLPolicy, ValuePolicy
 from agents.weights_io import load_network, save_network
 from crowdnav_gym import CrowdNavConfig, CrowdNavEnv, Trajectory, maps, metrics, scenarios
-from crowdnav_gym.crowd import NonCooperative
+from crowdnav_gym.crowd import NonCooperative, make_crowd
 from crowdnav_gym.render import plot_trajectory
 from crowdnav_gym.world import World
 
@@ -239,6 +239,17 @@ def measuring(case: crowdnav_gym.Case) -> None:
     rate: float = summary["timeout_rate"] + summary["success_rate"]
     lefty, righty = summary["norm_preference"]["crossing"]
     print(ok, t, side, times, rate, lefty > righty, m.left_violations["passing"])
+    report(summary)  # a user's own helper for any dict of figures
+    for key in ["success_rate", "collision_rate"]:  # names held in a variable
+        print(summary[key])
+    loaded = agents.load_policy("sa-cadrl-right")
+    if isinstance(loaded, SACADRLPolicy):
+        save_network(loaded.net, "runs/copy.pt", {})  # a loaded policy's own network
+    make_crowd("orca").reset(World(config, case), np.random.default_rng(0))
     print(simulate(case, NonCooperative(), config, np.random.default_rng(1), record_states=True))
     rollouts: list[Rollout] = simulate_many([case], Standing(), config)
     print(rollouts, CrowdNavConfig(crowd=Standing()), gym.make("CrowdNav-v0", crowd=Standing()))
+
+
+def report(figures: dict[str, Any]) -> None:
+    print(figures)
