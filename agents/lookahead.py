@@ -393,10 +393,10 @@ class Lookahead:
         close_for = dt
         if self._long and bool((min_gap < cfg.comfort_distance).any()):
             # A near miss lasts only part of a long horizon: charged for the whole of
-            # it, the proximity penalty (up to -0.2 per penalty interval at contact, the
-            # default monotone form) would reach -0.8 over 2 s and outweigh a collision
-            # (-0.25), so the lookahead would prefer contact to a close pass. Charge the
-            # time actually spent close.
+            # it, the proximity penalty (-0.1 - (c - gap)/2 per penalty interval, -0.25 at
+            # contact with the policies' c = 0.3 m) would reach -1.0 over 2 s and outweigh
+            # a collision (-0.25), so the lookahead would prefer contact to a close pass.
+            # Charge the time actually spent close.
             near = time_within(
                 px,
                 py,
