@@ -15,10 +15,12 @@ import numpy as np
 from agents.base import Policy
 from crowdnav_gym.config import CrowdNavConfig, is_integer
 
-__all__ = ["POLICY_NAMES", "Policy", "load_policy", "weights_path"]
+__all__ = ["POLICY_NAMES", "TRAINED_POLICY_NAMES", "Policy", "load_policy", "weights_path"]
 
 #: Every name ``load_policy`` accepts.
 POLICY_NAMES = ("orca", "cadrl", "sa-cadrl-none", "sa-cadrl-left", "sa-cadrl-right")
+#: The value policies, whose shipped weights were trained (ORCA has none).
+TRAINED_POLICY_NAMES = tuple(n for n in POLICY_NAMES if n != "orca")
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 
 

@@ -121,7 +121,7 @@ def main() -> None:
     )
     kernels = (agents.lookahead._norm_kernel, agents.lookahead._step_kernel)
     compiled = all(k is not None for k in kernels)
-    value_policies = [n for n in agents.POLICY_NAMES if n != "orca"]
+    value_policies = agents.TRAINED_POLICY_NAMES
     rows = [*agents.POLICY_NAMES, *(f"{n} numpy" for n in value_policies if compiled)]
     policies, labels = {}, {}
     for name in rows:

@@ -105,8 +105,8 @@ def _weights(ap: argparse.ArgumentParser, pairs: list[str]) -> dict[str, str]:
         name, sep, path = pair.partition("=")
         if not sep or not path:
             ap.error(f"--weights {pair!r}: expected NAME=PATH")
-        if name not in agents.POLICY_NAMES or name == "orca":
-            allowed = ", ".join(n for n in agents.POLICY_NAMES if n != "orca")
+        if name not in agents.TRAINED_POLICY_NAMES:
+            allowed = ", ".join(agents.TRAINED_POLICY_NAMES)
             ap.error(f"--weights {pair!r}: unknown value policy {name!r}; allowed: {allowed}")
         if not Path(path).is_file():
             ap.error(f"--weights {pair!r}: no such file {path!r}")

@@ -33,15 +33,14 @@ import sys
 from pathlib import Path
 from typing import Any, NoReturn
 
-from agents import POLICY_NAMES, weights_path
+from agents import TRAINED_POLICY_NAMES, weights_path
 from agents.cli import HelpFormatter, description
 from agents.json_records import dumps, read_json, write_json
 from agents.paths import file_in_the_way
 from crowdnav_gym.config import is_number
 
 TRAIN_SCRIPT = Path(__file__).resolve().with_name("train_sa_cadrl.py")
-#: The shipped policies that were trained (ORCA has no weights).
-TRAINED = tuple(n for n in POLICY_NAMES if n != "orca")
+TRAINED = TRAINED_POLICY_NAMES
 #: Flags of the record's commands that name where the run wrote; replaced by ``--out``'s.
 _PLACE_FLAGS = ("--out", "--tensorboard")
 
