@@ -175,12 +175,16 @@ def progress(out: Path, steps: list[tuple[int, int, list[str]]]) -> list[dict[st
         return []
     kept = read_json(log, "replay log")
     plans = [[a, b, c] for a, b, c in steps]
-    if not isinstance(kept, dict) or kept.get("plan") != plans:
+    if (
+        not isinstance(kept, dict)
+        or kept.get("plan") != plans
+        or not isinstance(kept.get("phases"), list)
+    ):
         raise ValueError(
             f"replay log {log} is of another plan; allowed: the same record and --out, or "
             "a folder without it"
         )
-    entries = list(kept.get("phases") or [])
+    entries = list(kept["phases"])
     record = read_record(written) if written.exists() else None
     k = len(entries)
     if k < len(steps) and _command_args(record) == steps[k][2]:
@@ -213,6 +217,14 @@ def retrain(record: dict[str, Any], out: Path, dry_run: bool = False) -> dict[st
     entries = progress(out, steps)
     log, written = out.with_suffix(".replay.json"), out.with_suffix(".json")
     plans = [[a, b, c] for a, b, c in steps]
+
+    def keep(record: dict[str, Any]) -> None:
+        write_json({"plan": plans, "phases": entries}, log)
+        record["phases"] = entries
+        written.write_text(dumps(record, default=str))
+
+    if not dry_run and entries and read_record(written).get("phases") != entries:
+        keep(read_record(written))  # a phase trained, then stopped before it was logged
     for k, (first, last, argv) in enumerate(steps):
         if k < len(entries):
             print(f"phase {first}-{last}: done")
@@ -234,9 +246,7 @@ def retrain(record: dict[str, Any], out: Path, dry_run: bool = False) -> dict[st
         if new.get("episodes") != last or not first <= new.get("resumed_at_episode", -1) < last:
             raise RuntimeError(f"phase {first}-{last} did not train episodes {first}-{last}")
         entries.append(_entry(new, steps[k]))
-        write_json({"plan": plans, "phases": entries}, log)
-        new["phases"] = entries
-        written.write_text(dumps(new, default=str))
+        keep(new)
     return None if dry_run else read_record(written)
 
 

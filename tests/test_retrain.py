@@ -122,7 +122,7 @@ def test_a_replay_run_again_when_done_trains_nothing(tmp_path, monkeypatch):
     assert retrain_shipped["retrain"](TINY_RECORD, out)["episodes"] == 3
 
 
-def test_a_phase_trained_but_not_yet_logged_counts_as_done(tmp_path):
+def test_a_phase_trained_but_not_yet_logged_counts_as_done(tmp_path, monkeypatch):
     out = tmp_path / "net.pt"
     _replayed(out, 1)
     steps = retrain_shipped["plan"](TINY_RECORD, out)
@@ -132,6 +132,12 @@ def test_a_phase_trained_but_not_yet_logged_counts_as_done(tmp_path):
     out.with_suffix(".json").write_text(json.dumps(record))
     entries = retrain_shipped["progress"](out, steps)
     assert [e["episodes"] for e in entries] == [[0, 2], [2, 3]]
+    # Run again, nothing trains, and the record and the log list both phases.
+    monkeypatch.setattr(subprocess, "run", _refuse)
+    record = retrain_shipped["retrain"](TINY_RECORD, out)
+    assert [p["episodes"] for p in record["phases"]] == [[0, 2], [2, 3]]
+    log = json.loads(out.with_suffix(".replay.json").read_text())
+    assert [p["episodes"] for p in log["phases"]] == [[0, 2], [2, 3]]
 
 
 @pytest.mark.parametrize(
