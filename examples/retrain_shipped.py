@@ -174,10 +174,9 @@ def progress(out: Path, steps: list[tuple[int, int, list[str]]]) -> list[dict[st
             )
         return []
     kept = read_json(log, "replay log")
-    plans = [[a, b, c] for a, b, c in steps]
     if (
         not isinstance(kept, dict)
-        or kept.get("plan") != plans
+        or kept.get("plan") != _as_json(steps)
         or not isinstance(kept.get("phases"), list)
     ):
         raise ValueError(
@@ -198,6 +197,11 @@ def progress(out: Path, steps: list[tuple[int, int, list[str]]]) -> list[dict[st
     return entries
 
 
+def _as_json(steps: list[tuple[int, int, list[str]]]) -> list[list[Any]]:
+    """The plan as the replay log holds it (JSON has lists, not tuples)."""
+    return [list(step) for step in steps]
+
+
 def _entry(record: dict[str, Any] | None, step: tuple[int, int, list[str]]) -> dict[str, Any]:
     record = record or {}
     return {
@@ -216,15 +220,16 @@ def retrain(record: dict[str, Any], out: Path, dry_run: bool = False) -> dict[st
     steps = plan(record, out)
     entries = progress(out, steps)
     log, written = out.with_suffix(".replay.json"), out.with_suffix(".json")
-    plans = [[a, b, c] for a, b, c in steps]
+    plans = _as_json(steps)
 
     def keep(record: dict[str, Any]) -> None:
         write_json({"plan": plans, "phases": entries}, log)
         record["phases"] = entries
         written.write_text(dumps(record, default=str))
 
-    if not dry_run and entries and read_record(written).get("phases") != entries:
-        keep(read_record(written))  # a phase trained, then stopped before it was logged
+    last_run = read_record(written) if entries and not dry_run else None
+    if last_run is not None and last_run.get("phases") != entries:
+        keep(last_run)  # a phase trained, then stopped before it was logged
     for k, (first, last, argv) in enumerate(steps):
         if k < len(entries):
             print(f"phase {first}-{last}: done")
