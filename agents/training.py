@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import subprocess
@@ -33,12 +34,14 @@ class _Checkpoint(BaseCallback):
     checkpoint and run again with the same command ends as the run never killed, bit for
     bit."""
 
-    def __init__(self, path: Path, every: int) -> None:
+    def __init__(self, path: Path, every: int, phase: _Phase | None = None) -> None:
         super().__init__()
-        self.path, self.every = path, every
+        self.path, self.every, self.phase = path, every, phase
 
     def _on_step(self) -> bool:
         if self.every and self.model.num_timesteps % self.every == 0:
+            if self.phase is not None:
+                self.phase.clock()  # the open phase's time so far goes into the zip
             # Written beside it and moved over it: a run killed while saving (the zip now
             # holds E and E_b, tens of MB when full) keeps its last checkpoint whole.
             part = self.path.with_name(f"{self.path.stem}.part.zip")
@@ -62,7 +65,117 @@ _CHECKPOINT_FIXED = ("norm", "num_agents", "num_slots")
 #: over), not of the weights: kept in the ``.json`` record, left out of the weight file's
 #: metadata, so that the same run, interrupted or not, on any machine, writes the same
 #: weight file byte for byte.
-_RUN_FACTS = ("seconds_this_run", "resumed_at_episode", "episodes_per_minute", "software")
+_RUN_FACTS = (
+    "seconds_this_run",
+    "resumed_at_episode",
+    "episodes_per_minute",
+    "software",
+)
+
+#: A phase's entries that are facts of the machine, not of the weights.
+PHASE_RUN_FACTS = ("seconds", "episodes_per_minute", "software")
+
+
+class _Phase:
+    """One phase of a model's training: the episodes one command trained, with its
+    commit, time and software (an entry of the record's ``phases``).
+
+    The model carries its phases (``VLearning.training_phases``, saved in its zip), the
+    running one open (``episodes`` [first, None]) with its time up to the last
+    checkpoint, so that a run killed and run again with the same command and code
+    carries on the same phase, and a resumed run's record lists every phase that made its
+    weights, not only the last invocation."""
+
+    def __init__(self, entry: dict[str, Any]) -> None:
+        self.entry = entry
+        self._carried = float(entry.get("seconds") or 0.0)
+        self._since = time.perf_counter()
+
+    @classmethod
+    def start(cls, first: int, command: str, commit: str) -> _Phase:
+        return cls(
+            {
+                "episodes": [first, None],
+                "command": command,
+                "commit": commit,
+                "seconds": 0.0,
+                "episodes_per_minute": None,
+                "software": software(),
+            }
+        )
+
+    def clock(self) -> None:
+        self.entry["seconds"] = round(self._carried + time.perf_counter() - self._since, 1)
+
+    def close(self, last: int) -> None:
+        self.clock()
+        first, seconds = self.entry["episodes"][0], self.entry["seconds"]
+        self.entry["episodes"] = [first, last]
+        self.entry["episodes_per_minute"] = (
+            round(60 * (last - first) / seconds, 2) if seconds > 0 else None
+        )
+
+
+def _unrecorded(first: int, last: int) -> dict[str, Any]:
+    """A phase no record describes (trained by code that kept no phases)."""
+    return {
+        "episodes": [first, last],
+        "command": None,
+        "commit": None,
+        "seconds": None,
+        "episodes_per_minute": None,
+        "software": None,
+    }
+
+
+def _earlier_phases(model: VLearning, out: Path) -> list[dict[str, Any]]:
+    """The phases that trained ``model`` so far: the ones its checkpoint carries or, for
+    a checkpoint saved before models kept them, those of the record beside ``out`` when
+    it is the checkpoint's (the same episode count)."""
+    done = model.num_timesteps
+    kept = getattr(model, "training_phases", None)
+    if isinstance(kept, list) and (kept or not done):
+        return [dict(p) for p in kept]
+    if not done:
+        return []
+    try:
+        record = json.loads(out.with_suffix(".json").read_text())
+    except (OSError, ValueError):
+        record = None
+    if not isinstance(record, dict) or record.get("episodes") != done:
+        return [_unrecorded(0, done)]
+    if isinstance(record.get("phases"), list):
+        return [dict(p) for p in record["phases"]]
+    first = record.get("resumed_at_episode") if is_integer(record.get("resumed_at_episode")) else 0
+    entry = {
+        **_unrecorded(first, done),
+        "command": record.get("command"),
+        "commit": record.get("commit"),
+        "seconds": record.get("seconds_this_run"),
+        "episodes_per_minute": record.get("episodes_per_minute"),
+        "software": record.get("software"),
+    }
+    return [*([_unrecorded(0, first)] if first else []), entry]
+
+
+def _this_phase(
+    earlier: list[dict[str, Any]], first: int, command: str, commit: str
+) -> tuple[list[dict[str, Any]], _Phase]:
+    """The phases closed before this invocation, and the one it trains: the open phase
+    of a killed run where this is its command at its commit, else a new one (the open
+    phase then closed where its checkpoint stopped, ``interrupted``)."""
+    closed = list(earlier)
+    if closed and closed[-1]["episodes"][1] is None:
+        running = closed.pop()
+        if running.get("command") == command and running.get("commit") == commit:
+            return closed, _Phase(running)
+        closed.append(_interrupted(running, first))
+    return closed, _Phase.start(first, command, commit)
+
+
+def _interrupted(running: dict[str, Any], last: int) -> dict[str, Any]:
+    """An open phase closed at ``last``, the episode its last checkpoint saved."""
+    return {**running, "episodes": [running["episodes"][0], last], "interrupted": True}
 
 
 def software() -> dict[str, str]:
@@ -248,21 +361,30 @@ def train(
     out.parent.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     commit = git_commit()  # the code the run starts with
+    # Quoted as a shell would need it, so that a path with a space reads back whole.
+    command = shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
+    phases = _earlier_phases(model, out)
     remaining = episodes - model.num_timesteps
     if remaining > 0:
+        phases, phase = _this_phase(phases, resumed_at, command, commit)
+        model.training_phases = [*phases, phase.entry]  # saved open with each checkpoint
         model.learn(
             remaining,
-            callback=_Checkpoint(ckpt, checkpoint_every),
+            callback=_Checkpoint(ckpt, checkpoint_every, phase),
             reset_num_timesteps=False,
             progress_bar=progress_bar,
             tb_log_name=out.stem,
         )
+        phase.close(model.num_timesteps)
+        phases = model.training_phases = [*phases, phase.entry]
         model.save(ckpt)
+    elif phases and phases[-1]["episodes"][1] is None:
+        # Killed, then asked for no more than it had: the phase ended where it stopped.
+        phases = [*phases[:-1], _interrupted(phases[-1], resumed_at)]
     seconds = time.perf_counter() - start
     final = model.evaluate()
     record = {
-        # Quoted as a shell would need it, so that a path with a space reads back whole.
-        "command": shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]]),
+        "command": command,
         "network": network,
         "norm": norm,
         "agents": agents,
@@ -285,8 +407,13 @@ def train(
         "init_validation_loss": model.init_validation_loss,
         "training_curve": model.eval_history,
         "final_validation_metrics": final,
+        # Every phase that made the weights, this invocation's last (none new when it
+        # had no episodes left to train).
+        "phases": phases,
     }
-    summary = {k: v for k, v in record.items() if k not in ("training_curve", *_RUN_FACTS)}
+    # The phases are the record's history of invocations, timings included.
+    left_out = ("training_curve", "phases", *_RUN_FACTS)
+    summary = {k: v for k, v in record.items() if k not in left_out}
     save_network(model.policy.value_net, out, metadata=json_ready(summary))
     out.with_suffix(".json").write_text(dumps(record, default=str))
     return record

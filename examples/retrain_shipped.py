@@ -9,9 +9,10 @@ commands of ``examples/train_sa_cadrl.py`` in turn on one output file, each phas
 resuming the checkpoint of the one before, with the record's acting lookahead
 (``--lookahead-norm-penalty``, ``--lookahead-norm-window``) on every phase, so that the
 retrained file acts as the shipped one does. It writes ``OUT/NAME.pt`` with its record
-and checkpoint, the record's ``phases`` listing this run's, and ``OUT/NAME.replay.json``,
-the replay's log. Run the same command again after a kill and it carries on: phases the
-log shows done are skipped and the checkpoint resumes the one that was running. A folder
+and checkpoint (the record's ``phases``, as the training script keeps them, listing this
+run's), and ``OUT/NAME.replay.json``, the replay's log. Run the same command again
+after a kill and it carries on: phases the log shows done are skipped and the checkpoint
+resumes the one that was running. A folder
 holding NAME's files from another run, or a log of another plan, is refused before
 anything runs, as is a record whose phases do not follow on from episode 0 or whose
 commands do not parse.
@@ -35,7 +36,7 @@ from typing import Any, NoReturn
 
 from agents import TRAINED_POLICY_NAMES, weights_path
 from agents.cli import HelpFormatter, description
-from agents.json_records import dumps, read_json, write_json
+from agents.json_records import read_json, write_json
 from agents.paths import file_in_the_way
 from crowdnav_gym.config import is_number
 
@@ -188,7 +189,7 @@ def progress(out: Path, steps: list[tuple[int, int, list[str]]]) -> list[dict[st
     k = len(entries)
     if k < len(steps) and _command_args(record) == steps[k][2]:
         if (record or {}).get("episodes") == steps[k][1]:
-            entries.append(_entry(record, steps[k]))  # trained, then stopped before the log
+            entries.append(_last_phase(record, steps[k]))  # trained, then stopped before the log
     if len(entries) < len(steps) and steps[len(entries)][0] > 0 and not ckpt.exists():
         raise ValueError(
             f"{ckpt} is missing: phase {steps[len(entries)][0]}-{steps[len(entries)][1]} "
@@ -202,16 +203,14 @@ def _as_json(steps: list[tuple[int, int, list[str]]]) -> list[list[Any]]:
     return [list(step) for step in steps]
 
 
-def _entry(record: dict[str, Any] | None, step: tuple[int, int, list[str]]) -> dict[str, Any]:
-    record = record or {}
-    return {
-        "episodes": [step[0], step[1]],
-        "command": record.get("command"),
-        "commit": record.get("commit"),
-        "seconds": record.get("seconds_this_run"),
-        "episodes_per_minute": record.get("episodes_per_minute"),
-        "software": record.get("software"),
-    }
+def _last_phase(record: dict[str, Any], step: tuple[int, int, list[str]]) -> dict[str, Any]:
+    """The phase ``step`` as the training script's record lists it (its last phase), or,
+    in a record without phases, the episodes and the command alone."""
+    phases = record.get("phases")
+    if isinstance(phases, list) and phases and isinstance(phases[-1], dict):
+        if phases[-1].get("episodes") == [step[0], step[1]]:
+            return phases[-1]
+    return {"episodes": [step[0], step[1]], "command": record.get("command")}
 
 
 def retrain(record: dict[str, Any], out: Path, dry_run: bool = False) -> dict[str, Any] | None:
@@ -221,15 +220,9 @@ def retrain(record: dict[str, Any], out: Path, dry_run: bool = False) -> dict[st
     entries = progress(out, steps)
     log, written = out.with_suffix(".replay.json"), out.with_suffix(".json")
     plans = _as_json(steps)
-
-    def keep(record: dict[str, Any]) -> None:
+    if entries and not dry_run:
+        # Again as it was, or with a phase trained, then stopped before it was logged.
         write_json({"plan": plans, "phases": entries}, log)
-        record["phases"] = entries
-        written.write_text(dumps(record, default=str))
-
-    last_run = read_record(written) if entries and not dry_run else None
-    if last_run is not None and last_run.get("phases") != entries:
-        keep(last_run)  # a phase trained, then stopped before it was logged
     for k, (first, last, argv) in enumerate(steps):
         if k < len(entries):
             print(f"phase {first}-{last}: done")
@@ -250,8 +243,8 @@ def retrain(record: dict[str, Any], out: Path, dry_run: bool = False) -> dict[st
         new = read_record(written)
         if new.get("episodes") != last or not first <= new.get("resumed_at_episode", -1) < last:
             raise RuntimeError(f"phase {first}-{last} did not train episodes {first}-{last}")
-        entries.append(_entry(new, steps[k]))
-        keep(new)
+        entries.append(_last_phase(new, steps[k]))
+        write_json({"plan": plans, "phases": entries}, log)
     return None if dry_run else read_record(written)
 
 

@@ -106,7 +106,8 @@ def _replayed(out: Path, done: int) -> None:
     log = {"plan": [[a, b, c] for a, b, c in steps], "phases": entries}
     out.with_suffix(".replay.json").write_text(json.dumps(log))
     last = steps[done - 1]
-    record = {"command": shlex.join(["train_sa_cadrl.py", *last[2]]), "episodes": last[1]}
+    command = shlex.join(["train_sa_cadrl.py", *last[2]])
+    record = {"command": command, "episodes": last[1], "phases": entries}
     out.with_suffix(".json").write_text(json.dumps(record))
     out.with_suffix(".zip").write_bytes(b"checkpoint")
 
@@ -128,16 +129,19 @@ def test_a_phase_trained_but_not_yet_logged_counts_as_done(tmp_path, monkeypatch
     steps = retrain_shipped["plan"](TINY_RECORD, out)
     # Stopped between the training script's record and the replay's log: phase 2's
     # record is there, the log lists phase 1 only.
-    record = {"command": shlex.join(["train_sa_cadrl.py", *steps[1][2]]), "episodes": 3}
+    command = shlex.join(["train_sa_cadrl.py", *steps[1][2]])
+    second = {"episodes": [2, 3], "command": command, "commit": "c1", "seconds": 1.5}
+    phases = [{"episodes": [0, 2], "command": "x"}, second]
+    record = {"command": command, "episodes": 3, "phases": phases}
     out.with_suffix(".json").write_text(json.dumps(record))
     entries = retrain_shipped["progress"](out, steps)
-    assert [e["episodes"] for e in entries] == [[0, 2], [2, 3]]
-    # Run again, nothing trains, and the record and the log list both phases.
+    assert entries == phases
+    # Run again, nothing trains, and the log lists both phases as the record does.
     monkeypatch.setattr(subprocess, "run", _refuse)
     record = retrain_shipped["retrain"](TINY_RECORD, out)
-    assert [p["episodes"] for p in record["phases"]] == [[0, 2], [2, 3]]
+    assert record["phases"] == phases
     log = json.loads(out.with_suffix(".replay.json").read_text())
-    assert [p["episodes"] for p in log["phases"]] == [[0, 2], [2, 3]]
+    assert log["phases"] == phases
 
 
 @pytest.mark.parametrize(

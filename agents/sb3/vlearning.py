@@ -366,6 +366,9 @@ class VLearning(BaseAlgorithm):
         self.exploration_rate = exploration_initial_eps
         self.eval_history: list[dict[str, Any]] = []
         self.init_validation_loss: list[float] = []
+        #: The phases of :func:`agents.training.train` that trained the model (the
+        #: record's ``phases``), saved with it; empty for a model trained otherwise.
+        self.training_phases: list[dict[str, Any]] = []
         if _init_setup_model:
             self._setup_model()
 

@@ -265,11 +265,17 @@ def test_resuming_with_another_network_or_agent_count_names_them_not_the_slots(t
 
 # -- same seed, same result: resumed, repeated and reseeded runs ----------------------
 RUN_FACTS = ("seconds_this_run", "resumed_at_episode", "episodes_per_minute")
+PHASE_TIMINGS = ("seconds", "episodes_per_minute", "software")
+
+
+def _phases_without_timings(record):
+    return [{k: v for k, v in p.items() if k not in PHASE_TIMINGS} for p in record["phases"]]
 
 
 def _record_without_run_facts(out):
     record = json.loads(out.with_suffix(".json").read_text())
-    return {k: v for k, v in record.items() if k not in RUN_FACTS}
+    kept = {k: v for k, v in record.items() if k not in RUN_FACTS}
+    return {**kept, "phases": _phases_without_timings(record)}
 
 
 def test_a_killed_run_run_again_with_the_same_call_ends_as_the_run_never_killed(
@@ -315,6 +321,9 @@ def test_a_killed_run_run_again_with_the_same_call_ends_as_the_run_never_killed(
 
     assert resumed["resumed_at_episode"] == 2
     assert [c["episode"] for c in resumed["training_curve"]] == [2, 4]
+    # One phase, carried on: not a second one from episode 2.
+    assert [p["episodes"] for p in resumed["phases"]] == [[0, 4]]
+    assert "interrupted" not in resumed["phases"][0]
     assert out.read_bytes() == whole.read_bytes()
     assert _record_without_run_facts(out) == _record_without_run_facts(whole)
     with (
@@ -348,7 +357,9 @@ def test_identical_runs_write_identical_weight_files(tmp_path, monkeypatch):
     assert first == again
     assert first_record["seconds_this_run"] != again_record["seconds_this_run"]
     differ = {k for k in first_record if first_record[k] != again_record[k]}
-    assert differ <= set(RUN_FACTS)
+    assert differ <= {*RUN_FACTS, "phases"}
+    assert _phases_without_timings(first_record) == _phases_without_timings(again_record)
+    assert first_record["phases"][0]["seconds"] != again_record["phases"][0]["seconds"]
     out.write_bytes(first)
     metadata = torch.load(out, weights_only=True)["metadata"]
     assert not set(RUN_FACTS) & set(metadata) and metadata["seed"] == 0
@@ -419,3 +430,86 @@ def test_the_recorded_commit_says_when_tracked_files_differ_from_it(status, expe
 
     monkeypatch.setattr(training.subprocess, "run", fake_git)
     assert training.git_commit() == expected
+
+
+# -- the record's phases: every invocation that trained the weights --------------------
+def _phase_run(out, episodes, argv, monkeypatch, **extra):
+    monkeypatch.setattr("sys.argv", ["train_sa_cadrl.py", *argv])
+    kwargs = {"norm": "right", "agents": 2, "algo_kwargs": TINY, "env_kwargs": SMALL_ENV}
+    return train(out, episodes=episodes, **{**kwargs, **extra})
+
+
+def test_a_resumed_run_records_every_phase_with_its_own_command(tmp_path, monkeypatch):
+    """Resumed by hand, a run's record lists each invocation's episodes, command and
+    commit, as the checkpoint carries them; a call with nothing left to train adds none."""
+    out = tmp_path / "net.pt"
+    first = _phase_run(out, 2, ["--episodes", "2"], monkeypatch)
+    assert [p["episodes"] for p in first["phases"]] == [[0, 2]]
+    more = {**TINY, "learning_rate": 5e-5}
+    second = _phase_run(out, 3, ["--episodes", "3", "--lr", "5e-5"], monkeypatch, algo_kwargs=more)
+    phases = second["phases"]
+    assert [p["episodes"] for p in phases] == [[0, 2], [2, 3]]
+    assert [p["command"] for p in phases] == [
+        "train_sa_cadrl.py --episodes 2",
+        "train_sa_cadrl.py --episodes 3 --lr 5e-5",
+    ]
+    assert phases[0] == first["phases"][0]  # the earlier phase as its own run wrote it
+    assert all(p["commit"] == second["commit"] and p["seconds"] >= 0 for p in phases)
+    assert set(phases[1]["software"]) >= {"python", "torch", "numpy"}
+    again = _phase_run(out, 3, ["--episodes", "3"], monkeypatch)
+    assert again["phases"] == phases
+    # The weight file leaves the history to the record.
+    assert "phases" not in torch.load(out, weights_only=True)["metadata"]
+
+
+def test_a_killed_phase_run_again_with_another_command_is_closed_where_it_stopped(
+    tmp_path, monkeypatch
+):
+    from agents import training
+
+    class Killed(BaseException):
+        pass
+
+    save = training._Checkpoint._on_step
+
+    def killed_at_episode_two(self):
+        go_on = save(self)
+        if self.model.num_timesteps == 2:
+            raise Killed
+        return go_on
+
+    out = tmp_path / "net.pt"
+    monkeypatch.setattr(training._Checkpoint, "_on_step", killed_at_episode_two)
+    with pytest.raises(Killed):
+        _phase_run(out, 4, ["--episodes", "4"], monkeypatch, checkpoint_every=1)
+    monkeypatch.setattr(training._Checkpoint, "_on_step", save)
+    done = _phase_run(out, 3, ["--episodes", "3"], monkeypatch)
+    phases = done["phases"]
+    assert [p["episodes"] for p in phases] == [[0, 2], [2, 3]]
+    assert phases[0]["interrupted"] is True and phases[0]["command"].endswith("--episodes 4")
+    assert "interrupted" not in phases[1]
+
+
+def test_a_checkpoint_without_phases_takes_them_from_its_record(tmp_path, monkeypatch):
+    """A checkpoint saved before models kept their phases resumes with the phases of the
+    record beside it, or one unrecorded phase when no record matches it."""
+    out = tmp_path / "net.pt"
+    _phase_run(out, 1, ["--episodes", "1"], monkeypatch)
+    env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1, norm="right", **SMALL_ENV)
+    model = VLearning.load(out.with_suffix(".zip"), env=env)
+    model.training_phases = []  # as older code saved it
+    model.save(out.with_suffix(".zip"))
+    record = json.loads(out.with_suffix(".json").read_text())
+    record["phases"] = [{"episodes": [0, 1], "command": "earlier --episodes 1", "commit": "c0"}]
+    out.with_suffix(".json").write_text(json.dumps(record))
+    resumed = _phase_run(out, 2, ["--episodes", "2"], monkeypatch)
+    assert [p["episodes"] for p in resumed["phases"]] == [[0, 1], [1, 2]]
+    assert resumed["phases"][0]["command"] == "earlier --episodes 1"
+
+    model = VLearning.load(out.with_suffix(".zip"), env=env)
+    model.training_phases = []
+    model.save(out.with_suffix(".zip"))
+    out.with_suffix(".json").unlink()
+    resumed = _phase_run(out, 3, ["--episodes", "3"], monkeypatch)
+    assert [p["episodes"] for p in resumed["phases"]] == [[0, 2], [2, 3]]
+    assert resumed["phases"][0]["command"] is None  # unrecorded
