@@ -41,6 +41,7 @@ from stable_baselines3.common.logger import HumanOutputFormat, Logger
 from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import MaybeCallback, Schedule
 
+from agents.json_records import json_ready
 from agents.lookahead import GAMMA_PER_METRE
 from agents.rollout import Rollout, simulate, simulate_many
 from agents.sb3.experience import ExperienceSet, find_values
@@ -807,7 +808,8 @@ class VLearning(BaseAlgorithm):
 
     def _evaluate_and_sync(self) -> None:
         ev = self.evaluate()
-        self.eval_history.append(_jsonable(ev))
+        # As a loaded model holds it (SB3 keeps it as JSON), so a resumed run's matches.
+        self.eval_history.append(json_ready(ev))
         for key in (
             "success_rate",
             "collision_rate",
@@ -932,15 +934,3 @@ def _check_settings(settings: dict[str, Any]) -> None:
 def _plain(value: Any) -> Any:
     """Numpy scalars as Python numbers: SB3 saves those as JSON, numpy's as pickles."""
     return value.item() if isinstance(value, np.generic) else value
-
-
-def _jsonable(d: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out[k] = _jsonable(v)
-        elif isinstance(v, (np.floating, np.integer)):
-            out[k] = v.item()
-        else:
-            out[k] = v
-    return out
