@@ -266,7 +266,10 @@ def train(
     checkpoint and run again with the same arguments ends bit for bit as the run never
     killed: weights, record (but for its timings and ``resumed_at_episode``) and weight
     file. The weight file's metadata is the record without the training curve and those
-    facts of the invocation, so identical runs write identical weight files.
+    facts of the invocation, so identical runs write identical weight files. The record's
+    ``phases`` list every invocation that trained the weights (see :class:`_Phase`):
+    resumed with another command, a run adds a phase; killed and run again with the same
+    command and code, it carries on the one it was in.
 
     ``lookahead_norm_penalty`` is the q_n with which the written policy's lookahead
     charges R_norm (the record's ``lookahead_reward``; :func:`agents.load_policy` applies
