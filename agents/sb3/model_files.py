@@ -39,18 +39,39 @@ def crowdnav_config(env: Any) -> CrowdNavConfig:
     report as a bare ``AttributeError`` of its Monitor wrapper."""
     try:
         if isinstance(env, VecEnv):
-            config = env.get_attr("config", [0])[0]
+            configs = list(env.get_attr("config"))
         else:
-            config = getattr(getattr(env, "unwrapped", env), "config", None)
+            configs = [getattr(getattr(env, "unwrapped", env), "config", None)]
     except AttributeError:
-        config = None
-    if not isinstance(config, CrowdNavConfig):
+        configs = [None]
+    if not configs or not all(isinstance(c, CrowdNavConfig) for c in configs):
         raise ValueError(
             f"VLearning needs a CrowdNav env ({' | '.join(ENV_IDS)}, e.g. "
             f"gym.make('CrowdNav-v0', ...)); got {env_name(env)}"
         )
+    config = configs[0]
+    _check_one_config(configs)
     _check_raw_observations(env)
     return config
+
+
+def config_differences(ours: CrowdNavConfig, theirs: CrowdNavConfig, label: str) -> str:
+    """The fields in which ``theirs`` differs from ``ours``, for a message: "field
+    their-value (label: our-value), ..."; empty where they agree."""
+    a, b = ours.to_dict(), theirs.to_dict()
+    return ", ".join(f"{k} {b.get(k)!r} ({label}: {a[k]!r})" for k in a if a[k] != b.get(k))
+
+
+def _check_one_config(configs: list[CrowdNavConfig]) -> None:
+    """``ValueError`` for a VecEnv whose envs differ in config: the model trains and
+    scores its lookahead in one world (env 0's would be taken without a word)."""
+    for k, other in enumerate(configs[1:], start=1):
+        shown = config_differences(configs[0], other, "env 0")
+        if shown:
+            raise ValueError(
+                f"VLearning: the VecEnv's env {k} has another config than env 0: {shown}; "
+                "allowed: envs of one config (the model trains and scores in one world)"
+            )
 
 
 def _check_raw_observations(env: Any) -> None:
@@ -58,8 +79,8 @@ def _check_raw_observations(env: Any) -> None:
     NormalizeObservation, any ObservationWrapper): the value network and its lookahead
     read the joint state in metres, seconds and radians, and ``predict`` on transformed
     ones would choose wrong actions without a sign. Algorithm 1's own episodes do not go
-    through the env, so training would not show it either. The wrappers of a
-    SubprocVecEnv's envs live in other processes and are not seen here."""
+    through the env, so training would not show it either. Every env of a VecEnv is
+    asked, those of a SubprocVecEnv in their own processes."""
     found = None
     inner = env
     while isinstance(inner, VecEnvWrapper):
@@ -67,13 +88,14 @@ def _check_raw_observations(env: Any) -> None:
             found = "VecNormalize (norm_obs=True)"
             break
         inner = inner.venv
-    if found is None:
-        w = inner.envs[0] if isinstance(inner, DummyVecEnv) else inner
-        while isinstance(w, gym.Wrapper):
-            if isinstance(w, gym.ObservationWrapper):
-                found = type(w).__name__
-                break
-            w = w.env
+    if found is None and isinstance(inner, DummyVecEnv):
+        found = next(filter(None, map(_observation_wrapper, inner.envs)), None)
+    elif found is None and isinstance(inner, VecEnv):
+        wrapped = inner.env_is_wrapped(gym.ObservationWrapper)
+        if any(wrapped):
+            found = f"an ObservationWrapper (in env {list(wrapped).index(True)} of the VecEnv)"
+    elif found is None:
+        found = _observation_wrapper(inner)
     if found is not None:
         raise ValueError(
             f"VLearning: the env's observations pass through {found}; allowed: the joint "
@@ -81,6 +103,15 @@ def _check_raw_observations(env: Any) -> None:
             "metres and seconds), so no observation wrapper or VecNormalize(norm_obs=True); "
             "reward-only wrappers such as VecNormalize(norm_obs=False) are fine"
         )
+
+
+def _observation_wrapper(env: Any) -> str | None:
+    """The name of the first observation wrapper around ``env``, or None."""
+    while isinstance(env, gym.Wrapper):
+        if isinstance(env, gym.ObservationWrapper):
+            return type(env).__name__
+        env = env.env
+    return None
 
 
 def _first_line(error: BaseException, limit: int = 120) -> str:

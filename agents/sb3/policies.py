@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import copy
-from typing import Any
+from typing import Any, NoReturn
 
 import numpy as np
 import torch
@@ -151,6 +151,17 @@ class ValueNetPolicy(BasePolicy):
             self.value_net.parameters(), lr=lr, **self.optimizer_kwargs
         )
 
+    @property
+    def q_net(self) -> NoReturn:
+        # DQN reaches for its Q-network here (its constructor and load): without this it
+        # fails with a bare AttributeError from inside torch's Module.
+        raise TypeError(
+            "ValueNetPolicy is the state-value network of VLearning (Algorithm 1), not a "
+            "Q-network: with DQN use 'MlpPolicy' with policy_kwargs={'features_extractor_"
+            "class': SymmetricFeaturesExtractor} (agents.networks), and load a VLearning "
+            "zip with VLearning.load"
+        )
+
     def forward(self, obs: torch.Tensor, deterministic: bool = True) -> torch.Tensor:
         return self._predict(obs, deterministic)
 
@@ -164,7 +175,12 @@ class ValueNetPolicy(BasePolicy):
         """SB3's ``predict``, with the observation checked as :meth:`agents.base.Policy.act`
         checks it: ``ValueError`` naming its shape and the joint state's size, or NaN and
         inf, which the lookahead would score as NaN everywhere, so that argmax would
-        silently return action 0."""
+        silently return action 0.
+
+        The action is the greedy one whatever ``deterministic`` says (DQN would explore
+        at its exploration rate when it is False): VLearning explores in Algorithm 1's
+        own rollouts, never through ``predict``, and the policy the paper evaluates is
+        the greedy one."""
         self.agent_policy.check_observations(observation)
         return super().predict(observation, state, episode_start, deterministic)
 

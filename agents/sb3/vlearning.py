@@ -45,7 +45,14 @@ from agents.json_records import json_ready
 from agents.lookahead import GAMMA_PER_METRE
 from agents.rollout import Rollout, simulate, simulate_many
 from agents.sb3.experience import ExperienceSet, find_values
-from agents.sb3.model_files import check_load_env, crowdnav_config, model_source, read_model, rewind
+from agents.sb3.model_files import (
+    check_load_env,
+    config_differences,
+    crowdnav_config,
+    model_source,
+    read_model,
+    rewind,
+)
 from agents.sb3.policies import LEGACY_LOOKAHEAD, LOOKAHEAD_DEFAULTS, ValueNetPolicy
 from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import MAP_SCENARIOS, SCENARIOS, CrowdNavConfig, is_integer
@@ -342,6 +349,13 @@ class VLearning(BaseAlgorithm):
         # The lookahead's horizons are saved with the model, so that a checkpoint resumes
         # with the horizons it was trained with, whatever the defaults later become.
         policy_kwargs = {**LOOKAHEAD_DEFAULTS, **(policy_kwargs or {})}
+        if "config" in policy_kwargs:
+            # It would have replaced the env's config as the world the model trains and
+            # scores in, and stayed with the model through every load.
+            raise ValueError(
+                "VLearning policy_kwargs 'config': the model takes its config from the env; "
+                "allowed: gym.make('CrowdNav-v0', config=..., ...) for another config"
+            )
         space = getattr(env, "action_space", None)
         if space is not None and not isinstance(space, spaces.Discrete):
             raise ValueError(
@@ -363,6 +377,9 @@ class VLearning(BaseAlgorithm):
         self.update_settings(**settings)
         for name, value in fixed.items():
             setattr(self, name, _plain(value))
+        #: ``max_agents`` as asked: None follows the env's agent count, in every env the
+        #: model is loaded into (``max_agents`` itself is the count resolved).
+        self.max_agents_setting: int | None = self.max_agents
         self.initialised = False
         self.exploration_rate = exploration_initial_eps
         self.eval_history: list[dict[str, Any]] = []
@@ -392,7 +409,8 @@ class VLearning(BaseAlgorithm):
         config = self._env_config()
         # Saved with the model, so that a saved model loads without an env.
         self.env_config = config.to_dict()
-        kwargs = {"config": self.env_config, **self.policy_kwargs}
+        # The env's config wins over any in the saved policy_kwargs (older code took one).
+        kwargs = {**self.policy_kwargs, "config": self.env_config}
         self.policy = self.policy_class(
             self.observation_space, self.action_space, self.lr_schedule, **kwargs
         )
@@ -407,7 +425,7 @@ class VLearning(BaseAlgorithm):
                 "(the trained policy acts among more neighbours by minimax, "
                 "agents.load_policy('cadrl', weights=...))"
             )
-        n = self.max_agents or self.config.num_agents
+        n = getattr(self, "max_agents_setting", self.max_agents) or self.config.num_agents
         if n < 2:
             raise ValueError(f"max_agents {n}; allowed: >= 2 (Algorithm 1 draws p ~ U(2, n))")
         self.max_agents = n
@@ -487,6 +505,11 @@ class VLearning(BaseAlgorithm):
             elif key == "learning_rate" and not callable(value):
                 check_learning_rate(value)
             kwargs[key] = _plain(value)
+        if "max_agents" in kwargs:
+            kwargs["max_agents_setting"] = kwargs["max_agents"]
+        elif "max_agents_setting" not in data:
+            # Saved before the setting was kept apart from its resolved count: the count.
+            kwargs["max_agents_setting"] = data.get("max_agents")
         with zipfile.ZipFile(rewind(source)) as archive:
             if f"{TRAINING_STATE}.pth" not in archive.namelist():
                 subject = f"VLearning.load: {name} was"
@@ -570,6 +593,21 @@ class VLearning(BaseAlgorithm):
         params = load_path_or_dict
         if not isinstance(params, dict):
             _, params, _ = load_from_zip_file(params, device=device, load_data=False)
+        if exact_match:
+            # Checked before the training state's warning, which says the rest loads.
+            expected = {"policy", "policy.optimizer"}
+            missing, unknown = expected - set(params), set(params) - {*expected, TRAINING_STATE}
+            if missing or unknown:
+                raise ValueError(
+                    "VLearning.set_parameters: "
+                    + "; ".join(
+                        f"{what} {', '.join(sorted(names))}"
+                        for what, names in (("missing", missing), ("unknown", unknown))
+                        if names
+                    )
+                    + f"; allowed: {', '.join(sorted(expected))} and {TRAINING_STATE} "
+                    "(model.get_parameters() gives them), or exact_match=False for a part"
+                )
         if exact_match and TRAINING_STATE not in params:
             params = {**params, TRAINING_STATE: None}
         super().set_parameters(params, exact_match=exact_match, device=device)
@@ -586,10 +624,8 @@ class VLearning(BaseAlgorithm):
         # would otherwise be given its env back.
         check_open_space(env_config, "VLearning.set_env")
         if hasattr(self, "config"):
-            ours, theirs = self.config.to_dict(), env_config.to_dict()
-            differ = [k for k in ours if ours[k] != theirs.get(k)]
-            if differ:
-                shown = ", ".join(f"{k} {theirs.get(k)!r} (model: {ours[k]!r})" for k in differ)
+            shown = config_differences(self.config, env_config, "model")
+            if shown:
                 raise ValueError(
                     f"VLearning.set_env: the env's config differs from the model's in {shown}; "
                     "allowed: an env with the model's config. To go on under another config, "
@@ -783,6 +819,10 @@ class VLearning(BaseAlgorithm):
             # resumes as the run goes on, and one it stops has had them.
             if self.num_timesteps % self.eval_interval == 0:
                 self._evaluate_and_sync()
+            # One Algorithm 1 episode ends per env, as SB3's episode-counting callbacks
+            # (StopTrainingOnMaxEpisodes) read it.
+            dones = np.ones(self.n_envs, dtype=bool)
+            infos: list[dict[str, Any]] = [{} for _ in dones]
             callback.update_locals(locals())
             stop = not callback.on_step()
             # Dumped before a stop too: the episode's records (its validation's among them)
