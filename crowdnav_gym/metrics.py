@@ -169,9 +169,11 @@ def norm_violation_times(traj: Trajectory, norm: str) -> dict[str, np.ndarray]:
 
 def passing_side(traj: Trajectory) -> str:
     """Side on which agent 0 passed agent 1: ``"right"`` when agent 1 was on agent 0's
-    left (in agent 0's goal frame) at their closest approach while both were in the
-    scene, else ``"left"``. (An agent that has arrived stays where it stopped; the other
-    may later walk over that point.)"""
+    left at their closest approach while both were in the scene, else ``"left"``. Left
+    is judged against the case's own line from agent 0's start to its goal, as a
+    picture of the case shows it, not against the agent's heading or its goal direction
+    from where it then was (which turn with a detour). An agent that has arrived stays
+    where it stopped; the other may later walk over that point."""
     check_trajectory(traj, "passing_side")
     n = traj.position.shape[1]
     if n < 2:

@@ -153,8 +153,12 @@ class Case:
         return int(self.start.shape[0])
 
     def reflected(self) -> Case:
-        """The mirror image in the x-axis (y -> -y): swaps left- and right-handed paths."""
+        """The mirror image in the x-axis (y -> -y): swaps left- and right-handed paths.
+        Named ``NAME-reflected``; the mirror of that is the case itself again, name and
+        all."""
         flip = np.array([1.0, -1.0])
+        suffix = "-reflected"
+        name = self.name[: -len(suffix)] if self.name.endswith(suffix) else self.name + suffix
         # Reversed vertex order keeps solid polygons counter-clockwise in the mirror.
         obstacles = tuple(tuple((x, -y) for x, y in reversed(p)) for p in self.obstacles)
         return Case(
@@ -162,7 +166,7 @@ class Case:
             self.goal * flip,
             self.radius,
             self.v_pref,
-            name=self.name + "-reflected",
+            name=name,
             obstacles=obstacles,
         )
 
