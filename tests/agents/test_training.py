@@ -1,3 +1,4 @@
+import contextlib
 import json
 
 import gymnasium as gym
@@ -272,6 +273,30 @@ def _phases_without_timings(record):
     return [{k: v for k, v in p.items() if k not in PHASE_TIMINGS} for p in record["phases"]]
 
 
+class Killed(BaseException):
+    """A run stopped as kill -9 would stop it: nothing after the raise runs."""
+
+
+@contextlib.contextmanager
+def killed_after_the_checkpoint_of(episode, monkeypatch):
+    """Within it, a training run is killed right after writing its checkpoint of
+    ``episode`` (the block must end so); the checkpoints go on as before after it."""
+    from agents import training
+
+    save = training._Checkpoint._on_step
+
+    def killed(self):
+        go_on = save(self)
+        if self.model.num_timesteps == episode:
+            raise Killed
+        return go_on
+
+    monkeypatch.setattr(training._Checkpoint, "_on_step", killed)
+    with pytest.raises(Killed):
+        yield
+    monkeypatch.setattr(training._Checkpoint, "_on_step", save)
+
+
 def _record_without_run_facts(out):
     record = json.loads(out.with_suffix(".json").read_text())
     kept = {k: v for k, v in record.items() if k not in RUN_FACTS}
@@ -287,8 +312,6 @@ def test_a_killed_run_run_again_with_the_same_call_ends_as_the_run_never_killed(
     checkpoint with the same networks, optimizer and training state."""
     import zipfile
 
-    from agents import training
-
     kwargs = {
         "norm": "right",
         "agents": 2,
@@ -300,23 +323,10 @@ def test_a_killed_run_run_again_with_the_same_call_ends_as_the_run_never_killed(
     whole = tmp_path / "whole" / "net.pt"
     train(whole, **kwargs)
 
-    class Killed(BaseException):
-        pass
-
-    save = training._Checkpoint._on_step
-
-    def killed_after_the_first_checkpoint(self):
-        go_on = save(self)
-        if self.model.num_timesteps == 2:
-            raise Killed  # as kill -9 right after the checkpoint was written
-        return go_on
-
-    monkeypatch.setattr(training._Checkpoint, "_on_step", killed_after_the_first_checkpoint)
     out = tmp_path / "killed" / "net.pt"
-    with pytest.raises(Killed):
+    with killed_after_the_checkpoint_of(2, monkeypatch):
         train(out, **kwargs)
     assert out.with_suffix(".zip").exists() and not out.exists()
-    monkeypatch.undo()
     resumed = train(out, **kwargs)
 
     assert resumed["resumed_at_episode"] == 2
@@ -465,24 +475,9 @@ def test_a_resumed_run_records_every_phase_with_its_own_command(tmp_path, monkey
 def test_a_killed_phase_run_again_with_another_command_is_closed_where_it_stopped(
     tmp_path, monkeypatch
 ):
-    from agents import training
-
-    class Killed(BaseException):
-        pass
-
-    save = training._Checkpoint._on_step
-
-    def killed_at_episode_two(self):
-        go_on = save(self)
-        if self.model.num_timesteps == 2:
-            raise Killed
-        return go_on
-
     out = tmp_path / "net.pt"
-    monkeypatch.setattr(training._Checkpoint, "_on_step", killed_at_episode_two)
-    with pytest.raises(Killed):
+    with killed_after_the_checkpoint_of(2, monkeypatch):
         _phase_run(out, 4, ["--episodes", "4"], monkeypatch, checkpoint_every=1)
-    monkeypatch.setattr(training._Checkpoint, "_on_step", save)
     done = _phase_run(out, 3, ["--episodes", "3"], monkeypatch)
     phases = done["phases"]
     assert [p["episodes"] for p in phases] == [[0, 2], [2, 3]]
