@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import shlex
 import subprocess
@@ -16,7 +15,7 @@ import torch
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.save_util import load_from_zip_file
 
-from agents.json_records import dumps, json_ready
+from agents.json_records import dumps, json_ready, read_json
 from agents.lookahead import check_norm_window
 from agents.paths import file_in_the_way
 from agents.sb3.policies import LEGACY_LOOKAHEAD, NETWORKS
@@ -65,15 +64,7 @@ _CHECKPOINT_FIXED = ("norm", "num_agents", "num_slots")
 #: over), not of the weights: kept in the ``.json`` record, left out of the weight file's
 #: metadata, so that the same run, interrupted or not, on any machine, writes the same
 #: weight file byte for byte.
-_RUN_FACTS = (
-    "seconds_this_run",
-    "resumed_at_episode",
-    "episodes_per_minute",
-    "software",
-)
-
-#: A phase's entries that are facts of the machine, not of the weights.
-PHASE_RUN_FACTS = ("seconds", "episodes_per_minute", "software")
+_RUN_FACTS = ("seconds_this_run", "resumed_at_episode", "episodes_per_minute", "software")
 
 
 class _Phase:
@@ -139,8 +130,8 @@ def _earlier_phases(model: VLearning, out: Path) -> list[dict[str, Any]]:
     if not done:
         return []
     try:
-        record = json.loads(out.with_suffix(".json").read_text())
-    except (OSError, ValueError):
+        record = read_json(out.with_suffix(".json"))
+    except ValueError:  # missing, unreadable or not JSON: no history to take
         record = None
     if not isinstance(record, dict) or record.get("episodes") != done:
         return [_unrecorded(0, done)]
