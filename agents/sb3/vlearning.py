@@ -595,7 +595,7 @@ class VLearning(BaseAlgorithm):
             _, params, _ = load_from_zip_file(params, device=device, load_data=False)
         if exact_match:
             # Checked before the training state's warning, which says the rest loads.
-            expected = {"policy", "policy.optimizer"}
+            expected = set(self._get_torch_save_params()[0]) - {TRAINING_STATE}
             missing, unknown = expected - set(params), set(params) - {*expected, TRAINING_STATE}
             if missing or unknown:
                 raise ValueError(
