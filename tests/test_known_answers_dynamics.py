@@ -1,5 +1,6 @@
-"""Known answers for the world's stepping, the env's step, the action set, the rollouts
-and the Table 1 harness: small scenes whose outcome is worked out by hand."""
+"""Known answers for the world's stepping, the env's step, the action set, the rollouts,
+the Table 1 harness and the value policies' greedy choice: small scenes whose outcome
+is worked out by hand."""
 
 from __future__ import annotations
 
