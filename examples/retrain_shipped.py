@@ -12,10 +12,9 @@ retrained file acts as the shipped one does. It writes ``OUT/NAME.pt`` with its 
 and checkpoint (the record's ``phases``, as the training script keeps them, listing this
 run's), and ``OUT/NAME.replay.json``, the replay's log. Run the same command again
 after a kill and it carries on: phases the log shows done are skipped and the checkpoint
-resumes the one that was running. A folder
-holding NAME's files from another run, or a log of another plan, is refused before
-anything runs, as is a record whose phases do not follow on from episode 0 or whose
-commands do not parse.
+resumes the one that was running. A folder holding NAME's files from another run, or a
+log of another plan, is refused before anything runs, as is a record whose phases do not
+follow on from episode 0 or whose commands do not parse.
 
 A replay repeats the shipped run bit for bit only with the commit the record names and
 the same software and processor; with later code the rollouts differ and so do the
