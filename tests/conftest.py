@@ -1,3 +1,5 @@
+import faulthandler
+import os
 import runpy
 from pathlib import Path
 
@@ -7,6 +9,28 @@ import pytest
 matplotlib.use("Agg")
 
 ROOT = Path(__file__).resolve().parents[1]
+
+#: Seconds after which a test is taken to be stuck, not slow: the slowest take about a
+#: minute on 2 cores. A loop that lost its stop (a rollout past its time limit, say)
+#: would otherwise hold CI until its own limit, with no word of where it was.
+TEST_TIME_LIMIT = float(os.environ.get("CROWDNAV_TEST_TIME_LIMIT", "900"))
+
+
+_REAL_STDERR: list[int] = []
+
+
+def pytest_configure(config):
+    # While a test runs, pytest captures fd 2 into a file that an exit from the watchdog
+    # never shows; the terminal's stderr is still fd 2 here, before capturing resumes.
+    _REAL_STDERR.append(os.dup(2))
+
+
+@pytest.fixture(autouse=True)
+def _stuck_test_fails():
+    """Ends the run with every thread's traceback once a test passes TEST_TIME_LIMIT."""
+    faulthandler.dump_traceback_later(TEST_TIME_LIMIT, exit=True, file=_REAL_STDERR[0])
+    yield
+    faulthandler.cancel_dump_traceback_later()
 
 
 @pytest.fixture(scope="session", autouse=True)
