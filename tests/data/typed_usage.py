@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from matplotlib.figure import Figure
+from numpy.typing import NDArray
 from stable_baselines3 import PPO
 
 import agents
@@ -40,7 +41,7 @@ from crowdnav_gym.world import World
 class Standing:
     """A crowd as the Crowd protocol allows one: velocities alone, no reset."""
 
-    def velocities(self, world: World, agents: np.ndarray) -> np.ndarray:
+    def velocities(self, world: World, agents: NDArray[Any]) -> NDArray[Any]:
         return np.zeros((len(agents), 2))
 
 
@@ -48,7 +49,7 @@ def the_environment() -> None:
     env = gym.make("CrowdNav-v0", num_agents=4, norm="right", render_mode="rgb_array")
     obs, info = env.reset(seed=0)
     obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
-    positions: np.ndarray = info["positions"]
+    positions: NDArray[Any] = info["positions"]
     print(positions, info["velocities"], info["reward_col"], info["event"], reward)
     frame = env.render()
     print(frame, terminated or truncated)
@@ -57,7 +58,7 @@ def the_environment() -> None:
     inner = env.unwrapped
     assert isinstance(inner, CrowdNavEnv)
     config: CrowdNavConfig = inner.config
-    low: np.ndarray = inner.observation_space.low
+    low: NDArray[Any] = inner.observation_space.low
     traj: Trajectory = inner.trajectory()
     fig: Figure = plot_trajectory(traj, "episode.png", title="episode")
     plot_trajectory(inner.trajectory(), Path("episode.png"), label_every=1.0)
@@ -77,7 +78,7 @@ def the_environment() -> None:
         name="swap",
         obstacles=[[(0.0, 2.0), (1.0, 2.0)]],
     )
-    start: np.ndarray = own.start
+    start: NDArray[Any] = own.start
     env.reset(options={"case": own})
     print(start.shape)
 
@@ -109,7 +110,7 @@ def configs() -> None:
     print(env, env2, crowdnav_gym.ENV_IDS)
 
 
-def policies(batch_of_obs: np.ndarray) -> None:
+def policies(batch_of_obs: NDArray[Any]) -> None:
     env = gym.make("CrowdNav-v0")
     obs, _ = env.reset(seed=0)
     policy: Policy = agents.load_policy("sa-cadrl-right")
@@ -139,7 +140,7 @@ def policies(batch_of_obs: np.ndarray) -> None:
     assert isinstance(sa, SACADRLPolicy)
     sa.turn_cost, sa.speed_cost = 0.0, 0.5
     scores = sa.action_values(obs)
-    greedy: np.ndarray = sa.greedy(np.asarray(batch_of_obs, dtype=np.float64))
+    greedy: NDArray[Any] = sa.greedy(np.asarray(batch_of_obs, dtype=np.float64))
     print(scores, greedy, sa.lookahead.horizon)
     net, meta = load_network(agents.weights_path("sa-cadrl-right"))
     reward: dict[str, Any] = meta["reward"]
@@ -165,7 +166,7 @@ def policies(batch_of_obs: np.ndarray) -> None:
     print(action, info["free_range"], info["subgoal"])
 
 
-def stable_baselines(obs: np.ndarray) -> None:
+def stable_baselines(obs: NDArray[Any]) -> None:
     env = gym.make("CrowdNav-v0")
     model = VLearning("ValueNetPolicy", env, tensorboard_log="runs", seed=0)
     model = model.learn(100, progress_bar=True)
@@ -234,7 +235,7 @@ def measuring(case: crowdnav_gym.Case) -> None:
     ok: bool = m.success and not m.collision
     t: float = metrics.extra_time(traj) + metrics.min_separation(traj)
     side: str = metrics.passing_side(traj)
-    times: dict[str, np.ndarray] = metrics.norm_violation_times(traj, "right")
+    times: dict[str, NDArray[Any]] = metrics.norm_violation_times(traj, "right")
     summary = metrics.summarize([m, metrics.case_metrics(traj)])
     rate: float = summary["timeout_rate"] + summary["success_rate"]
     lefty, righty = summary["norm_preference"]["crossing"]
