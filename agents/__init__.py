@@ -7,6 +7,7 @@ env observations to env actions, and the object can drive the env's crowd
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 from typing import Any
 
@@ -96,6 +97,12 @@ def load_policy(
         )
     if seed is not None and (not is_integer(seed) or not 0 <= seed < 2**63):
         raise ValueError(f"load_policy({name!r}): seed {seed!r}; allowed: an integer in [0, 2**63)")
+    if weights is not None and not isinstance(weights, (str, os.PathLike)):
+        # Path(5) would fail deep inside pathlib with a bare TypeError.
+        raise TypeError(
+            f"load_policy({name!r}): weights: got {type(weights).__name__} {weights!r}; "
+            "allowed: None (the shipped weights) or the path of a weight file (str or os.PathLike)"
+        )
     if untrained and weights is not None:
         # A fresh network would be built and the file never read.
         raise ValueError(

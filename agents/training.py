@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import math
 import os
 import shlex
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import gymnasium as gym
 import torch
@@ -22,7 +24,7 @@ from agents.sb3.policies import LEGACY_LOOKAHEAD, NETWORKS
 from agents.sb3.vlearning import SETTING_RANGES, VLearning, check_learning_rate
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from agents.weights_io import save_network
-from crowdnav_gym.config import CrowdNavConfig, is_integer
+from crowdnav_gym.config import CrowdNavConfig, is_integer, is_number
 
 
 class _Checkpoint(BaseCallback):
@@ -119,25 +121,92 @@ def _unrecorded(first: int, last: int) -> dict[str, Any]:
     }
 
 
+def _checked_phases(phases: Any, done: int, source: str, remedy: str) -> list[dict[str, Any]]:
+    """``phases`` (a checkpoint's ``training_phases`` or a record's ``phases``) copied,
+    or :class:`SettingsError` naming ``source`` where they are not the phases of a model
+    of ``done`` episodes: objects whose ``episodes`` are [first, last] whole numbers,
+    from 0 on without a gap, the last one ending at ``done`` (or still running,
+    [first, null], from no later than ``done``), with a text or null ``command`` and
+    ``commit`` and a number or null ``seconds``. A phase of another shape would fail deep
+    in the resume, or go into the new record as a history that never was."""
+    allowed = (
+        "allowed: a list of phases, each an object whose 'episodes' is [first, last] (whole "
+        f"numbers, from 0 on, each phase from where the one before ended, the last ending at "
+        f"the checkpoint's {done} episodes or [first, null] while it runs), 'command' and "
+        "'commit' text or null, 'seconds' a number >= 0 or null"
+    )
+
+    def refuse(what: str) -> NoReturn:
+        raise SettingsError(f"{source}: {what}; {allowed}; {remedy}")
+
+    if not isinstance(phases, list):
+        refuse(f"{_short(phases)}, not a list")
+    if not phases and done:
+        refuse(f"no phase for its {done} episodes")
+    previous = 0
+    for i, phase in enumerate(phases):
+        if not isinstance(phase, dict):
+            refuse(f"phase {i} is {_short(phase)}, not an object")
+        episodes = phase.get("episodes")
+        open_ok = i == len(phases) - 1
+        if not (
+            isinstance(episodes, list)
+            and len(episodes) == 2
+            and is_integer(episodes[0])
+            and (is_integer(episodes[1]) or (episodes[1] is None and open_ok))
+        ):
+            refuse(f"phase {i} has episodes {_short(episodes)}")
+        first, last = episodes
+        if first != previous or (last is not None and last < first):
+            refuse(f"phase {i} has episodes {episodes!r} after episode {previous}")
+        previous = first if last is None else last
+        for key in ("command", "commit"):
+            if not isinstance(phase.get(key), (str, type(None))):
+                refuse(f"phase {i} has {key} {_short(phase.get(key))}")
+        seconds = phase.get("seconds")
+        if seconds is not None and not (is_number(seconds) and 0 <= seconds < math.inf):
+            refuse(f"phase {i} has seconds {_short(seconds)}")
+    if phases and (previous > done if phases[-1]["episodes"][1] is None else previous != done):
+        refuse(f"the phases end at episode {previous}, the checkpoint at {done}")
+    return [dict(p) for p in phases]
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
 def _earlier_phases(model: VLearning, out: Path) -> list[dict[str, Any]]:
     """The phases that trained ``model`` so far: the ones its checkpoint carries or, for
     a checkpoint saved before models kept them, those of the record beside ``out`` when
-    it is the checkpoint's (the same episode count)."""
+    it is the checkpoint's (the same episode count). :class:`SettingsError` where the
+    checkpoint's or that record's phases are not a model's phases (:func:`_checked_phases`)."""
     done = model.num_timesteps
+    ckpt, path = out.with_suffix(".zip"), out.with_suffix(".json")
     kept = getattr(model, "training_phases", None)
-    if isinstance(kept, list) and (kept or not done):
-        return [dict(p) for p in kept]
+    if kept is not None and not (isinstance(kept, list) and not kept and done):
+        restart = f"delete {ckpt} to start afresh, or write to another output path"
+        return _checked_phases(kept, done, f"checkpoint {ckpt}: training_phases", restart)
     if not done:
         return []
     try:
-        record = read_json(out.with_suffix(".json"))
+        record = read_json(path)
     except ValueError:  # missing, unreadable or not JSON: no history to take
         record = None
     if not isinstance(record, dict) or record.get("episodes") != done:
         return [_unrecorded(0, done)]
-    if isinstance(record.get("phases"), list):
-        return [dict(p) for p in record["phases"]]
-    first = record.get("resumed_at_episode") if is_integer(record.get("resumed_at_episode")) else 0
+    fix = (
+        f"correct or delete {path} (its checkpoint's {done} episodes are then recorded as "
+        "one phase of unknown command)"
+    )
+    if "phases" in record:
+        return _checked_phases(record["phases"], done, f"record {path}: phases", fix)
+    first = record.get("resumed_at_episode", 0)
+    if not (is_integer(first) and 0 <= first <= done):
+        raise SettingsError(
+            f"record {path}: resumed_at_episode {_short(first)}; allowed: a whole number "
+            f"in [0, {done}], the checkpoint's episodes; {fix}"
+        )
     entry = {
         **_unrecorded(first, done),
         "command": record.get("command"),
@@ -146,7 +215,8 @@ def _earlier_phases(model: VLearning, out: Path) -> list[dict[str, Any]]:
         "episodes_per_minute": record.get("episodes_per_minute"),
         "software": record.get("software"),
     }
-    return [*([_unrecorded(0, first)] if first else []), entry]
+    phases = [*([_unrecorded(0, first)] if first else []), entry]
+    return _checked_phases(phases, done, f"record {path} (of one command, no phases)", fix)
 
 
 def _this_phase(
@@ -357,6 +427,15 @@ def train(
     commit = git_commit()  # the code the run starts with
     # Quoted as a shell would need it, so that a path with a space reads back whole.
     command = shlex.join([Path(sys.argv[0]).name, *sys.argv[1:]])
+    if episodes < model.num_timesteps:
+        # It would write the checkpoint's weights under a record of more episodes than
+        # its command asked for.
+        raise SettingsError(
+            f"train episodes: got {episodes}, but checkpoint {ckpt} has trained "
+            f"{model.num_timesteps}; allowed: an integer >= {model.num_timesteps} to resume "
+            f"it ({model.num_timesteps} writes its weights as they are), or delete {ckpt} "
+            "or write to another output path to train afresh"
+        )
     phases = _earlier_phases(model, out)
     remaining = episodes - model.num_timesteps
     if remaining > 0:
@@ -450,6 +529,12 @@ def _check_paths(out: Any, tensorboard_log: Any) -> Path:
             f"train out: got {text!r}, but {blocker} is a file, not a folder; allowed: a "
             f"weight file path in a folder, {example}"
         )
+    unwritable = _cannot_write_in(path.parent)
+    if unwritable is not None:
+        raise SettingsError(
+            f"train out: got {text!r}, but {unwritable}; allowed: a weight file path in a "
+            f"folder that can be written or made, {example}"
+        )
     if tensorboard_log is not None:
         allowed = "a folder path (made if missing), or None for no TensorBoard log"
         if not isinstance(tensorboard_log, (str, Path)) or not str(tensorboard_log):
@@ -462,7 +547,29 @@ def _check_paths(out: Any, tensorboard_log: Any) -> Path:
                 f"train tensorboard_log: got {str(tensorboard_log)!r}, but {blocker} is a "
                 f"file, not a folder; allowed: {allowed}"
             )
+        unwritable = _cannot_write_in(Path(tensorboard_log))
+        if unwritable is not None:
+            raise SettingsError(
+                f"train tensorboard_log: got {str(tensorboard_log)!r}, but {unwritable}; "
+                f"allowed: {allowed}"
+            )
     return path
+
+
+def _cannot_write_in(folder: Path) -> str | None:
+    """Why files cannot be made in ``folder`` (or in the folders made to reach it), or
+    None where they can: a file is made and removed in its nearest existing folder. A
+    read-only folder or file system would otherwise fail the run only where it first
+    writes, a checkpoint or the weights after its episodes have trained."""
+    above = next((f for f in (folder, *folder.parents) if f.exists()), None)
+    if above is None or not above.is_dir():
+        return None  # nothing to try (file_in_the_way names a file in the way)
+    try:
+        with tempfile.TemporaryFile(dir=above):
+            pass
+    except OSError as e:
+        return f"{above} cannot be written ({e.strerror or type(e).__name__})"
+    return None
 
 
 def _check_int(name: str, value: Any, lo: int, hi: int, note: str = "") -> int:

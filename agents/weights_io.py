@@ -108,8 +108,8 @@ def load_network(
     Raises:
         FileNotFoundError: ``path`` does not exist.
         ValueError: the file is corrupt or not a weight file, names an unknown network
-            class, its kwargs or state dict do not fit the class, or its slot count
-            differs from ``num_slots``.
+            class, its kwargs or state dict do not fit the class, its weights are not
+            finite, or its slot count differs from ``num_slots``.
     """
     path = Path(path)
     if not path.is_file():
@@ -153,6 +153,18 @@ def load_network(
         # torch's message spans several lines; one line reads better in logs.
         detail = " ".join(str(err).split())
         raise ValueError(f"{path}: state dict does not match {name}({kwargs}): {detail}") from err
+    for key, value in state.items():
+        if (
+            isinstance(value, torch.Tensor)
+            and value.is_floating_point()
+            and not bool(torch.isfinite(value).all())
+        ):
+            # The lookahead would score every action NaN, and argmax would silently
+            # choose action 0 at every step.
+            raise ValueError(
+                f"{path}: state dict entry {key!r} holds NaN or inf; allowed: finite "
+                "weights (a run whose training diverged?)"
+            )
     net.eval()
     if num_slots is not None:
         check_slots(net, num_slots, source=path)

@@ -37,7 +37,7 @@ from agents import TRAINED_POLICY_NAMES, weights_path
 from agents.cli import HelpFormatter, description
 from agents.json_records import read_json, write_json
 from agents.paths import file_in_the_way
-from crowdnav_gym.config import is_number
+from crowdnav_gym.config import is_integer, is_number
 
 TRAIN_SCRIPT = Path(__file__).resolve().with_name("train_sa_cadrl.py")
 TRAINED = TRAINED_POLICY_NAMES
@@ -129,13 +129,19 @@ def plan(record: dict[str, Any], out: Path) -> list[tuple[int, int, list[str]]]:
             raise ValueError(
                 f"phase {i} of the record runs {argv[:1]}; allowed: {TRAIN_SCRIPT.name}"
             )
-        try:
-            first, last = (int(e) for e in phase["episodes"])
-        except (KeyError, TypeError, ValueError):
+        episodes = phase.get("episodes")
+        # Whole numbers as JSON has them: int() would take 2.9 as 2, "2" as 2, true as 1.
+        if not (
+            isinstance(episodes, list)
+            and len(episodes) == 2
+            and all(is_integer(e) for e in episodes)
+            and episodes[0] < episodes[1]
+        ):
             raise ValueError(
-                f"phase {i} of the record: episodes {phase.get('episodes')!r}; allowed: "
-                "[first, last], two whole numbers"
-            ) from None
+                f"phase {i} of the record: episodes {episodes!r}; allowed: [first, last], "
+                "two whole numbers with first < last"
+            )
+        first, last = (int(e) for e in episodes)
         if first != previous:
             raise ValueError(
                 f"phase {i} of the record starts at episode {first}, where the one before "

@@ -23,6 +23,8 @@ loads with an :class:`IncompleteCheckpointWarning` naming what it lacks.
 
 from __future__ import annotations
 
+import copy
+import inspect
 import io
 import os
 import sys
@@ -46,6 +48,7 @@ from agents.lookahead import GAMMA_PER_METRE
 from agents.rollout import Rollout, simulate, simulate_many
 from agents.sb3.experience import ExperienceSet, find_values
 from agents.sb3.model_files import (
+    _first_line,
     check_load_env,
     config_differences,
     crowdnav_config,
@@ -122,21 +125,11 @@ class _TrainingState:
                 subject = "VLearning.set_parameters: the parameters were"
                 warnings.warn(_incomplete(subject, m.seed), stacklevel=4)
             return
-        name = name or "the parameters"
-        version = state.get("version") if isinstance(state, dict) else None
-        if not is_integer(version) or not 2 <= version <= TRAINING_STATE_VERSION:
-            raise ValueError(
-                f"VLearning.load: {name} holds training state version {version!r}; this "
-                f"code reads versions 2 to {TRAINING_STATE_VERSION} (a later version was "
-                "saved by newer code: load it with that code)"
-            )
-        rng = np.random.default_rng()
-        rng.bit_generator.state = state["rng"]
+        rng, experience, bad_experience, holdout = _parse_training_state(m, state, name)
         m.rng = rng
-        _restore_experience(m.experience, state["experience"], "E", name)
-        _restore_experience(m.bad_experience, state["bad_experience"], "E_b", name)
-        hold = state["holdout"]
-        m._holdout = None if hold is None else (hold[0].cpu().numpy(), hold[1].cpu().numpy())
+        _restore_experience(m.experience, *experience)
+        _restore_experience(m.bad_experience, *bad_experience)
+        m._holdout = holdout
 
 
 def _incomplete(subject: str, seed: Any) -> IncompleteCheckpointWarning:
@@ -165,24 +158,76 @@ def _experience_state(e: ExperienceSet) -> dict[str, Any]:
     }
 
 
-def _restore_experience(e: ExperienceSet, state: dict[str, Any], what: str, name: str) -> None:
+def _parse_training_state(
+    m: VLearning, state: Any, name: str | None
+) -> tuple[np.random.Generator, tuple[Any, ...], tuple[Any, ...], Any]:
+    """The generator, the two experience sets' parts and the hold-out of a saved training
+    state, checked before any goes into the model; ``ValueError`` naming ``name`` (the
+    file) for a state of another version or shape, rather than numpy's or torch's
+    errors of a half-restored model."""
+    name = name or "the parameters"
+    version = state.get("version") if isinstance(state, dict) else None
+    if not is_integer(version) or not 2 <= version <= TRAINING_STATE_VERSION:
+        raise ValueError(
+            f"VLearning.load: {name} holds training state version {version!r}; this "
+            f"code reads versions 2 to {TRAINING_STATE_VERSION} (a later version was "
+            "saved by newer code: load it with that code)"
+        )
+    allowed = "allowed: the training_state of model.get_parameters() (or a saved zip's)"
+    try:
+        rng = np.random.default_rng()
+        rng.bit_generator.state = state["rng"]
+    except Exception as e:
+        raise ValueError(
+            f"VLearning.load: {name} holds a training state whose generator ('rng') cannot "
+            f"be restored ({_first_line(e)}); {allowed}"
+        ) from e
+    parts = []
+    for key, what, e_set in (
+        ("experience", "E", m.experience),
+        ("bad_experience", "E_b", m.bad_experience),
+    ):
+        part = state.get(key)
+        try:
+            states, values = part["states"].cpu().numpy(), part["values"].cpu().numpy()
+            nxt, capacity = int(part["next"]), int(part["capacity"])
+        except Exception as e:
+            raise ValueError(
+                f"VLearning.load: {name} holds experience {what} ('{key}') that is not "
+                f"capacity, next, states and values tensors ({_first_line(e)}); {allowed}"
+            ) from e
+        n = len(states)
+        if states.ndim != 2 or states.shape[1] != e_set.states.shape[1] or len(values) != n:
+            raise ValueError(
+                f"VLearning.load: {name} holds experience {what} of shape "
+                f"{tuple(states.shape)} with {len(values)} values; the model's joint states "
+                f"have {e_set.states.shape[1]} values"
+            )
+        parts.append((states, values, nxt, capacity))
+    hold = state.get("holdout")
+    try:
+        holdout = None if hold is None else (hold[0].cpu().numpy(), hold[1].cpu().numpy())
+    except Exception as e:
+        raise ValueError(
+            f"VLearning.load: {name} holds a hold-out ('holdout') that is not two tensors "
+            f"({_first_line(e)}); {allowed}"
+        ) from e
+    return rng, parts[0], parts[1], holdout
+
+
+def _restore_experience(
+    e: ExperienceSet, states: np.ndarray, values: np.ndarray, nxt: int, capacity: int
+) -> None:
     """Put saved pairs back in ``e`` (just made, empty). With the capacity they were
     saved with they go back where they lay, so that batches draw as they would have;
     into another capacity (``experience_size`` changed at load) they are added oldest
     first, and the newest that fit stay."""
-    states, values = state["states"].cpu().numpy(), state["values"].cpu().numpy()
-    n, nxt = len(states), int(state["next"])
-    if states.ndim != 2 or states.shape[1] != e.states.shape[1] or len(values) != n:
-        raise ValueError(
-            f"VLearning.load: {name} holds experience {what} of shape {tuple(states.shape)} "
-            f"with {len(values)} values; the model's joint states have "
-            f"{e.states.shape[1]} values"
-        )
-    if state["capacity"] == e.capacity:
+    n = len(states)
+    if capacity == e.capacity:
         e.states[:n], e.values[:n] = states, values
         e.size, e._next = n, nxt
         return
-    if n == state["capacity"]:  # full: the oldest pair is the next to be replaced
+    if n == capacity:  # full: the oldest pair is the next to be replaced
         order = np.roll(np.arange(n), -nxt)
         states, values = states[order], values[order]
     e.add(states, values)
@@ -348,6 +393,13 @@ class VLearning(BaseAlgorithm):
         _check_settings(settings)
         # The lookahead's horizons are saved with the model, so that a checkpoint resumes
         # with the horizons it was trained with, whatever the defaults later become.
+        if policy_kwargs is not None and not isinstance(policy_kwargs, dict):
+            raise ValueError(
+                f"VLearning policy_kwargs: got {type(policy_kwargs).__name__} "
+                f"{policy_kwargs!r}; allowed: None or a dict of ValueNetPolicy's arguments "
+                "(network, net_kwargs, horizon, horizon_distance, shortest_horizon, "
+                "turn_cost, speed_cost, optimizer_class, optimizer_kwargs)"
+            )
         policy_kwargs = {**LOOKAHEAD_DEFAULTS, **(policy_kwargs or {})}
         if "config" in policy_kwargs:
             # It would have replaced the env's config as the world the model trains and
@@ -496,7 +548,22 @@ class VLearning(BaseAlgorithm):
             # bounds are the env's: a model saved when they were narrower (distances
             # within 1e4 m, as before) must not fail SB3's equality check.
             custom_objects = {"observation_space": env.observation_space, **(custom_objects or {})}
-        # SB3 sets ``kwargs`` on the loaded model as they are: check those with ranges.
+        # SB3 sets ``kwargs`` on the loaded model as they are, whatever their names: a
+        # misspelt setting would be kept as an attribute nothing reads.
+        known = {*data, *inspect.signature(cls.__init__).parameters} - {
+            "self",
+            "policy",
+            "env",
+            "_init_setup_model",
+        }
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise ValueError(
+                f"VLearning.load: unknown setting(s) {', '.join(map(repr, unknown))}; "
+                f"allowed: {', '.join((*SETTING_RANGES, *FIXED_RANGES, 'learning_rate'))}"
+                " (or another of the model's saved attributes)"
+            )
+        # Check those with ranges.
         for key, value in kwargs.items():
             if key in SETTING_RANGES:
                 _check(key, value, SETTING_RANGES[key])
@@ -592,7 +659,23 @@ class VLearning(BaseAlgorithm):
         mismatched names."""
         params = load_path_or_dict
         if not isinstance(params, dict):
-            _, params, _ = load_from_zip_file(params, device=device, load_data=False)
+            try:
+                source, name = model_source(params)
+            except ValueError as e:
+                raise ValueError(
+                    str(e).replace("VLearning.load", "VLearning.set_parameters", 1)
+                ) from e
+            except FileNotFoundError as e:
+                raise FileNotFoundError(
+                    str(e).replace("VLearning.load", "VLearning.set_parameters", 1)
+                ) from e
+            try:
+                _, params, _ = load_from_zip_file(rewind(source), device=device, load_data=False)
+            except Exception as e:  # not a zip, a bad .pth: each fails its own way
+                raise ValueError(
+                    f"VLearning.set_parameters: {name} is not a model zip ({_first_line(e)}); "
+                    "allowed: a .zip written by VLearning.save, or model.get_parameters()"
+                ) from e
         if exact_match:
             # Checked before the training state's warning, which says the rest loads.
             expected = set(self._get_torch_save_params()[0]) - {TRAINING_STATE}
@@ -610,7 +693,60 @@ class VLearning(BaseAlgorithm):
                 )
         if exact_match and TRAINING_STATE not in params:
             params = {**params, TRAINING_STATE: None}
+        # Every part checked before any is set: SB3 sets them one by one, so that a bad
+        # optimizer state would leave the new weights under the old optimizer.
+        self._check_parameters(params, exact_match)
         super().set_parameters(params, exact_match=exact_match, device=device)
+
+    def _check_parameters(self, params: dict[str, Any], exact_match: bool) -> None:
+        """``ValueError`` naming the part of ``params`` that this model cannot take: a
+        policy state dict with other names, shapes or non-finite values than its own, an
+        optimizer state of another network, a training state of another shape."""
+        where = "VLearning.set_parameters"
+        allowed = "allowed: model.get_parameters() of a model with this one's network and slots"
+        policy = params.get("policy")
+        if policy is not None:
+            if not isinstance(policy, dict):
+                raise ValueError(
+                    f"{where}: policy is {type(policy).__name__}, not a state dict; {allowed}"
+                )
+            own = self.policy.state_dict()
+            missing = sorted(set(own) - set(policy)) if exact_match else []
+            unknown = sorted(set(policy) - set(own))
+            if missing or unknown:
+                shown = "; ".join(
+                    f"{what} {', '.join(names[:4])}{' ...' if len(names) > 4 else ''}"
+                    for what, names in (("missing", missing), ("unknown", unknown))
+                    if names
+                )
+                raise ValueError(f"{where}: policy state dict: {shown}; {allowed}")
+            for key, value in policy.items():
+                if not isinstance(value, torch.Tensor) or value.shape != own[key].shape:
+                    got = (
+                        tuple(value.shape)
+                        if isinstance(value, torch.Tensor)
+                        else type(value).__name__
+                    )
+                    raise ValueError(
+                        f"{where}: policy {key} is {got}; the model's is a tensor of shape "
+                        f"{tuple(own[key].shape)}; {allowed}"
+                    )
+                if value.is_floating_point() and not bool(torch.isfinite(value).all()):
+                    raise ValueError(
+                        f"{where}: policy {key} holds NaN or inf; allowed: finite weights "
+                        "(a run whose training diverged?)"
+                    )
+        optimizer = params.get("policy.optimizer")
+        if optimizer is not None:
+            try:
+                copy.deepcopy(self.policy.optimizer).load_state_dict(optimizer)
+            except Exception as e:
+                raise ValueError(
+                    f"{where}: policy.optimizer is not this model's optimizer state "
+                    f"({_first_line(e)}); {allowed}"
+                ) from e
+        if params.get(TRAINING_STATE) is not None:
+            _parse_training_state(self, params[TRAINING_STATE], _loading.get())
 
     def set_env(self, env: Any, force_reset: bool = True) -> None:
         """SB3's ``set_env``, for an env with the model's config only: Algorithm 1 runs its
