@@ -12,7 +12,7 @@ import numpy as np
 import torch
 
 from crowdnav_gym.actions import unit_actions
-from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.config import CrowdNavConfig, is_number
 from crowdnav_gym.geometry import clip
 
 #: Discount per metre travelled at preferred speed: 0.97 per 0.5 m, as the lab's public
@@ -155,7 +155,7 @@ class LookaheadBase:
     def __post_init__(self) -> None:
         if self.horizon is None:
             self.horizon = self.config.dt
-        if not 0.0 < self.horizon <= 10.0:
+        if not (is_number(self.horizon) and 0.0 < self.horizon <= 10.0):
             raise ValueError(f"lookahead horizon {self.horizon!r}; allowed: (0, 10] s")
         _check_optional("horizon_distance", self.horizon_distance, 100.0, "m")
         _check_optional("shortest_horizon", self.shortest_horizon, 10.0, "s")

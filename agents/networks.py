@@ -53,6 +53,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 from torch.nn import functional as F
 
+from crowdnav_gym.config import is_integer
 from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM
 
 __all__ = [
@@ -221,10 +222,8 @@ class SymmetricEncoder(nn.Module):
         norm: JointStateNorm | None = None,
     ) -> None:
         super().__init__()
-        if block_units < 1 or num_layers < 1:
-            raise ValueError(
-                f"block_units and num_layers must be >= 1, got {block_units}, {num_layers}"
-            )
+        block_units = _whole("SymmetricEncoder", "block_units", block_units)
+        num_layers = _whole("SymmetricEncoder", "num_layers", num_layers)
         self.norm = norm if norm is not None else JointStateNorm()
         self.block_units = block_units
         self.layers = nn.ModuleList(
@@ -255,12 +254,33 @@ class SymmetricEncoder(nn.Module):
         return torch.cat([e, n.amax(dim=-2)], dim=-1)
 
 
+def _whole(who: str, name: str, value: Any, lo: int = 1) -> int:
+    """``value`` as an int, or ``ValueError`` naming it: int() would take 2.7 slots as 2
+    and fail on text with its own words."""
+    if not (is_integer(value) and value >= lo):
+        raise ValueError(f"{who} {name}: got {value!r}; allowed: a whole number >= {lo}")
+    return int(value)
+
+
+def _widths(who: str, hidden: Any) -> list[int]:
+    """The hidden layer widths ``hidden`` as ints, or ``ValueError`` naming them."""
+    if isinstance(hidden, (str, bytes)) or not isinstance(hidden, Sequence):
+        raise ValueError(
+            f"{who} hidden: got {hidden!r}; allowed: a sequence of layer widths, whole "
+            "numbers >= 1, e.g. (100, 50)"
+        )
+    if not all(is_integer(h) and h >= 1 for h in hidden):
+        raise ValueError(
+            f"{who} hidden: got {list(hidden)!r}; allowed: layer widths that are whole "
+            "numbers >= 1, e.g. (100, 50)"
+        )
+    return [int(h) for h in hidden]
+
+
 def _mlp(in_dim: int, hidden: Sequence[int]) -> nn.Sequential:
     """Fully connected ReLU layers of the given widths followed by a linear scalar head."""
     mods: list[nn.Module] = []
-    for width in hidden:
-        if int(width) < 1:
-            raise ValueError(f"hidden layer widths must be >= 1, got {list(hidden)}")
+    for width in _widths("value network", hidden):
         mods += [nn.Linear(in_dim, int(width)), nn.ReLU()]
         in_dim = int(width)
     mods.append(nn.Linear(in_dim, 1))
@@ -311,12 +331,10 @@ class SymmetricValueNet(nn.Module):
         other_scale: Sequence[float] | None = None,
     ) -> None:
         super().__init__()
-        if int(num_slots) < 1:
-            raise ValueError(f"num_slots must be >= 1, got {num_slots}")
-        self.num_slots = int(num_slots)
+        self.num_slots = _whole("SymmetricValueNet", "num_slots", num_slots)
         self.input_dim = EGO_DIM + OTHER_DIM * self.num_slots
-        self.block_units = int(block_units)
-        self.hidden = [int(h) for h in hidden]
+        self.block_units = _whole("SymmetricValueNet", "block_units", block_units)
+        self.hidden = _widths("SymmetricValueNet", hidden)
         self.encoder = SymmetricEncoder(
             self.block_units,
             norm=JointStateNorm(ego_offset, ego_scale, other_offset, other_scale),
@@ -364,7 +382,7 @@ class CADRLValueNet(nn.Module):
         other_scale: Sequence[float] | None = None,
     ) -> None:
         super().__init__()
-        self.hidden = [int(h) for h in hidden]
+        self.hidden = _widths("CADRLValueNet", hidden)
         self.norm = JointStateNorm(ego_offset, ego_scale, other_offset, other_scale)
         self.mlp = _mlp(self.input_dim, self.hidden)
 

@@ -36,8 +36,9 @@ from typing import Any, NoReturn
 from agents import TRAINED_POLICY_NAMES, weights_path
 from agents.cli import HelpFormatter, description
 from agents.json_records import read_json, write_json
+from agents.lookahead import check_norm_window
 from agents.paths import file_in_the_way
-from crowdnav_gym.config import is_integer, is_number
+from crowdnav_gym.config import CrowdNavConfig, is_integer, is_number
 
 TRAIN_SCRIPT = Path(__file__).resolve().with_name("train_sa_cadrl.py")
 TRAINED = TRAINED_POLICY_NAMES
@@ -87,11 +88,12 @@ def _without(argv: list[str], flags: tuple[str, ...]) -> list[str]:
 
 def acting_flags(record: dict[str, Any]) -> list[str]:
     """The flags that give the retrained file the record's acting lookahead; ``ValueError``
-    naming the record's field where it is not a number."""
+    naming the record's field where it is not a value the training script takes (checked
+    here, so that a dry run refuses it and a real one fails before its first phase)."""
     flags = []
-    for key, field, flag in (
-        ("lookahead_reward", "norm_penalty", "--lookahead-norm-penalty"),
-        ("lookahead", "norm_window", "--lookahead-norm-window"),
+    for key, field, flag, check in (
+        ("lookahead_reward", "norm_penalty", "--lookahead-norm-penalty", _check_norm_penalty),
+        ("lookahead", "norm_window", "--lookahead-norm-window", check_norm_window),
     ):
         part = record.get(key) or {}
         if not isinstance(part, dict):
@@ -100,8 +102,16 @@ def acting_flags(record: dict[str, Any]) -> list[str]:
         if value is not None and not is_number(value):
             raise ValueError(f"the record's {key}.{field}: {value!r}; allowed: a number")
         if value is not None:
+            try:
+                check(value)
+            except ValueError as e:
+                raise ValueError(f"the record's {key}.{field}: {e}") from None
             flags += [flag, repr(float(value))]
     return flags
+
+
+def _check_norm_penalty(value: float) -> None:
+    CrowdNavConfig(norm_penalty=value)  # its ValueError names the range
 
 
 def plan(record: dict[str, Any], out: Path) -> list[tuple[int, int, list[str]]]:

@@ -194,6 +194,16 @@ def _phase(first: int, last: int, extra: str = "") -> dict:
         ({"phases": [{"episodes": [0, 2], "command": 3}]}, "phase 0 of the record has no"),
         ({"lookahead_reward": ["x"]}, "the record's lookahead_reward: ['x']; allowed: an"),
         ({"lookahead": {"norm_window": "abc"}}, "lookahead.norm_window: 'abc'; allowed: a"),
+        # Numbers the training script refuses, only once its first phase has started.
+        (
+            {"lookahead_reward": {"norm_penalty": float("nan")}},
+            "lookahead_reward.norm_penalty: config field 'norm_penalty': got nan; allowed",
+        ),
+        (
+            {"lookahead_reward": {"norm_penalty": 5}},
+            "'norm_penalty': got 5; allowed: a finite number in [-100.0, 0.0]",
+        ),
+        ({"lookahead": {"norm_window": -1}}, "lookahead.norm_window: norm_window -1; allowed"),
     ],
 )
 def test_a_record_that_cannot_be_replayed_is_refused_naming_why(change, expected):

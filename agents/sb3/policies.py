@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import inspect
 from typing import Any, NoReturn
 
 import numpy as np
@@ -119,7 +120,7 @@ class ValueNetPolicy(BasePolicy):
         self.shortest_horizon = shortest_horizon
         self.turn_cost = turn_cost
         self.speed_cost = speed_cost
-        self.net_kwargs = dict(net_kwargs or {})
+        self.net_kwargs = _checked_net_kwargs(network, net_kwargs)
         if network == "symmetric":
             self.value_net: SymmetricValueNet | CADRLValueNet = SymmetricValueNet(
                 num_slots=self.config.num_slots, **self.net_kwargs
@@ -234,3 +235,28 @@ class ValueNetPolicy(BasePolicy):
     def sync_target(self) -> None:
         """V' <- V."""
         self.value_net_target.load_state_dict(self.value_net.state_dict())
+
+
+def _checked_net_kwargs(network: str, net_kwargs: Any) -> dict[str, Any]:
+    """``net_kwargs`` as a dict of the network class's own arguments, or ``ValueError``
+    naming what is not: the slot count is the env's (``config.num_slots``), and Python's
+    own errors for a non-dict or an unknown name would not say what is allowed."""
+    cls = SymmetricValueNet if network == "symmetric" else CADRLValueNet
+    own = inspect.signature(cls.__init__).parameters
+    allowed = [p for p in own if p not in ("self", "num_slots")]
+    if net_kwargs is None:
+        return {}
+    if not isinstance(net_kwargs, dict):
+        raise ValueError(
+            f"ValueNetPolicy net_kwargs: got {type(net_kwargs).__name__} {net_kwargs!r}; "
+            f"allowed: None or a dict of {cls.__name__}'s arguments ({', '.join(allowed)})"
+        )
+    unknown = sorted(set(net_kwargs) - set(allowed), key=str)
+    if unknown:
+        slots = "num_slots" in unknown and network == "symmetric"
+        note = " (the slots are the env's: set num_slots in its config)" if slots else ""
+        raise ValueError(
+            f"ValueNetPolicy net_kwargs: {', '.join(map(repr, unknown))}{note}; allowed: "
+            f"{', '.join(allowed)}"
+        )
+    return dict(net_kwargs)

@@ -249,6 +249,40 @@ def test_the_constructor_refuses_policy_kwargs_that_are_not_a_dict() -> None:
         VLearning("ValueNetPolicy", _env(), policy_kwargs=[("network", "cadrl")])  # type: ignore[arg-type]
 
 
+@pytest.mark.parametrize(
+    ("policy_kwargs", "named"),
+    [
+        ({"horizon": "x"}, "lookahead horizon 'x'; allowed: (0, 10] s"),
+        ({"horizon": True}, "lookahead horizon True; allowed"),
+        ({"net_kwargs": "x"}, "net_kwargs: got str 'x'; allowed: None or a dict"),
+        ({"net_kwargs": {"num_slots": 2}}, "'num_slots' (the slots are the env's"),
+        ({"net_kwargs": {"hiden": [3]}}, "net_kwargs: 'hiden'; allowed: block_units, hidden"),
+        ({"net_kwargs": {"hidden": "x"}}, "SymmetricValueNet hidden: got 'x'; allowed"),
+        ({"net_kwargs": {"hidden": [2.5]}}, "hidden: got [2.5]; allowed: layer widths"),
+        ({"net_kwargs": {"block_units": "a"}}, "block_units: got 'a'; allowed: a whole"),
+        ({"network": "cadrl", "net_kwargs": {"hidden": [None]}}, "CADRLValueNet hidden"),
+    ],
+)
+def test_the_constructor_names_a_bad_policy_setting(
+    policy_kwargs: dict[str, Any], named: str
+) -> None:
+    """Each failed in int(), a comparison or a call with Python's own words."""
+    with pytest.raises(ValueError) as info:
+        VLearning("ValueNetPolicy", _env(), policy_kwargs=policy_kwargs)
+    assert named in str(info.value)
+
+
+def test_a_value_network_takes_whole_numbers_only() -> None:
+    """int() took 2.7 slots as 2 and 1.5 units wide as 1, silently."""
+    from agents.networks import CADRLValueNet, SymmetricValueNet
+
+    with pytest.raises(ValueError, match=r"SymmetricValueNet num_slots: got 2.7; allowed"):
+        SymmetricValueNet(num_slots=2.7)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match=r"CADRLValueNet hidden: got \[1.5\]; allowed"):
+        CADRLValueNet(hidden=(1.5,))  # type: ignore[arg-type]
+    assert SymmetricValueNet(num_slots=2, hidden=[20]).hidden == [20]
+
+
 def _bad_parameters(params: dict[str, Any], case: str) -> dict[str, Any]:
     params = copy.deepcopy(params)
     key = next(iter(params["policy"]))
