@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -151,8 +151,10 @@ def load_policy(
             config = config.replace(**overrides)
         except (TypeError, ValueError) as err:
             raise ValueError(f"load_policy({name!r}): lookahead_reward is invalid: {err}") from err
-    cls = CADRLPolicy if name == "cadrl" else SACADRLPolicy
-    return cls(net, config, name=name, norm_window=norm_window)
+    # The network is of the policy's kind: built so, or checked above when loaded.
+    if name == "cadrl":
+        return CADRLPolicy(cast(CADRLValueNet, net), config, name=name, norm_window=norm_window)
+    return SACADRLPolicy(cast(SymmetricValueNet, net), config, name=name, norm_window=norm_window)
 
 
 def _policy_for(net: object, trained: str) -> str:

@@ -225,9 +225,9 @@ def check_joint_state_fields(name: str, obs: np.ndarray, num_slots: int) -> None
             "> 0 m for a real neighbour",
         ),
     ):
-        bad = np.argwhere(bad_rows)
-        if len(bad):
-            b, slot = (int(i) for i in bad[0])
+        bad_at = np.argwhere(bad_rows)
+        if len(bad_at):
+            b, slot = (int(i) for i in bad_at[0])
             raise ValueError(
                 f"{name}: observation {b}'s neighbour block {slot}{note} has {field} (entry "
                 f"{EGO_DIM + OTHER_DIM * slot + index}) {float(nb[b, slot, index])!r}; "

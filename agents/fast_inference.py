@@ -9,13 +9,18 @@ compute what the torch network computes (tests hold them to float32 rounding).
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import torch
 
 from agents.networks import CADRLValueNet, SymmetricValueNet
 from crowdnav_gym.joint_state import EGO_DIM, OTHER_DIM
+
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from agents.networks import SymmetricLayer
 
 #: From this many rows (a scene of several agents), the forward pass runs on torch
 #: tensors: its matmuls (MKL) and in-place element-wise operations are faster than
@@ -103,7 +108,8 @@ class NumpyValueNet:
         ]
         self.layers = []
         if isinstance(net, SymmetricValueNet):
-            for layer in net.encoder.layers:
+            # A ModuleList of SymmetricLayers (torch types its items as Modules)
+            for layer in cast("Iterable[SymmetricLayer]", net.encoder.layers):
                 self.layers.append(
                     (
                         _np(layer.ego.weight),
@@ -162,12 +168,12 @@ class NumpyValueNet:
         m, k = len(x), (x.shape[1] - EGO_DIM) // OTHER_DIM
         if m >= TORCH_ROWS:
             layers, head = self._torch_weights(k)
-            nbr = None
+            nbr: torch.Tensor | None = None
             if layers:
                 # The slot-major neighbour rows are copied out by numpy, several times
                 # faster than torch's copy of a strided view.
-                nbr = x[:, EGO_DIM:].reshape(m, k, OTHER_DIM).transpose(1, 0, 2)
-                nbr = torch.from_numpy(nbr.reshape(-1, OTHER_DIM))
+                rows = x[:, EGO_DIM:].reshape(m, k, OTHER_DIM).transpose(1, 0, 2)
+                nbr = torch.from_numpy(rows.reshape(-1, OTHER_DIM))
             with torch.inference_mode():
                 out = _forward_torch(torch.from_numpy(x), nbr, layers, head, k)
             return out.numpy().reshape(lead)

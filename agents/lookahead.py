@@ -56,6 +56,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -93,6 +94,9 @@ from crowdnav_gym.joint_state import (
 from crowdnav_gym.norms import CROSSING_DPHI, GOAL_MARGIN, PY_BOUNDS, ROUNDING, SIDES
 from crowdnav_gym.rewards import norm_charge
 
+# None where they are not built (or set so by tests)
+_norm_kernel: ModuleType | None
+_step_kernel: ModuleType | None
 try:  # the compiled R_norm (setup.py); without it the numpy path, with the same results
     from agents import _norm_kernel
 except ImportError:  # pragma: no cover - depends on the install
@@ -224,9 +228,9 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         interval, and the fewest and most intervals."""
         distance = 0.0 if self.horizon_distance is None else float(self.horizon_distance)
         return (
-            float(self.horizon),
+            float(self._horizon_s),
             distance,
-            float(self.norm_interval),
+            float(self._norm_interval_s),
             self._fewest_steps,
             float(len(self._norm_times)),
         )
@@ -242,7 +246,9 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         reward, discount = np.empty((b, na)), np.empty((b, na))
         terminal = np.empty((b, na), dtype=bool)
         per_agent = self.horizon_distance is not None
-        _step_kernel.step(
+        kernel = _step_kernel
+        assert kernel is not None  # callers checked it is built (_kernel_ready)
+        kernel.step(
             js,
             terms.ax,
             terms.ay,
@@ -285,7 +291,9 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         samples = self._sample_count(dt)
         out = np.empty((b, na))
         side = SIDES[self.config.norm]
-        total = _norm_kernel.counts(
+        kernel = _norm_kernel
+        assert kernel is not None  # callers checked it is built (_kernel_ready)
+        total = kernel.counts(
             js,
             np.ascontiguousarray(heading, dtype=np.float64),
             np.ascontiguousarray(ux, dtype=np.float64),
@@ -298,7 +306,7 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
             side,
             per_agent,
             k > _FEW_SLOTS,
-            float(self.horizon),
+            float(self._horizon_s),
             _KERNEL_CONSTANTS[side],
         )
         return out * norm_charge(self.config, self._norm_share) if total else None
@@ -312,7 +320,9 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         out = np.empty((b, na))
         side = SIDES[self.config.norm]
         per_agent = self.horizon_distance is not None
-        _norm_kernel.penalties(
+        kernel = _norm_kernel
+        assert kernel is not None  # callers checked it is built (_kernel_ready)
+        kernel.penalties(
             js,
             terms.ax,
             terms.ay,
@@ -338,7 +348,11 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         n = math.prod(lead)
         clear, values = np.empty(lead, dtype=bool), np.empty(lead)
         dist = np.empty((*lead, k))
-        started = _step_kernel.free_runs(
+        clearance = self.free_run_clearance
+        assert clearance is not None  # free_run_values comes here only with one
+        kernel = _step_kernel
+        assert kernel is not None  # callers checked it is built (_kernel_ready)
+        started = kernel.free_runs(
             nxt,
             clear,
             values,
@@ -347,7 +361,7 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
             _CLEAR_FIELDS,
             (
                 float(self.config.goal_tolerance),
-                float(self.free_run_clearance),
+                float(clearance),
                 float(self.gamma),
             ),
         )
@@ -361,7 +375,9 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         (:func:`crowdnav_gym.norms.straight_run_meets_sets` in C); ``dist`` (..., K) is
         each neighbour's least centre distance to the run."""
         side = SIDES[self.config.norm]
-        _norm_kernel.free_runs_meet_sets(
+        kernel = _norm_kernel
+        assert kernel is not None  # callers checked it is built (_kernel_ready)
+        kernel.free_runs_meet_sets(
             nxt,
             dist,
             clear,
@@ -386,10 +402,12 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         the same values as numpy's."""
         n, d = terminal.size, nxt.shape[-1]
         rows, index = np.empty((n, d), dtype=np.float32), np.empty(n, dtype=np.int64)
-        m = _step_kernel.asked(nxt, terminal, free[0], rows, index, (n, d))
+        kernel = _step_kernel
+        assert kernel is not None  # callers checked it is built (_kernel_ready)
+        m = kernel.asked(nxt, terminal, free[0], rows, index, (n, d))
         est = value_fn(rows[:m]) if m else _NO_ESTIMATES
         q = np.empty(terminal.shape)
         # float32 estimates widen exactly, as numpy's minimum with the float64 bound does.
         est = np.ascontiguousarray(est, dtype=np.float64)
-        _step_kernel.scores(reward, discount, terminal, free[1], index, est, q, m)
+        kernel.scores(reward, discount, terminal, free[1], index, est, q, m)
         return q

@@ -202,6 +202,18 @@ class LookaheadBase:
         self._long = self.horizon_distance is not None or self.horizon > self.config.dt
         self._terms: _ActionTerms | None = None
 
+    @property
+    def _horizon_s(self) -> float:
+        """``horizon`` (s) as :meth:`__post_init__` resolved it (None: one env step)."""
+        assert self.horizon is not None  # resolved in __post_init__
+        return self.horizon
+
+    @property
+    def _norm_interval_s(self) -> float:
+        """``norm_interval`` (s) as :meth:`__post_init__` resolved it (None: one env step)."""
+        assert self.norm_interval is not None  # resolved in __post_init__
+        return self.norm_interval
+
     def horizons(self, vp: Array) -> Array:
         """Each agent's lookahead time (s) from its preferred speed ``vp`` (B, 1), numpy or
         torch: ``horizon_distance / vp`` in whole norm intervals, at least
@@ -219,7 +231,7 @@ class LookaheadBase:
         if self.horizon_distance is None:
             count = len(self._norm_times)
         else:
-            count = round(float(dt.max()) / self.norm_interval)
+            count = round(float(dt.max()) / self._norm_interval_s)
         return count if self._window_samples is None else min(count, self._window_samples)
 
     def _action_terms(self, actions: np.ndarray) -> _ActionTerms:

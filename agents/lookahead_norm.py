@@ -4,7 +4,7 @@ norm sample time of each agent's horizon, and the cheap test of where R_norm is 
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -105,7 +105,9 @@ class NormOverHorizon(LookaheadBase):
             speed = math.sqrt(float((ux * ux + uy * uy).max()))
             # Only slots that can come within reach of a set over the horizon matter:
             # the closest neighbour, if beyond reach, is in no set, whoever it is.
-            reach = NORM_REACH + self.horizon * (speed + float(np.hypot(old[OVX], old[OVY]).max()))
+            reach = NORM_REACH + self._horizon_s * (
+                speed + float(np.hypot(old[OVX], old[OVY]).max())
+            )
             slots = (old[DA][..., 0] < reach).any(axis=1)
             if not bool(slots.any()):
                 return None
@@ -185,7 +187,8 @@ class NormOverHorizon(LookaheadBase):
         if self.config.norm == "none":
             return np.zeros(js.shape[0], dtype=bool)
         k = (js.shape[1] - EGO_DIM) // OTHER_DIM
-        possible = (js[:, EGO_DIM + BON :: OTHER_DIM][:, :k] > 0.5).any(axis=1)
+        # An array (numpy's stubs allow a scalar for any axis)
+        possible = cast(np.ndarray, (js[:, EGO_DIM + BON :: OTHER_DIM][:, :k] > 0.5).any(axis=1))
         near = possible & (js[:, DG] < GOAL_MARGIN - 1e-9)
         if bool(near.any()):
             # Only agents already within the margin need their actions' reach.

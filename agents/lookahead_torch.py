@@ -107,7 +107,7 @@ class TorchStep(LookaheadBase):
                 px, py, ovx - ux[..., None], ovy - uy[..., None], nb[..., OR] + r[..., None], until
             )
             # Virtual slots: later than any contact of any horizon.
-            contact = torch.where(nb[..., BON] > 0.5, contact, zk + self.horizon + 1.0)
+            contact = torch.where(nb[..., BON] > 0.5, contact, zk + self._horizon_s + 1.0)
             contact = contact.min(-1).values
             reward = reward * (1.0 + collided * (self.gamma ** (contact * vp) - 1.0))
         if cfg.norm != "none":

@@ -634,6 +634,8 @@ def _resume(
         # The config it was trained in, before loading it into the env's (which the
         # model then takes).
         data, _, _ = load_from_zip_file(ckpt, device="cpu")
+        if data is None:  # a zip without SB3's data: the error reading it always gave
+            raise AttributeError("'NoneType' object has no attribute 'get'")
         saved = data.get("env_config")
         saved = None if saved is None else CrowdNavConfig.from_kwargs(**saved)
         trained_with = dict(data.get("policy_kwargs") or {})

@@ -251,7 +251,7 @@ class ValuePolicy(Policy):
             return q
         torch_in = isinstance(q, torch.Tensor)
         rows = torch.nonzero(static)[:, 0] if torch_in else np.flatnonzero(static)
-        standing = self.lookahead.actions_np[stand : stand + 1]
+        standing: np.ndarray | torch.Tensor = self.lookahead.actions_np[stand : stand + 1]
         if torch_in:
             standing = torch.as_tensor(standing, dtype=obs.dtype)
         _, reward, discount, _ = self.lookahead.step(obs[rows], standing)
@@ -295,7 +295,9 @@ class ValuePolicy(Policy):
         if self.lookahead.compiled_step_for(obs):
             b, na = obs.shape[0], self._action_speed.shape[0]
             out = np.empty((b, na))
-            lookahead_module._step_kernel.smoothness_cost(
+            kernel = lookahead_module._step_kernel
+            assert kernel is not None  # compiled_step_for: it is built
+            kernel.smoothness_cost(
                 obs,
                 self._action_heading,
                 self._action_moves,
@@ -406,7 +408,9 @@ class ValuePolicy(Policy):
             # argmax stands. A row whose best score is not positive sets may_win, so no
             # row is left where the collision rule could apply either.
             best = np.empty(len(q), dtype=np.int64)
-            may_win, tied = lookahead_module._step_kernel.scan(q, self._stand, best, q.shape)
+            kernel = lookahead_module._step_kernel
+            assert kernel is not None  # compiled_step_for: it is built
+            may_win, tied = kernel.scan(q, self._stand, best, q.shape)
             if not (may_win or tied):
                 return best
         q, mask = self._without_collisions(obs, q, mask, complete=not pruned)
@@ -599,6 +603,7 @@ class CADRLPolicy(ValuePolicy):
         b, k = obs.shape[0], self.config.num_slots
         nb = obs[:, EGO_DIM:].reshape(b, k, OTHER_DIM)
         ego = obs[:, None, :EGO_DIM]
+        pairs: torch.Tensor | np.ndarray
         if isinstance(obs, torch.Tensor):
             pairs = torch.cat([ego.expand(b, k, EGO_DIM), nb], dim=-1)
         else:

@@ -35,7 +35,7 @@ also holds ``"heading"``, agent 0's heading (rad, world frame).
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar, cast
 
 import gymnasium as gym
 import numpy as np
@@ -297,13 +297,23 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
             self._can_show = windowless_backend() is None
 
     # -- helpers -------------------------------------------------------------------
+    def _live_world(self, caller: str) -> World:
+        """The episode's world; before reset() there is none, and ``caller`` (the public
+        method that needs it) gets the error ``step`` gives, not Python's words for an
+        attribute of None."""
+        if self.world is None:
+            raise RuntimeError(f"{caller}() before reset(): call env.reset() first")
+        return self.world
+
     def action_velocity(self, action: Any) -> np.ndarray:
         """World-frame velocity (m/s) of agent 0 for ``action``; bad actions raise."""
-        w = self.world
         if self.config.action_type == "discrete":
-            ux, uy = self._unit_actions[_discrete_index(action, self.action_space.n)]
+            # A Discrete space in discrete mode (gymnasium declares only a Space)
+            n = cast("spaces.Discrete[Any]", self.action_space).n
+            ux, uy = self._unit_actions[_discrete_index(action, n)]
         else:
             ux, uy = act.clip_continuous(_continuous_action(action))[0]
+        w = self._live_world("action_velocity")
         # One agent: scalar math is several times faster than (1, 2) array ops here.
         if w.navigator is None:
             gx, gy = w.goal[0, 0] - w.pos[0, 0], w.goal[0, 1] - w.pos[0, 1]
@@ -315,9 +325,10 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         return np.array([(c * ux - s * uy) * vp, (s * ux + c * uy) * vp])
 
     def _observe(self) -> np.ndarray:
-        if self.world.polygons:
+        w = self._live_world("_observe")
+        if w.polygons:
             return self._joint_state().astype(np.float32)
-        return world_joint_states(self.world, _AGENT0)[0].astype(np.float32)
+        return world_joint_states(w, _AGENT0)[0].astype(np.float32)
 
     # -- static obstacles ----------------------------------------------------------
     def _use_map_crowd(self, polygons: tuple) -> None:
@@ -333,7 +344,7 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
     def _virtual_goal(self) -> np.ndarray:
         """Agent 0's goal as it observes it: along the subgoal direction, as far as the
         remaining path (its real goal when the goal is in sight and near)."""
-        w = self.world
+        w = self._live_world("_virtual_goal")
         sub, length = w.subgoals(_AGENT0)
         d = sub[0] - w.pos[0]
         dist = math.hypot(d[0], d[1])
@@ -343,7 +354,7 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
 
     def _joint_state(self) -> np.ndarray:
         """Agent 0's float64 joint state, toward its virtual goal when navigating."""
-        w = self.world
+        w = self._live_world("_joint_state")
         goal = w.goal
         if w.navigator is not None and w.active[0]:
             goal = goal.copy()
@@ -367,7 +378,7 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         along each before touching a static obstacle, capped at ``planning_horizon``."""
         from crowdnav_gym.raycast import disc_free_range
 
-        w = self.world
+        w = self._live_world("feasible_directions")
         free = disc_free_range(
             w.pos[:1], w.radius[0], self._ray_angles, self._edges(), self.config.planning_horizon
         )[0]
@@ -389,8 +400,8 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         from crowdnav_gym.raycast import disc_free_range
         from crowdnav_gym.vehicle import DiffDriveVehicle
 
-        w = self.world
         n = len(self._unit_actions)
+        w = self._live_world("action_mask")
         if not w.polygons:
             return np.ones(n, dtype=bool)
         goal = w.goal[0] if w.navigator is None else self._virtual_goal()
@@ -422,7 +433,8 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         from crowdnav_gym.raycast import paths_clear
 
         edges = self._edges()
-        vel = act.to_world(self._unit_actions, np.array([theta]), self.world.v_pref[0])
+        v_pref = self._live_world("_vehicle_mask").v_pref
+        vel = act.to_world(self._unit_actions, np.array([theta]), v_pref[0])
         # Held as long as the holonomic run: the time horizon, or the planning horizon's
         # distance at the action's speed.
         with np.errstate(divide="ignore"):
@@ -446,7 +458,7 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         return mask
 
     def _edges(self) -> np.ndarray:
-        w = self.world
+        w = self._live_world("_edges")
         if self._edges_of is None or self._edges_of[0] is not w.polygons:
             from crowdnav_gym.maps import edges
 
@@ -461,7 +473,9 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         for kind, hit in violations(ego, closest, self.config.norm).items():
             if hit:
                 return kind, float(
-                    self.config.norm_penalty * self.world.dt / self.config.penalty_interval
+                    self.config.norm_penalty
+                    * self._live_world("_norm_term").dt
+                    / self.config.penalty_interval
                 )
         return None, 0.0
 
@@ -473,7 +487,7 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         r_norm: float,
         event: str | None,
     ) -> dict[str, Any]:
-        w = self.world
+        w = self._live_world("_info")
         info = {
             "positions": w.pos.copy(),
             "velocities": w.vel.copy(),
@@ -539,7 +553,7 @@ def _reset_options(options: Any) -> dict[str, Any]:
     return options
 
 
-def _discrete_index(action: Any, n: int) -> int:
+def _discrete_index(action: Any, n: int | np.integer[Any]) -> int:
     if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
         if 0 <= action < n:  # the common case, without building an array
             return int(action)

@@ -27,11 +27,13 @@ import numpy as np
 from crowdnav_gym.geometry import wrap_angle
 
 if TYPE_CHECKING:  # for annotations only: this module needs nothing but numpy
+    import torch
+
     from crowdnav_gym.config import CrowdNavConfig
     from crowdnav_gym.world import World
 
 #: numpy arrays or torch tensors: whatever slices and reshapes as numpy does.
-ArrayT = TypeVar("ArrayT")
+ArrayT = TypeVar("ArrayT", np.ndarray, "torch.Tensor")
 
 EGO_DIM = 6
 OTHER_DIM = 8

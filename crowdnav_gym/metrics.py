@@ -278,17 +278,17 @@ def summarize(cases: Iterable[CaseMetrics | Mapping[str, Any]]) -> dict[str, Any
             f"summarize: cases is {type(cases).__name__} {_short_repr(cases)}; allowed: a "
             "list of CaseMetrics or of their dicts (evaluate(...)['cases'])"
         )
-    cases = [as_case_metrics(c, f"summarize: cases[{i}]") for i, c in enumerate(cases)]
-    n = len(cases)
-    te = np.array([c.extra_time for c in cases if c.success])
+    checked = [as_case_metrics(c, f"summarize: cases[{i}]") for i, c in enumerate(cases)]
+    n = len(checked)
+    te = np.array([c.extra_time for c in checked if c.success])
     # A case of one agent has no separation (inf): no pair to separate.
-    sep = np.array([c.min_separation for c in cases if not c.collision])
+    sep = np.array([c.min_separation for c in checked if not c.collision])
     sep = sep[np.isfinite(sep)]
     out: dict = {
         "cases": n,
-        "success_rate": 100.0 * sum(c.success for c in cases) / max(n, 1),
-        "collision_rate": 100.0 * sum(c.collision for c in cases) / max(n, 1),
-        "timeout_rate": 100.0 * sum(c.timeout for c in cases) / max(n, 1),
+        "success_rate": 100.0 * sum(c.success for c in checked) / max(n, 1),
+        "collision_rate": 100.0 * sum(c.collision for c in checked) / max(n, 1),
+        "timeout_rate": 100.0 * sum(c.timeout for c in checked) / max(n, 1),
         "extra_time_avg": float(te.mean()) if te.size else float("nan"),
         "extra_time_p75": float(np.percentile(te, 75)) if te.size else float("nan"),
         "extra_time_p90": float(np.percentile(te, 90)) if te.size else float("nan"),
@@ -298,8 +298,8 @@ def summarize(cases: Iterable[CaseMetrics | Mapping[str, Any]]) -> dict[str, Any
     }
     for kind in NORM_KINDS:
         # Violating the right-handed set is left-handed behaviour and vice versa.
-        lefty = sum(c.right_violations[kind] for c in cases)
-        righty = sum(c.left_violations[kind] for c in cases)
+        lefty = sum(c.right_violations[kind] for c in checked)
+        righty = sum(c.left_violations[kind] for c in checked)
         total = lefty + righty
         out["norm_preference"][kind] = (
             [100.0 * lefty / total, 100.0 * righty / total] if total else [float("nan")] * 2

@@ -226,9 +226,9 @@ class Navigator:
         lo = 0
         while todo.size:
             rows, idx = [], []
-            for row in todo:
-                chunk = orders[row][lo : lo + _CHUNK]
-                rows.append(np.full(len(chunk), row))
+            for todo_row in todo:
+                chunk = orders[todo_row][lo : lo + _CHUNK]
+                rows.append(np.full(len(chunk), todo_row))
                 idx.append(chunk)
             rows_a = np.concatenate(rows)
             if rows_a.size == 0:
@@ -237,14 +237,14 @@ class Navigator:
             seen = visible(p[rows_a], ends, self.edges, clear[rows_a])
             still = []
             start = 0
-            for row, chunk in zip(todo, idx, strict=True):
+            for todo_row, chunk in zip(todo, idx, strict=True):
                 hit = seen[start : start + len(chunk)]
                 start += len(chunk)
                 if hit.any():
                     k = int(chunk[np.argmax(hit)])
-                    pick[row], best[row] = k, scores[row][k]
-                elif len(orders[row]) > lo + _CHUNK:
-                    still.append(row)
+                    pick[todo_row], best[todo_row] = k, scores[todo_row][k]
+                elif len(orders[todo_row]) > lo + _CHUNK:
+                    still.append(todo_row)
             todo = np.array(still, dtype=np.intp)
             lo += _CHUNK
         sub = np.empty((m, 2))

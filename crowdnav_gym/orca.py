@@ -299,8 +299,8 @@ def _agent_lines(
 @lru_cache(maxsize=32)
 def _others(n: int) -> np.ndarray:
     """(n, n-1): row i lists every agent but i."""
-    a = np.arange(n)
-    a = np.broadcast_to(a, (n, n))[~np.eye(n, dtype=bool)].reshape(n, n - 1)
+    everyone = np.arange(n)
+    a = np.broadcast_to(everyone, (n, n))[~np.eye(n, dtype=bool)].reshape(n, n - 1)
     a.setflags(write=False)
     return a
 

@@ -96,7 +96,7 @@ def _violations(D: np.ndarray, bound: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Violation of each line by each candidate: (..., m, C) for lines D, bound (..., m)
     and candidates c (..., C) complex. The violation of v is det(D, P - v) =
     bound - det(D, v), a matrix product with rows (D.y, -D.x) and columns (x, y)."""
-    rows = (-1j * D).view(np.float64).reshape(D.shape + (2,))
+    rows: np.ndarray = (-1j * D).view(np.float64).reshape(D.shape + (2,))
     cols = c.view(np.float64).reshape(c.shape + (2,))
     if rows.shape[-2] * c.shape[-1] * max(1, c.size // c.shape[-1]) <= 12_000:
         X = rows @ cols.swapaxes(-1, -2)

@@ -24,8 +24,24 @@ from numpy.typing import ArrayLike
 from crowdnav_gym.orca_lp import RVO_EPSILON, pad_lines
 
 
+class _DerivedArrays:
+    """What :class:`ObstacleSet` derives from its fields in ``__post_init__``, declared
+    for type checkers: a plain base class, so not dataclass fields (``fields()``,
+    ``repr`` and the constructor are ObstacleSet's own)."""
+
+    _p1: np.ndarray  # (V,) complex: each edge's start vertex
+    _p2: np.ndarray  # (V,) complex: its end vertex
+    _table: np.ndarray  # (E, 3) complex: unit directions of the edge, next and previous
+    _cvx: np.ndarray  # (E, 2) bool: convexity of the edge's two vertices
+    _in_left: np.ndarray  # (N, N) bool: in_left[x, a], node x in a's left subtree
+    _in_right: np.ndarray  # (N, N) bool: likewise, the right subtree
+    _left_size: np.ndarray  # (N,) float: edges in each node's left subtree
+    _right_size: np.ndarray  # (N,) float: and in its right subtree
+    _edge_node: np.ndarray  # (E,) the node of each edge
+
+
 @dataclass(frozen=True, eq=False)
-class ObstacleSet:
+class ObstacleSet(_DerivedArrays):
     """Processed static obstacles (build with :func:`process_obstacles`).
 
     Vertex arrays (length V, split vertices included): ``point`` (V, 2) in m,

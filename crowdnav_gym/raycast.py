@@ -13,8 +13,11 @@ touching a wall, capped at the planning horizon.
 
 from __future__ import annotations
 
+from types import ModuleType
+
 import numpy as np
 
+_vehicle_kernel: ModuleType | None  # None where it is not built (or set so by tests)
 try:  # the compiled paths_clear (setup.py); without it the numpy path, same results
     from crowdnav_gym import _vehicle_kernel
 except ImportError:  # pragma: no cover - depends on the install

@@ -14,12 +14,13 @@ import math
 import os
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import matplotlib
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Polygon
 
@@ -27,7 +28,13 @@ from crowdnav_gym.config import is_number
 from crowdnav_gym.metrics import check_trajectory
 from crowdnav_gym.world import Trajectory, World
 
-COLORS = matplotlib.colormaps["tab10"].colors
+if TYPE_CHECKING:
+    from types import FrameType
+
+# tab10 is a ListedColormap of RGB tuples; the stubs promise only a Colormap from the
+# registry, and any colour list as a ListedColormap's colors.
+_TAB10 = cast(ListedColormap, matplotlib.colormaps["tab10"])
+COLORS = cast("tuple[tuple[float, float, float], ...]", _TAB10.colors)
 
 
 def _color(i: int) -> tuple[float, float, float]:
@@ -181,6 +188,7 @@ class FrameRenderer:
             self._case = world.case
         ax = self.ax
         ax.clear()
+        assert self._limits is not None  # set with the first case drawn, above
         x0, x1, y0, y1 = self._limits
         ax.set_xlim(x0, x1)
         ax.set_ylim(y0, y1)
@@ -202,7 +210,7 @@ class FrameRenderer:
             c, s = np.cos(world.heading[0]), np.sin(world.heading[0])
             r = world.radius[0]
             tail = world.pos[0] + r * np.array([c, s])
-            ax.arrow(*tail, 0.6 * r * c, 0.6 * r * s, width=0.03, color="k")
+            ax.arrow(tail[0], tail[1], 0.6 * r * c, 0.6 * r * s, width=0.03, color="k")
         ax.set_title(f"t = {world.t:.1f} s")
         if new_case:
             # The tick labels change only with the limits, which are the case's.
@@ -237,7 +245,8 @@ def _non_interactive_backends() -> set[str]:
     except ImportError:  # matplotlib < 3.9
         from matplotlib import rcsetup
 
-        names = rcsetup.non_interactive_bk
+        # Gone from matplotlib 3.9 on, whose stubs are the ones installed for checking
+        names = rcsetup.non_interactive_bk  # type: ignore[attr-defined]
     return {name.lower() for name in names}
 
 
@@ -285,7 +294,8 @@ def _callers_level() -> int:
     outside this package and gymnasium (gym.make adds frames of its own)."""
     import sys
 
-    frame, level = sys._getframe(2), 2  # the caller of warn_if_windowless
+    frame: FrameType | None = sys._getframe(2)  # the caller of warn_if_windowless
+    level = 2
     while frame is not None:
         module = frame.f_globals.get("__name__", "")
         if module.split(".")[0] not in ("crowdnav_gym", "gymnasium"):
@@ -359,7 +369,8 @@ def plot_trajectory(
         FigureCanvasAgg(fig)
         ax = fig.add_subplot(1, 1, 1)
     else:
-        fig = ax.figure
+        # The Figure of a subplot (a SubFigure's axes would give that SubFigure)
+        fig = cast(Figure, ax.figure)
     n = traj.position.shape[1]
     every = max(1, int(round(label_every / traj.dt)))
     draw_obstacles(ax, traj.case.obstacles)
@@ -380,7 +391,9 @@ def plot_trajectory(
                 )
             )
             if i == 0 and (t % every == 0):
-                ax.text(*p[t], f"{traj.time[t]:.0f}", fontsize=7, ha="center", va="center")
+                ax.text(
+                    p[t, 0], p[t, 1], f"{traj.time[t]:.0f}", fontsize=7, ha="center", va="center"
+                )
             if i == 0:
                 # Agent 0's heading: a tick from the centre to the rim.
                 h = traj.heading[t, 0]

@@ -10,7 +10,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -204,8 +204,8 @@ def overlapping_pair(start: np.ndarray, radius: np.ndarray) -> tuple[int, int, f
     i, j = np.unravel_index(int(np.argmin(gap)), gap.shape)
     if gap[i, j] >= -CONTACT_SLACK:
         return None
-    i, j = min(int(i), int(j)), max(int(i), int(j))
-    return i, j, float(d[i, j])
+    first, second = min(int(i), int(j)), max(int(i), int(j))
+    return first, second, float(d[first, second])
 
 
 def _check_physical(start: np.ndarray, goal: np.ndarray, radius: np.ndarray) -> None:
@@ -553,13 +553,13 @@ def _circle_capacity(radius_m: float, agent_radius: float) -> int:
     return 1
 
 
-def _check_count(where: str, num_agents: object) -> None:
+def _check_count(where: str, num_agents: Any) -> None:
     # numpy's arange would take 2.5 or "3" and build a scene of the wrong size.
     if not is_integer(num_agents) or num_agents < 1:
         raise ValueError(f"{where}: num_agents {num_agents!r}; allowed: an integer >= 1")
 
 
-def _check_length(where: str, name: str, value: object) -> None:
+def _check_length(where: str, name: str, value: Any) -> None:
     if not is_number(value) or not math.isfinite(value) or value <= 0:
         raise ValueError(f"{where}: {name} {value!r}; allowed: a finite number > 0 (m)")
 
@@ -631,9 +631,10 @@ def _jittered(
         return start
     for _ in range(JITTER_DRAWS):
         moved = start + _jitter(noise, rng, start.shape)
-        pair = overlapping_pair(moved, radius)
-        if pair is None:
+        found = overlapping_pair(moved, radius)
+        if found is None:
             return moved
+        pair = found
     raise ValueError(
         f"{where}: noise={noise:g} m moved the starts of agents {pair[0]} and {pair[1]} into "
         f"contact in each of {JITTER_DRAWS} draws ({layout}, {len(start)} agents); "

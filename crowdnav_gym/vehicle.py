@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import ModuleType
 
 import numpy as np
 
@@ -48,6 +49,7 @@ from crowdnav_gym.maps import Polygons
 from crowdnav_gym.physics import ObstacleSpace, substeps_for
 from crowdnav_gym.raycast import point_edge_distance
 
+_vehicle_kernel: ModuleType | None  # None where it is not built (or set so by tests)
 try:  # the compiled stopping paths (setup.py); without it the numpy path, same results
     from crowdnav_gym import _vehicle_kernel
 except ImportError:  # pragma: no cover - depends on the install
@@ -328,7 +330,9 @@ class DiffDriveVehicle(Vehicle):
         path, end = np.empty((a, k + 1, 2)), np.empty((5, a))
         px, py = self.space.position
         state = (px, py, float(self.space.angle))
-        fastest = _vehicle_kernel.hold(
+        kernel = _vehicle_kernel
+        assert kernel is not None  # stopping_paths comes here only where it is built
+        fastest = kernel.hold(
             vel,
             hold_steps,
             path,
@@ -341,7 +345,7 @@ class DiffDriveVehicle(Vehicle):
         kb = self._braking_steps(fastest)
         paths = np.empty((a, k + 1 + kb, 2))
         paths[:, : k + 1] = path
-        _vehicle_kernel.brake(end, paths, (a, k + 1 + kb, k + 1, kb), (h, sv, sw))
+        kernel.brake(end, paths, (a, k + 1 + kb, k + 1, kb), (h, sv, sw))
         return paths
 
     def _kernel_params(self) -> tuple[float, ...]:

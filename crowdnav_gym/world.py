@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields, replace
+from typing import Any, cast
 
 import numpy as np
 
@@ -142,7 +143,9 @@ class World:
         window = self.config.velocity_window
         if window > 1 and len(self._log) > 1:
             recent = self._log[-window:]
-            self.seen_vel = sum(entry[1] for entry in recent) / len(recent)
+            # An array: recent holds two or more (the sum's 0 start is never alone)
+            total = cast(np.ndarray, sum(entry[1] for entry in recent))
+            self.seen_vel = total / len(recent)
         else:
             self.seen_vel = self.vel
 
@@ -304,7 +307,7 @@ def _scene_case(config: CrowdNavConfig, case: Case) -> Case:
     """``case`` as this world runs it: with ``config.obstacles`` added to its own, and,
     for a differential-drive agent 0, its preferred speed capped at the vehicle's top
     speed (so that time limits, arrival times and metrics use the speed it can hold)."""
-    changes = {}
+    changes: dict[str, Any] = {}
     if config.obstacles:
         changes["obstacles"] = case.obstacles + config.obstacles
     if config.vehicle == "diff_drive" and case.v_pref[0] > config.max_linear_speed:

@@ -1,10 +1,12 @@
 """The packages ship py.typed, so users' type checkers read their hints: the README's
-usage, written as a user would (tests/data/typed_usage.py), must pass mypy --strict."""
+usage, written as a user would (tests/data/typed_usage.py), must pass mypy --strict; and
+the packages themselves type-check with the project's settings (pyproject.toml)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from mypy import api
 
 from agents.sb3.vlearning import FIXED_RANGES, SETTING_RANGES, VLearning
@@ -31,6 +33,18 @@ def test_readme_usage_type_checks_strictly(tmp_path: Path) -> None:
         ]
     )
     assert status == 0, f"mypy --strict {USAGE.name} (exit {status}):\n{stdout}{stderr}"
+
+
+def test_the_packages_type_check_with_the_projects_settings(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # `python -m mypy` from the checkout: pyproject.toml's [tool.mypy] names the files
+    # (crowdnav_gym, agents) and the settings. A fresh cache: about 30 s on one core.
+    monkeypatch.chdir(ROOT)
+    stdout, stderr, status = api.run(
+        ["--config-file", str(ROOT / "pyproject.toml"), "--cache-dir", str(tmp_path / "cache")]
+    )
+    assert status == 0, f"mypy over the packages (exit {status}):\n{stdout}{stderr}"
 
 
 def test_vlearning_declares_every_setting_it_sets_by_name() -> None:

@@ -117,8 +117,8 @@ def _observation_wrapper(env: Any) -> str | None:
 def _first_line(error: BaseException, limit: int = 120) -> str:
     """``error``'s type, with its message's first line where that is short: some (torch's
     unpickling errors) run to many lines."""
-    text = str(error).strip().splitlines()
-    text = text[0] if text else ""
+    lines = str(error).strip().splitlines()
+    text = lines[0] if lines else ""
     # A long first line is torch's advice on weights_only, not news of the file.
     return f"{type(error).__name__}: {text}" if 0 < len(text) <= limit else type(error).__name__
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 import inspect
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TypeVar
 
 import numpy as np
 import torch
@@ -110,10 +110,8 @@ class ValueNetPolicy(BasePolicy):
             )
         # Numpy numbers as Python's: the agents-level policy's checks take Python floats
         # (np.float32 would be refused as "not in [0, 100]"), and SB3 saves these as JSON.
-        horizon, turn_cost, speed_cost, horizon_distance, shortest_horizon = (
-            v.item() if isinstance(v, np.generic) else v
-            for v in (horizon, turn_cost, speed_cost, horizon_distance, shortest_horizon)
-        )
+        horizon, turn_cost, speed_cost = _python(horizon), _python(turn_cost), _python(speed_cost)
+        horizon_distance, shortest_horizon = _python(horizon_distance), _python(shortest_horizon)
         self.network = network
         self.horizon = horizon
         self.horizon_distance = horizon_distance
@@ -148,7 +146,9 @@ class ValueNetPolicy(BasePolicy):
         self.value_net_target = copy.deepcopy(self.value_net)
         self.value_net_target.requires_grad_(False)
         lr = lr_schedule(1.0) if callable(lr_schedule) else 1e-3
-        self.optimizer = self.optimizer_class(
+        # Optimizer's own __init__ takes (params, defaults); the classes passed here
+        # (RMSprop by default, as SB3's own policies do) take lr.
+        self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
             self.value_net.parameters(), lr=lr, **self.optimizer_kwargs
         )
 
@@ -235,6 +235,14 @@ class ValueNetPolicy(BasePolicy):
     def sync_target(self) -> None:
         """V' <- V."""
         self.value_net_target.load_state_dict(self.value_net.state_dict())
+
+
+_T = TypeVar("_T")
+
+
+def _python(value: _T) -> _T:
+    """``value`` as a Python number where it is a numpy one (``.item()``), else as it is."""
+    return value.item() if isinstance(value, np.generic) else value
 
 
 def _checked_net_kwargs(network: str, net_kwargs: Any) -> dict[str, Any]:

@@ -39,7 +39,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.logger import HumanOutputFormat, Logger
+from stable_baselines3.common.logger import HumanOutputFormat, KVWriter, Logger
 from stable_baselines3.common.save_util import load_from_zip_file
 from stable_baselines3.common.type_aliases import MaybeCallback, Schedule
 
@@ -166,7 +166,7 @@ def _parse_training_state(
     file) for a state of another version or shape, rather than numpy's or torch's
     errors of a half-restored model."""
     name = name or "the parameters"
-    version = state.get("version") if isinstance(state, dict) else None
+    version: Any = state.get("version") if isinstance(state, dict) else None  # unchecked
     if not is_integer(version) or not 2 <= version <= TRAINING_STATE_VERSION:
         raise ValueError(
             f"VLearning.load: {name} holds training state version {version!r}; this "
@@ -629,7 +629,7 @@ class VLearning(BaseAlgorithm):
             )
         # SB3's default logger makes a folder in the temp dir (SB3-<date>) on every
         # learn, even when it writes no file; the same outputs need none.
-        outputs = [HumanOutputFormat(sys.stdout)] if self.verbose >= 1 else []
+        outputs: list[KVWriter] = [HumanOutputFormat(sys.stdout)] if self.verbose >= 1 else []
         self._logger, self._custom_logger = Logger(None, outputs), True
         try:
             return super()._setup_learn(
@@ -800,6 +800,7 @@ class VLearning(BaseAlgorithm):
 
     def _assimilate(self, rollouts: list[Rollout]) -> None:
         for ro in rollouts:
+            sides: tuple[bool, ...]
             if getattr(self, "mirror_both", False):
                 sides = (False, True)
             else:

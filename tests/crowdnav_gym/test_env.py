@@ -187,6 +187,22 @@ def test_step_out_of_order_raises():
         env.step(0)
 
 
+@pytest.mark.parametrize("scenario", [None, "doorway"])
+def test_the_envs_own_methods_before_reset_say_so(scenario):
+    """They read the episode's world, and had failed with Python's AttributeError of
+    None."""
+    env = CrowdNavEnv(num_agents=2, **({"scenario": scenario} if scenario else {}))
+    for name, call in (
+        ("action_velocity", lambda: env.action_velocity(0)),
+        ("action_mask", env.action_mask),
+        ("feasible_directions", env.feasible_directions),
+    ):
+        with pytest.raises(RuntimeError, match=rf"^{name}\(\) before reset\(\): call env"):
+            call()
+    env.reset(seed=0)
+    assert env.action_mask().shape == (env.action_space.n,)
+
+
 def test_bad_render_mode_and_bad_kwargs():
     with pytest.raises(ValueError, match="render_mode 'video'; allowed: None | 'human' | 'rgb_a"):
         CrowdNavEnv(render_mode="video")
