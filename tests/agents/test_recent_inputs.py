@@ -28,17 +28,9 @@ import agents
 import crowdnav_gym  # noqa: F401  (registers CrowdNav-v0)
 from agents.sb3 import VLearning
 from agents.training import SettingsError, train
+from tests.agents.test_training import SMALL_ENV, TINY  # the training tests' tiny run
 
 ROOT = Path(__file__).resolve().parents[2]
-SMALL_ENV = {"area_size": 6.0, "min_travel": 3.0, "v_pref_range": (0.8, 1.2), "time_limit": 12.0}
-TINY = {
-    "init_cases": 3,
-    "init_epochs": 1,
-    "cases_per_episode": 1,
-    "gradient_steps": 2,
-    "eval_interval": 100,
-    "num_validation_cases": 1,
-}
 RUN = {"norm": "right", "agents": 2, "algo_kwargs": TINY, "env_kwargs": SMALL_ENV}
 
 
