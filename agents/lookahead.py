@@ -106,6 +106,15 @@ try:  # the compiled step and free runs (setup.py); likewise optional
 except ImportError:  # pragma: no cover - depends on the install
     _step_kernel = None
 
+
+def built(kernel: ModuleType | None) -> ModuleType:
+    """``kernel`` (``_norm_kernel`` or ``_step_kernel``, read at call time so that tests
+    may set them to None), which every caller has already found built
+    (``_kernel_ready``, ``compiled_step_for``); its type narrowed for the type checker."""
+    assert kernel is not None
+    return kernel
+
+
 #: The compiled kernels' arguments that never change: the per-agent horizons where every
 #: agent has the same one (``_NO_DT``, unread), no network estimates for
 #: ``_step_kernel.scores`` where none are asked for (``_NO_ESTIMATES``), the joint-state
@@ -246,9 +255,7 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         reward, discount = np.empty((b, na)), np.empty((b, na))
         terminal = np.empty((b, na), dtype=bool)
         per_agent = self.horizon_distance is not None
-        kernel = _step_kernel
-        assert kernel is not None  # callers checked it is built (_kernel_ready)
-        kernel.step(
+        built(_step_kernel).step(
             js,
             terms.ax,
             terms.ay,
@@ -291,9 +298,7 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         samples = self._sample_count(dt)
         out = np.empty((b, na))
         side = SIDES[self.config.norm]
-        kernel = _norm_kernel
-        assert kernel is not None  # callers checked it is built (_kernel_ready)
-        total = kernel.counts(
+        total = built(_norm_kernel).counts(
             js,
             np.ascontiguousarray(heading, dtype=np.float64),
             np.ascontiguousarray(ux, dtype=np.float64),
@@ -320,9 +325,7 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         out = np.empty((b, na))
         side = SIDES[self.config.norm]
         per_agent = self.horizon_distance is not None
-        kernel = _norm_kernel
-        assert kernel is not None  # callers checked it is built (_kernel_ready)
-        kernel.penalties(
+        built(_norm_kernel).penalties(
             js,
             terms.ax,
             terms.ay,
@@ -350,9 +353,7 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         dist = np.empty((*lead, k))
         clearance = self.free_run_clearance
         assert clearance is not None  # free_run_values comes here only with one
-        kernel = _step_kernel
-        assert kernel is not None  # callers checked it is built (_kernel_ready)
-        started = kernel.free_runs(
+        started = built(_step_kernel).free_runs(
             nxt,
             clear,
             values,
@@ -375,9 +376,7 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         (:func:`crowdnav_gym.norms.straight_run_meets_sets` in C); ``dist`` (..., K) is
         each neighbour's least centre distance to the run."""
         side = SIDES[self.config.norm]
-        kernel = _norm_kernel
-        assert kernel is not None  # callers checked it is built (_kernel_ready)
-        kernel.free_runs_meet_sets(
+        built(_norm_kernel).free_runs_meet_sets(
             nxt,
             dist,
             clear,
@@ -402,12 +401,10 @@ class Lookahead(NumpyStep, TorchStep, NormOverHorizon, FreeRuns):
         the same values as numpy's."""
         n, d = terminal.size, nxt.shape[-1]
         rows, index = np.empty((n, d), dtype=np.float32), np.empty(n, dtype=np.int64)
-        kernel = _step_kernel
-        assert kernel is not None  # callers checked it is built (_kernel_ready)
-        m = kernel.asked(nxt, terminal, free[0], rows, index, (n, d))
+        m = built(_step_kernel).asked(nxt, terminal, free[0], rows, index, (n, d))
         est = value_fn(rows[:m]) if m else _NO_ESTIMATES
         q = np.empty(terminal.shape)
         # float32 estimates widen exactly, as numpy's minimum with the float64 bound does.
         est = np.ascontiguousarray(est, dtype=np.float64)
-        kernel.scores(reward, discount, terminal, free[1], index, est, q, m)
+        built(_step_kernel).scores(reward, discount, terminal, free[1], index, est, q, m)
         return q

@@ -295,9 +295,7 @@ class ValuePolicy(Policy):
         if self.lookahead.compiled_step_for(obs):
             b, na = obs.shape[0], self._action_speed.shape[0]
             out = np.empty((b, na))
-            kernel = lookahead_module._step_kernel
-            assert kernel is not None  # compiled_step_for: it is built
-            kernel.smoothness_cost(
+            lookahead_module.built(lookahead_module._step_kernel).smoothness_cost(
                 obs,
                 self._action_heading,
                 self._action_moves,
@@ -408,8 +406,7 @@ class ValuePolicy(Policy):
             # argmax stands. A row whose best score is not positive sets may_win, so no
             # row is left where the collision rule could apply either.
             best = np.empty(len(q), dtype=np.int64)
-            kernel = lookahead_module._step_kernel
-            assert kernel is not None  # compiled_step_for: it is built
+            kernel = lookahead_module.built(lookahead_module._step_kernel)
             may_win, tied = kernel.scan(q, self._stand, best, q.shape)
             if not (may_win or tied):
                 return best
