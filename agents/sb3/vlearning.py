@@ -132,6 +132,21 @@ class _TrainingState:
         m._holdout = holdout
 
 
+def _missing_and_unknown(missing: set[str], unknown: set[str], shown: int | None = None) -> str:
+    """``"missing a, b; unknown c"`` of the names given (each sorted, at most ``shown``)."""
+
+    def names(group: set[str]) -> str:
+        listed = sorted(group)
+        more = shown is not None and len(listed) > shown
+        return ", ".join(listed[:shown]) + (" ..." if more else "")
+
+    return "; ".join(
+        f"{what} {names(group)}"
+        for what, group in (("missing", missing), ("unknown", unknown))
+        if group
+    )
+
+
 def _incomplete(subject: str, seed: Any) -> IncompleteCheckpointWarning:
     """The warning for a zip without training state; ``subject`` names it ("VLearning.load:
     m.zip was")."""
@@ -661,12 +676,8 @@ class VLearning(BaseAlgorithm):
         if not isinstance(params, dict):
             try:
                 source, name = model_source(params)
-            except ValueError as e:
-                raise ValueError(
-                    str(e).replace("VLearning.load", "VLearning.set_parameters", 1)
-                ) from e
-            except FileNotFoundError as e:
-                raise FileNotFoundError(
+            except (ValueError, FileNotFoundError) as e:  # model_source speaks for load
+                raise type(e)(
                     str(e).replace("VLearning.load", "VLearning.set_parameters", 1)
                 ) from e
             try:
@@ -682,13 +693,8 @@ class VLearning(BaseAlgorithm):
             missing, unknown = expected - set(params), set(params) - {*expected, TRAINING_STATE}
             if missing or unknown:
                 raise ValueError(
-                    "VLearning.set_parameters: "
-                    + "; ".join(
-                        f"{what} {', '.join(sorted(names))}"
-                        for what, names in (("missing", missing), ("unknown", unknown))
-                        if names
-                    )
-                    + f"; allowed: {', '.join(sorted(expected))} and {TRAINING_STATE} "
+                    f"VLearning.set_parameters: {_missing_and_unknown(missing, unknown)}"
+                    f"; allowed: {', '.join(sorted(expected))} and {TRAINING_STATE} "
                     "(model.get_parameters() gives them), or exact_match=False for a part"
                 )
         if exact_match and TRAINING_STATE not in params:
@@ -711,14 +717,10 @@ class VLearning(BaseAlgorithm):
                     f"{where}: policy is {type(policy).__name__}, not a state dict; {allowed}"
                 )
             own = self.policy.state_dict()
-            missing = sorted(set(own) - set(policy)) if exact_match else []
-            unknown = sorted(set(policy) - set(own))
+            missing = set(own) - set(policy) if exact_match else set()
+            unknown = set(policy) - set(own)
             if missing or unknown:
-                shown = "; ".join(
-                    f"{what} {', '.join(names[:4])}{' ...' if len(names) > 4 else ''}"
-                    for what, names in (("missing", missing), ("unknown", unknown))
-                    if names
-                )
+                shown = _missing_and_unknown(missing, unknown, shown=4)
                 raise ValueError(f"{where}: policy state dict: {shown}; {allowed}")
             for key, value in policy.items():
                 if not isinstance(value, torch.Tensor) or value.shape != own[key].shape:
