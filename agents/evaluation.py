@@ -3,17 +3,22 @@
 ``evaluate("sa-cadrl-right", cases)`` runs each case to its end, computes the Table 1
 metrics (:mod:`crowdnav_gym.metrics`) and returns them with per-case records; with
 ``processes > 1`` the cases are shared among worker processes, with the same result
-bit for bit (each case has its own seeded generator).
+bit for bit (each case has its own seeded generator). The workers start from a
+forkserver (spawn where there is none), so, as with any such pool, a script that calls
+it with ``processes > 1`` does so under ``if __name__ == "__main__":``.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import multiprocessing
 import os
 from collections.abc import Iterable, Mapping
 from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict
+from multiprocessing.context import BaseContext
 from pathlib import Path
 from typing import Any
 
@@ -30,6 +35,43 @@ from crowdnav_gym.crowd import SupportsVelocities
 from crowdnav_gym.scenarios import Case
 
 _WORKER: dict[str, Any] = {}
+
+# What a worker imports to load and run a policy. The forkserver imports them once, so
+# that each pool's workers start in a fraction of a second, not after torch's ~2 s import.
+_WORKER_MODULES = [
+    "__main__",
+    "agents.evaluation",
+    "agents.networks",
+    "agents.value_policy",
+    "agents.weights_io",
+    "agents.orca",
+]
+
+_MAIN_GUARD = (
+    "worker processes import the script that starts them, so a script must call "
+    'evaluate with processes > 1 under `if __name__ == "__main__":` (or use processes=1)'
+)
+
+
+def _pool_context() -> BaseContext:
+    """The start method for the worker processes: forkserver where the platform has it
+    (Linux, macOS), spawn elsewhere. Not fork: by the time a pool starts, torch and BLAS
+    may have started threads in this process, and a forked child can deadlock on a lock
+    one of them held (Python 3.12+ warns of it; 3.14 makes forkserver Linux's default).
+    The forkserver is a fresh, single-threaded process that imports the policy modules
+    once (:data:`_WORKER_MODULES`) and forks each worker from itself."""
+    if "forkserver" in multiprocessing.get_all_start_methods():
+        ctx = multiprocessing.get_context("forkserver")
+        # Takes effect when the server starts, i.e. at this process's first pool.
+        ctx.set_forkserver_preload(_WORKER_MODULES)
+        return ctx
+    return multiprocessing.get_context("spawn")
+
+
+def _starting_a_worker() -> bool:
+    """Whether this process is a worker (or the forkserver) still importing the main
+    module, where starting another pool would recurse."""
+    return bool(getattr(multiprocessing.current_process(), "_inheriting", False))
 
 
 def _init_worker(
@@ -100,7 +142,9 @@ def evaluate(
     ``norm_window`` for a policy given by name, e.g. ``{"lookahead_reward":
     {"norm_penalty": -0.1}}``, and ``weights`` its weight file. ``config`` defaults to
     the default config with the most agents of any case; case i runs with generator seed
-    ``seed + i``, so ``processes`` (worker processes) changes no figure. Returns
+    ``seed + i``, so ``processes`` (worker processes) changes no figure; with
+    ``processes > 1`` a script calls this under ``if __name__ == "__main__":``, since the
+    workers import it (``RuntimeError`` saying so otherwise; :func:`_pool_context`). Returns
     ``{"policy": name, "summary": metrics.summarize(...), "cases": [per-case dicts]}``."""
     _check_policy(policy)
     options = dict(policy_options or {})
@@ -135,6 +179,11 @@ def evaluate(
     if processes > 1:
         if not isinstance(policy, str):
             raise ValueError("evaluate with processes > 1 takes a policy name, not an object")
+        if _starting_a_worker():
+            raise RuntimeError(
+                f"evaluate: processes > 1 while a worker process imports the main module; "
+                f"{_MAIN_GUARD}"
+            )
         # Loaded here first so that a bad name, weight file or option is refused by
         # name, not as a broken worker pool.
         load_policy(policy, config, weights=weights, **options)
@@ -142,10 +191,24 @@ def evaluate(
         # (64 for 2 cases took 86 s). Each case has its own seeded generator, so how the
         # cases are shared out does not change a figure.
         workers = min(int(processes), len(jobs))
-        with ProcessPoolExecutor(
-            workers, initializer=_init_worker, initargs=(policy, config, weights, options)
-        ) as pool:
-            results = dict(pool.map(_run, jobs, chunksize=max(1, len(jobs) // (8 * workers))))
+        try:
+            with ProcessPoolExecutor(
+                workers,
+                mp_context=_pool_context(),
+                initializer=_init_worker,
+                initargs=(policy, config, weights, options),
+            ) as pool:
+                chunk = max(1, len(jobs) // (8 * workers))
+                results = dict(pool.map(_run, jobs, chunksize=chunk))
+        except BrokenProcessPool as err:
+            # The likeliest cause by far is a script without the main guard, whose
+            # workers stop at their first import of it; the workers' own tracebacks are
+            # on stderr above this one.
+            raise RuntimeError(
+                "evaluate: a worker process ended abruptly. If the script calls evaluate "
+                f"at its top level: {_MAIN_GUARD}. Otherwise the worker's own error is "
+                "printed above."
+            ) from err
     else:
         _WORKER["policy"] = (
             load_policy(policy, config, weights=weights, **options)

@@ -226,7 +226,9 @@ class _InlinePool:
 
     workers: list[int] = []
 
-    def __init__(self, max_workers: int, initializer: Any, initargs: tuple) -> None:
+    def __init__(
+        self, max_workers: int, initializer: Any, initargs: tuple, mp_context: Any = None
+    ) -> None:
         type(self).workers.append(max_workers)
         initializer(*initargs)
 

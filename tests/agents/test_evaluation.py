@@ -1,10 +1,14 @@
 import math
 import re
+import subprocess
+import sys
+import textwrap
 
 import numpy as np
 import pytest
 
 import agents
+from agents import evaluation
 from agents.evaluation import evaluate
 from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
@@ -26,6 +30,9 @@ def _same(a, b):
 
 
 @pytest.mark.slow
+# Python 3.12+ warns when it forks a multi-threaded process, as torch's makes this one:
+# the workers must not be forked from here.
+@pytest.mark.filterwarnings("error::DeprecationWarning")
 def test_worker_processes_give_the_same_figures_bit_for_bit():
     cfg, cases = _cases()
     alone = evaluate("sa-cadrl-right", cases, cfg, processes=1, seed=3)
@@ -171,3 +178,47 @@ def test_results_are_written_as_strict_json(tmp_path):
         "inf": None,
         "arrays": [0.5, None],
     }
+
+
+def test_workers_are_not_forked_from_the_caller():
+    # Fork would copy locks that torch's or BLAS's threads may hold (see _pool_context).
+    assert evaluation._pool_context().get_start_method() in {"forkserver", "spawn"}
+
+
+_SCRIPT = """
+from agents.evaluation import evaluate
+from crowdnav_gym import scenarios
+
+cases = scenarios.test_set(1, 2, seed=5)
+{call}
+"""
+
+
+def _run_script(tmp_path, call: str) -> subprocess.CompletedProcess:
+    script = tmp_path / "evaluate_script.py"
+    script.write_text(textwrap.dedent(_SCRIPT.format(call=call)))
+    return subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=300
+    )
+
+
+@pytest.mark.slow
+def test_a_script_calling_workers_at_its_top_level_is_told_to_guard_the_call(tmp_path):
+    # Each worker (or the forkserver) imports the script, which would start a pool again.
+    run = _run_script(tmp_path, 'print(evaluate("orca", cases, processes=2)["policy"])')
+    assert run.returncode == 1 and run.stdout == ""
+    last = run.stderr.strip().splitlines()[-1]
+    assert last.startswith("RuntimeError: evaluate: a worker process ended abruptly")
+    assert 'under `if __name__ == "__main__":` (or use processes=1)' in last
+
+
+@pytest.mark.slow
+def test_a_guarded_script_runs_its_workers(tmp_path):
+    call = """
+if __name__ == "__main__":
+    res = evaluate("orca", cases, processes=2)
+    print(res["policy"], res["summary"]["cases"])
+"""
+    run = _run_script(tmp_path, call)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout == "orca 2\n"
