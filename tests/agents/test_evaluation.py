@@ -3,9 +3,11 @@ import re
 import subprocess
 import sys
 import textwrap
+import warnings
 
 import numpy as np
 import pytest
+import torch
 
 import agents
 from agents import evaluation
@@ -30,13 +32,21 @@ def _same(a, b):
 
 
 @pytest.mark.slow
-# Python 3.12+ warns when it forks a multi-threaded process, as torch's makes this one:
-# the workers must not be forked from here.
-@pytest.mark.filterwarnings("error::DeprecationWarning")
 def test_worker_processes_give_the_same_figures_bit_for_bit():
+    threads = torch.get_num_threads()
+    torch.set_num_threads(2)
+    try:
+        torch.ones(256, 256) @ torch.ones(256, 256)  # starts torch's thread pool
+    finally:
+        torch.set_num_threads(threads)
     cfg, cases = _cases()
     alone = evaluate("sa-cadrl-right", cases, cfg, processes=1, seed=3)
-    shared = evaluate("sa-cadrl-right", cases, cfg, processes=2, seed=3)
+    with warnings.catch_warnings(record=True) as seen:
+        warnings.simplefilter("always")
+        shared = evaluate("sa-cadrl-right", cases, cfg, processes=2, seed=3)
+    # Python 3.12+ warns when it forks a multi-threaded process, as this one now is: the
+    # workers must not be forked from it (see evaluation._pool_context).
+    assert [str(w.message) for w in seen if "fork()" in str(w.message)] == []
     assert _same(alone, shared)
     assert alone["summary"]["cases"] == 4
     assert all(c["extra_time"] >= 0.0 for c in alone["cases"] if c["success"])
