@@ -11,10 +11,11 @@ it with ``processes > 1`` does so under ``if __name__ == "__main__":``.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import multiprocessing
 import os
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict
@@ -66,6 +67,34 @@ def _pool_context() -> BaseContext:
         ctx.set_forkserver_preload(_WORKER_MODULES)
         return ctx
     return multiprocessing.get_context("spawn")
+
+
+# One thread each for the BLAS and OpenMP pools of the processes a pool starts, so that N
+# workers share the cores rather than each running pools as wide as the machine: on 2
+# cores, benchmarks/table1.py took 10.3 min with two-thread workers and 3.2 min with these.
+_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+@contextlib.contextmanager
+def _one_thread_per_worker(ctx: BaseContext) -> Iterator[None]:
+    """Within this, processes that ``ctx`` starts see :data:`_ONE_THREAD` in their
+    environment, which numpy and torch read when a worker (or the forkserver) first
+    imports them; this process's own environment is restored after. The forkserver is
+    started here, so that it, and every worker it forks, has them."""
+    saved = {k: os.environ.get(k) for k in _ONE_THREAD}
+    os.environ.update(_ONE_THREAD)
+    try:
+        if ctx.get_start_method() == "forkserver":
+            from multiprocessing import forkserver
+
+            forkserver.ensure_running()
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
 
 
 def _starting_a_worker() -> bool:
@@ -191,13 +220,17 @@ def evaluate(
         # (64 for 2 cases took 86 s). Each case has its own seeded generator, so how the
         # cases are shared out does not change a figure.
         workers = min(int(processes), len(jobs))
+        ctx = _pool_context()
         try:
-            with ProcessPoolExecutor(
-                workers,
-                mp_context=_pool_context(),
-                initializer=_init_worker,
-                initargs=(policy, config, weights, options),
-            ) as pool:
+            with (
+                _one_thread_per_worker(ctx),
+                ProcessPoolExecutor(
+                    workers,
+                    mp_context=ctx,
+                    initializer=_init_worker,
+                    initargs=(policy, config, weights, options),
+                ) as pool,
+            ):
                 chunk = max(1, len(jobs) // (8 * workers))
                 results = dict(pool.map(_run, jobs, chunksize=chunk))
         except BrokenProcessPool as err:

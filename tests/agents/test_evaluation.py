@@ -1,4 +1,5 @@
 import math
+import os
 import re
 import subprocess
 import sys
@@ -232,3 +233,41 @@ if __name__ == "__main__":
     run = _run_script(tmp_path, call)
     assert run.returncode == 0, run.stderr
     assert run.stdout == "orca 2\n"
+
+
+_PROBE = """
+import os
+
+import numpy as np
+from concurrent.futures import ProcessPoolExecutor
+
+from agents import evaluation
+
+
+def probe(_):
+    a = np.ones((300, 300))
+    a @ a  # a product BLAS would share among its threads
+    return os.environ.get("OPENBLAS_NUM_THREADS"), len(os.listdir("/proc/self/task"))
+
+
+if __name__ == "__main__":
+    ctx = evaluation._pool_context()
+    with evaluation._one_thread_per_worker(ctx), ProcessPoolExecutor(2, mp_context=ctx) as pool:
+        print(sorted(set(pool.map(probe, range(4)))))
+    print(os.environ.get("OPENBLAS_NUM_THREADS"))
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads in /proc")
+def test_each_worker_computes_with_one_thread(tmp_path):
+    # Workers as wide as the machine each would share its cores N ways (Table 1: 10 min
+    # against 4 on 2 cores); this process's own settings are left as they were.
+    script = tmp_path / "probe.py"
+    script.write_text(_PROBE)
+    env = {k: v for k, v in os.environ.items() if k not in evaluation._ONE_THREAD}
+    run = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, timeout=300, env=env
+    )
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.splitlines() == ["[('1', 1)]", "None"]
