@@ -15,6 +15,7 @@ import contextlib
 import math
 import multiprocessing
 import os
+import sys
 from collections.abc import Iterable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -95,6 +96,17 @@ def _one_thread_per_worker(ctx: BaseContext) -> Iterator[None]:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+def _unreadable_main() -> str | None:
+    """The main script's path where the workers could not import it from there (a
+    script read from standard input, ``"<stdin>"``), else None. A module run with ``-m``
+    is imported by name, and a session without a file (``-c``, a notebook) not at all."""
+    main = sys.modules.get("__main__")
+    if main is None or getattr(main, "__spec__", None) is not None:
+        return None
+    path = getattr(main, "__file__", None)
+    return None if path is None or os.path.isfile(path) else str(path)
 
 
 def _starting_a_worker() -> bool:
@@ -212,6 +224,13 @@ def evaluate(
             raise RuntimeError(
                 f"evaluate: processes > 1 while a worker process imports the main module; "
                 f"{_MAIN_GUARD}"
+            )
+        unreadable = _unreadable_main()
+        if unreadable is not None:
+            raise RuntimeError(
+                f"evaluate: processes > 1 from a main script read from {unreadable!r}, not "
+                "a file: worker processes import the main script from its file; allowed: "
+                "a script saved to a file, python -c, a notebook, or processes=1"
             )
         # Loaded here first so that a bad name, weight file or option is refused by
         # name, not as a broken worker pool.

@@ -224,6 +224,22 @@ def test_a_script_calling_workers_at_its_top_level_is_told_to_guard_the_call(tmp
 
 
 @pytest.mark.slow
+def test_a_script_read_from_stdin_is_told_why_workers_cannot_start():
+    # The workers would look for a file named "<stdin>" and stop with FileNotFoundError.
+    script = textwrap.dedent(_SCRIPT.format(call='evaluate("orca", cases, processes=2)'))
+    run = subprocess.run(
+        [sys.executable, "-"], input=script, capture_output=True, text=True, timeout=300
+    )
+    assert run.returncode == 1
+    assert run.stderr.strip().splitlines()[-1] == (
+        "RuntimeError: evaluate: processes > 1 from a main script read from '<stdin>', not "
+        "a file: worker processes import the main script from its file; allowed: a script "
+        "saved to a file, python -c, a notebook, or processes=1"
+    )
+    assert "FileNotFoundError" not in run.stderr
+
+
+@pytest.mark.slow
 def test_a_guarded_script_runs_its_workers(tmp_path):
     call = """
 if __name__ == "__main__":
