@@ -18,7 +18,10 @@ among polygons for a disc:
   and goal pairs round 32- and 64-sided pillars, 0.12 % on a straight way past one.
 - edges: node pairs the disc can slide between with at least ``radius + NODE_MARGIN/2``
   clearance (:func:`crowdnav_gym.raycast.visible`), weighted by length.
-- per episode and agent, Dijkstra from the goal gives every node's cost-to-go.
+- per episode and agent, Dijkstra from the goal gives every node's cost-to-go. The
+  ways into a goal nearer a wall than that clearance (the world takes goals down to
+  ``radius - goal_tolerance`` from one) ask only 0.999 of the goal's own distance to
+  it, as the ways out of a squeezed start do.
 - each step, the subgoal is the visible candidate (node or the goal itself) that
   minimises ``|p - c| + cost(c)``: the first corner of the shortest path from the
   agent's position. When the path bends out of sight, the subgoal is the last point
@@ -186,10 +189,17 @@ class Navigator:
         self.goal = np.asarray(goal, dtype=np.float64)
         self._cand: list[np.ndarray] = []  # per agent: candidates (V+1, 2), goal last
         self._cost: list[np.ndarray] = []  # their cost-to-go (m)
+        # The clearance of a way into each goal: a goal may lie closer to a wall than
+        # the paths' clearance (the world takes goals down to radius - goal_tolerance
+        # from one), and a way in must still reach it, as a way out of a squeezed start
+        # does in subgoals().
+        self._goal_clear = np.minimum(
+            self.radius + NODE_MARGIN / 2, 0.999 * self._wall_distance(self.goal)
+        )
         for i in range(len(self.radius)):
             nodes, dist = _graph(polygons, math.ceil(self.radius[i] / RADIUS_STEP - 1e-9))
             g = self.goal[i]
-            clear = self.radius[i] + NODE_MARGIN / 2
+            clear = self._goal_clear[i]
             direct = np.full(len(nodes), np.inf)
             if len(nodes):
                 seen = visible(nodes, np.broadcast_to(g, nodes.shape), self.edges, clear)
@@ -198,14 +208,20 @@ class Navigator:
             self._cand.append(np.concatenate([nodes, g[None]]))
             self._cost.append(np.append(cost, 0.0))
 
+    def _wall_distance(self, points: np.ndarray) -> np.ndarray:
+        """(k,) distance (m) of each of ``points`` (k, 2) to the nearest wall edge."""
+        if len(self.edges) == 0:
+            return np.full(len(points), np.inf)
+        return point_edge_distance(points, self.edges).min(axis=1)
+
     def subgoals(self, pos: np.ndarray, agents: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Subgoals (m, 2) (m, within ``horizon``) and remaining path lengths (m,) (m)
         of ``agents`` at positions ``pos`` ((n, 2), the whole scene)."""
         agents = np.asarray(agents, dtype=np.intp)
         m = len(agents)
         p = pos[agents]
-        here = point_edge_distance(p, self.edges).min(axis=1)
-        clear = np.minimum(self.radius[agents] + NODE_MARGIN / 2, 0.999 * here)
+        clear = np.minimum(self.radius[agents] + NODE_MARGIN / 2, 0.999 * self._wall_distance(p))
+        goal_clear = np.minimum(clear, self._goal_clear[agents])
         # Per agent, candidates by score |p - c| + cost(c), best first.
         cands, orders, scores, dists = [], [], [], []
         for row, i in enumerate(agents):
@@ -234,7 +250,11 @@ class Navigator:
             if rows_a.size == 0:
                 break
             ends = np.concatenate([cands[r][c] for r, c in zip(todo, idx, strict=True)])
-            seen = visible(p[rows_a], ends, self.edges, clear[rows_a])
+            to_goal = np.concatenate(
+                [c == len(cands[r]) - 1 for r, c in zip(todo, idx, strict=True)]
+            )
+            sight = np.where(to_goal, goal_clear[rows_a], clear[rows_a])
+            seen = visible(p[rows_a], ends, self.edges, sight)
             still = []
             start = 0
             for todo_row, chunk in zip(todo, idx, strict=True):
