@@ -61,7 +61,9 @@ def _pool_context() -> BaseContext:
     may have started threads in this process, and a forked child can deadlock on a lock
     one of them held (Python 3.12+ warns of it; 3.14 makes forkserver Linux's default).
     The forkserver is a fresh, single-threaded process that imports the policy modules
-    once (:data:`_WORKER_MODULES`) and forks each worker from itself."""
+    once (:data:`_WORKER_MODULES`) and forks each worker from itself. There is one per
+    process: one started before for other pools (SB3's ``SubprocVecEnv`` starts one) is
+    used as it is, which gives the same figures, with slower and wider workers."""
     if "forkserver" in multiprocessing.get_all_start_methods():
         ctx = multiprocessing.get_context("forkserver")
         # Takes effect when the server starts, i.e. at this process's first pool.
