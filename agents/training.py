@@ -666,7 +666,9 @@ def _resume(
     # resumed run may repeat them, not change them.
     fixed = {k: v for k, v in algo_kwargs.items() if k not in SETTING_RANGES}
     fixed.pop("mirror_both", None)
-    changed = sorted(k for k, v in fixed.items() if getattr(model, k, None) != v)
+    # max_agents as it was asked (None follows the env's agent count), not as resolved.
+    asked = {"max_agents": getattr(model, "max_agents_setting", model.max_agents)}
+    changed = sorted(k for k, v in fixed.items() if asked.get(k, getattr(model, k, None)) != v)
     if changed:
         raise SettingsError(
             f"checkpoint {ckpt}: {', '.join(changed)} cannot change on resume; allowed: "

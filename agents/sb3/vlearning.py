@@ -837,13 +837,25 @@ class VLearning(BaseAlgorithm):
         # The optimizer follows the schedule, as in SB3's algorithms: a callable
         # learning_rate, or a rate set on a loaded model, takes effect here.
         self._update_learning_rate(self.policy.optimizer)
-        losses = []
-        n_bad = int(round(self.batch_size * self.bad_fraction)) if len(self.bad_experience) else 0
+        losses: list[float] = []
+        if len(self.experience) == 0 and len(self.bad_experience) == 0:
+            return float("nan")  # nothing to fit yet (init_cases=0, no episode yet)
+        if len(self.experience) == 0:
+            # Only E_b has pairs (init_cases=0, or a checkpoint without E, and an episode
+            # whose every trajectory collided): the batch is all E_b until E has some.
+            n_bad = self.batch_size
+        elif len(self.bad_experience):
+            n_bad = int(round(self.batch_size * self.bad_fraction))
+        else:
+            n_bad = 0
         for _ in range(self.gradient_steps):
-            s, v = self.experience.sample(self.batch_size - n_bad, self.rng)
+            parts = []
+            if n_bad < self.batch_size:
+                parts.append(self.experience.sample(self.batch_size - n_bad, self.rng))
             if n_bad:
-                sb, vb = self.bad_experience.sample(n_bad, self.rng)
-                s, v = np.concatenate([s, sb]), np.concatenate([v, vb])
+                parts.append(self.bad_experience.sample(n_bad, self.rng))
+            s = np.concatenate([p[0] for p in parts])
+            v = np.concatenate([p[1] for p in parts])
             losses.append(self._fit(s, v))
         return float(np.mean(losses)) if losses else float("nan")
 

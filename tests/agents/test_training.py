@@ -8,7 +8,7 @@ import torch
 
 import agents
 from agents.sb3 import VLearning
-from agents.training import train
+from agents.training import SettingsError, train
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from crowdnav_gym.config import CrowdNavConfig
 
@@ -191,6 +191,27 @@ def test_a_corrupt_checkpoint_is_a_usage_error_naming_the_file(run_script, tmp_p
     assert code == 2
     assert f"checkpoint {tmp_path / 'w.zip'} cannot be resumed" in err and "delete" in err
     assert not (tmp_path / "w.pt").exists()
+
+
+def test_a_run_asked_for_max_agents_none_resumes_with_it(tmp_path):
+    # None (follow the env's agent count) is compared as asked, not as resolved (2).
+    out = tmp_path / "net.pt"
+    settings = {**TINY, "max_agents": None}
+    train(out, norm="right", agents=2, episodes=1, algo_kwargs=settings, env_kwargs=SMALL_ENV)
+    more = train(
+        out, norm="right", agents=2, episodes=2, algo_kwargs=settings, env_kwargs=SMALL_ENV
+    )
+    assert more["episodes"] == 2 and more["resumed_at_episode"] == 1
+    # A count asked for where None was is still a change.
+    with pytest.raises(SettingsError, match="max_agents cannot change on resume"):
+        train(
+            out,
+            norm="right",
+            agents=2,
+            episodes=3,
+            algo_kwargs={**TINY, "max_agents": 2},
+            env_kwargs=SMALL_ENV,
+        )
 
 
 @pytest.mark.slow

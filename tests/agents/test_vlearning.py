@@ -432,6 +432,19 @@ def test_a_run_stopped_saved_loaded_and_continued_ends_as_the_run_never_stopped(
     assert _equal_state(_training_state(loaded), _training_state(whole))
 
 
+def test_an_episode_whose_every_trajectory_collides_trains_on_e_b_alone():
+    """With no line 1 (init_cases=0) E starts empty; in a 3 m area, with every action
+    random, both trajectories of the first episode collide, so E stays empty and only
+    E_b has pairs: the episode's gradient steps draw their whole batch from E_b."""
+    env = small_env(area_size=3.0, min_travel=2.0, time_limit=6.0)
+    model = tiny_model(env, init_cases=0, num_validation_cases=0, exploration_initial_eps=1.0)
+    before = {k: v.clone() for k, v in model.policy.value_net.state_dict().items()}
+    model.learn(1)
+    assert len(model.experience) == 0 and len(model.bad_experience) > 0
+    after = model.policy.value_net.state_dict()
+    assert any(not torch.equal(before[k], after[k]) for k in before)
+
+
 def test_a_zip_saved_without_training_state_loads_with_a_warning_naming_what_it_lacks(
     tmp_path, monkeypatch
 ):
