@@ -261,8 +261,12 @@ class ValuePolicy(Policy):
         after = reward[:, 0] + discount[:, 0] * best
         if torch_in:
             after = after.to(q.dtype)
-        # Where standing is the only feasible action it keeps its score.
-        keep = torch.isinf(best) if torch_in else np.isinf(best)
+        # Where standing is the only feasible action it keeps its score, and where it
+        # is not feasible (a mask's -inf) it stays so.
+        if torch_in:
+            keep = torch.isinf(best) | torch.isneginf(q[rows, stand])
+        else:
+            keep = np.isinf(best) | np.isneginf(q[rows, stand])
         out = q.clone() if torch_in else q.copy()
         out[rows, stand] = (torch.where if torch_in else np.where)(keep, q[rows, stand], after)
         return out
