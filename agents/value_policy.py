@@ -263,12 +263,10 @@ class ValuePolicy(Policy):
             after = after.to(q.dtype)
         # Where standing is the only feasible action it keeps its score, and where it
         # is not feasible (a mask's -inf) it stays so.
-        if torch_in:
-            keep = torch.isinf(best) | torch.isneginf(q[rows, stand])
-        else:
-            keep = np.isinf(best) | np.isneginf(q[rows, stand])
+        xp: Any = torch if torch_in else np
+        keep = xp.isinf(best) | xp.isneginf(q[rows, stand])
         out = q.clone() if torch_in else q.copy()
-        out[rows, stand] = (torch.where if torch_in else np.where)(keep, q[rows, stand], after)
+        out[rows, stand] = xp.where(keep, q[rows, stand], after)
         return out
 
     def _adds_norm_last(self) -> bool:
