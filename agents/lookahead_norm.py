@@ -46,7 +46,7 @@ class NormOverHorizon(LookaheadBase):
         state (B, A), or of the env's candidate ``acts[i]`` in state ``js[rows[i]]`` (N,).
         The same values, bit for bit, as those :meth:`step` adds to its rewards."""
         if self.config.norm == "none":
-            return np.zeros(js.shape[0] if rows is None else (len(rows),))
+            return np.zeros((js.shape[0], self.num_actions) if rows is None else (len(rows),))
         terms = self._action_terms(self.actions_np)
         if rows is None and self.compiled_norm_for(js):
             return self._compiled_penalties(js, terms)
