@@ -273,10 +273,12 @@ def _agent_lines(
     if not w_len.all():
         # Coincident agents with equal velocities have no direction to separate along;
         # choose opposite ones for the two so the pair still splits reciprocally.
+        # Only w's direction is chosen: w itself stays 0, so the push keeps its length.
         tie = w_len == 0.0
-        w = np.where(tie, np.where(np.arange(n)[:, None] < nbr, 1.0, -1.0) + 0j, w)
-        w_len = np.where(tie, 1.0, w_len)
-    unit_w = w / w_len
+        split = np.where(np.arange(n)[:, None] < nbr, 1.0, -1.0) + 0j
+        unit_w = np.where(tie, split, w / np.where(tie, 1.0, w_len))
+    else:
+        unit_w = w / w_len
     # Otherwise project on the nearer leg of the cone: the left one if det(p, w) > 0.
     # Its direction is p rotated by the cone's half-angle: (+-leg + i r) p / |p|^2.
     leg = np.copysign(np.sqrt(np.maximum(dist_sq - cr_sq, 0.0)), wp.imag)
