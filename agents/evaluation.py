@@ -331,8 +331,10 @@ def markdown_row(label: str, agents: int, s: Mapping[str, Any]) -> str:
     pref = s["norm_preference"]
 
     def lr(kind: str) -> str:
-        left, right = pref[kind]
-        return "-" if math.isnan(left) else f"{left:.0f} / {right:.0f}"
+        # NaN in a summary, null (None) in one read back from its JSON: no trajectory
+        # met the kind.
+        left, right = (format_cell(x, 0) for x in pref[kind])
+        return "-" if left == "-" else f"{left} / {right}"
 
     times = " / ".join(
         format_cell(s[k]) for k in ("extra_time_avg", "extra_time_p75", "extra_time_p90")

@@ -211,11 +211,11 @@ def main() -> None:
                 res["lookahead_reward"] = policy.config.reward()
                 res["norm_window"] = policy.lookahead.norm_window
             results[f"{n}-agents/{name}"] = res
-            label = LABELS[name] + (" minimax" if name == "cadrl" and n > 2 else "")
-            label += f" ({path})" if path else ""
+            method = LABELS[name] + (" minimax" if name == "cadrl" and n > 2 else "")
+            label = method + (f" ({path})" if path else "")
             rows.append(markdown_row(label, n, res["summary"]))
             split_rows.append(_norm_split_row(label, n, res, cases))
-            paper_rows.append(f"| {n} | {LABELS[name]} | {PAPER.get((n, name), NO_PAPER)} |")
+            paper_rows.append(f"| {n} | {method} | {PAPER.get((n, name), NO_PAPER)} |")
             if (n, name) in PAPER_NOTES:
                 paper_notes.append(f"- {n} agents, {LABELS[name]}: {PAPER_NOTES[(n, name)]}.")
             print(rows[-1], flush=True)
