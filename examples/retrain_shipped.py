@@ -256,7 +256,9 @@ def retrain(record: dict[str, Any], out: Path, dry_run: bool = False) -> dict[st
             )
             raise RuntimeError(f"phase {first}-{last} {how}; run the same command to carry on")
         new = read_record(written)
-        if new.get("episodes") != last or not first <= new.get("resumed_at_episode", -1) < last:
+        # resumed_at == last: the phase was killed after its last episode's checkpoint,
+        # before its record; run again, it only evaluated and wrote the record.
+        if new.get("episodes") != last or not first <= new.get("resumed_at_episode", -1) <= last:
             raise RuntimeError(f"phase {first}-{last} did not train episodes {first}-{last}")
         entries.append(_last_phase(new, steps[k]))
         write_json({"plan": plans, "phases": entries}, log)
