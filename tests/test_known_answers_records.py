@@ -107,14 +107,19 @@ def test_phases_that_overlap_are_refused() -> None:
 # -- retrain_shipped: the dry run --------------------------------------------------------
 
 
+def _dry_run(rec: Path, folder: Path, monkeypatch, capsys) -> str:
+    """What ``--record rec --out folder --dry-run`` prints, :data:`RECORD` written to
+    ``rec`` and any training run refused."""
+    rec.write_text(json.dumps(RECORD))
+    monkeypatch.setattr(subprocess, "run", _no_training)
+    return _main(["--record", str(rec), "--out", str(folder), "--dry-run"], monkeypatch, capsys)
+
+
 def test_a_dry_run_prints_each_phase_command_and_writes_nothing(
     tmp_path, monkeypatch, capsys
 ) -> None:
-    rec = tmp_path / "my run.json"
-    rec.write_text(json.dumps(RECORD))
     folder = tmp_path / "out dir"
-    monkeypatch.setattr(subprocess, "run", _no_training)
-    printed = _main(["--record", str(rec), "--out", str(folder), "--dry-run"], monkeypatch, capsys)
+    printed = _dry_run(tmp_path / "my run.json", folder, monkeypatch, capsys)
     out = folder / "my run.pt"  # named after the record's file, not "my run.json.pt"
     assert printed.splitlines() == [_line(*step) for step in _expected_steps(out)]
     assert not folder.exists()
@@ -123,15 +128,12 @@ def test_a_dry_run_prints_each_phase_command_and_writes_nothing(
 def test_a_dry_run_of_a_stopped_replay_shows_where_it_carries_on_and_changes_nothing(
     tmp_path, monkeypatch, capsys
 ) -> None:
-    rec = tmp_path / "rec.json"
-    rec.write_text(json.dumps(RECORD))
     folder = tmp_path / "o"
     folder.mkdir()
     out = folder / "rec.pt"
     _log(out, 1)
     before = {p: p.read_bytes() for p in folder.iterdir()}
-    monkeypatch.setattr(subprocess, "run", _no_training)
-    printed = _main(["--record", str(rec), "--out", str(folder), "--dry-run"], monkeypatch, capsys)
+    printed = _dry_run(tmp_path / "rec.json", folder, monkeypatch, capsys)
     steps = _expected_steps(out)
     assert printed.splitlines() == ["phase 0-2: done", _line(*steps[1])]
     assert {p: p.read_bytes() for p in folder.iterdir()} == before
