@@ -11,6 +11,8 @@ the unit direction, whether each vertex is convex, the neighbouring edges. Like 
 splits edges that cross a partition line; the split pieces and the order in which the
 partition visits edges (the tie-break between edges at the same distance) both change
 which ORCA lines an agent gets, so they are reproduced for faithfulness to RVO2.
+One departure from RVO2: an agent exactly on a two-vertex wall's line, beyond its
+ends, sees the wall (:func:`_reach`), where RVO2's sees no edge and walks through it.
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ class _DerivedArrays:
     _left_size: np.ndarray  # (N,) float: edges in each node's left subtree
     _right_size: np.ndarray  # (N,) float: and in its right subtree
     _edge_node: np.ndarray  # (E,) the node of each edge
+    _wall: np.ndarray  # (E,) bool: the edge is a piece of a two-vertex wall
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,6 +99,18 @@ class ObstacleSet(_DerivedArrays):
         object.__setattr__(self, "_left_size", sizes[self.node_left].astype(float))
         object.__setattr__(self, "_right_size", sizes[self.node_right].astype(float))
         object.__setattr__(self, "_edge_node", np.argsort(self.node_edge))
+        # Split vertices join their polygon's ring of next pointers, not its input list.
+        wall = np.zeros(len(self.point), dtype=bool)
+        base = 0
+        for poly in self.polygons:
+            if len(poly) == 2:
+                v = base
+                while not wall[v]:
+                    wall[v] = True
+                    v = int(self.next[v])
+            base += len(poly)
+        wall.setflags(write=False)
+        object.__setattr__(self, "_wall", wall)
 
 
 def _left_of(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> np.ndarray:
@@ -269,9 +284,14 @@ def _reach(obs, pos, radius, max_speed, time_horizon_obst):
     dline = _abs2(-rel1 - s * edge)
     dseg = np.where(s < 0.0, d1, np.where(s > 1.0, d2, dline))
     # Agents see an edge from its right (outside) side only, within reach of their
-    # obstacle horizon at full speed.
+    # obstacle horizon at full speed. RVO2 also leaves out an edge whose line runs
+    # exactly through the agent. A polygon then still shows the agent another edge, but
+    # a two-vertex wall met end-on shows none, and RVO2's agent walks through it along
+    # its line. So a wall's edge is also seen from its line beyond its ends, where
+    # ORCA's oblique-view branch makes the cone of the end vertex the agent would hit.
     reach = (time_horizon_obst * max_speed + radius) ** 2
-    seen = (z.imag < 0.0) & (dseg < reach[:, None])
+    end_on = obs._wall[None, :] & (z.imag == 0.0) & ((s < 0.0) | (s > 1.0))
+    seen = ((z.imag < 0.0) | end_on) & (dseg < reach[:, None])
     return rel1, rel2, d1, d2, s, dline, dseg, seen
 
 

@@ -23,6 +23,7 @@ from crowdnav_gym.joint_state import BON, DA, DG, EGO_DIM, OR, OTHER_DIM, PX, VP
 from crowdnav_gym.orca import (
     ORCACrowd,
     ORCAParams,
+    ORCASimulator,
     _rvo2_simulator,
     deadlocked_agents,
     orca_velocities,
@@ -239,6 +240,39 @@ def test_an_agent_on_an_edges_line_does_not_see_that_edge() -> None:
     pos = np.array([[3.0, 1.0]])
     got = obstacle_neighbors(process_obstacles(box), _c(pos), np.full(1, 0.3), np.ones(1), 5.0)
     assert got == [[1]]
+
+
+def test_an_agent_on_a_walls_line_beyond_its_end_sees_the_wall() -> None:
+    """A two-vertex wall has both its edges on one line, so from that line no edge is
+    seen from outside; RVO2 then gives the agent no obstacle and it walks into the wall
+    end-on. Beyond the wall's ends (s < 0 or s > 1) both edges count: from (-5, 0),
+    the wall (-3, 0)-(3, 0) is 2 m away (squared 4, within reach 5.3^2). On the
+    wall's line between its ends, or off its line, nothing changes."""
+    walls = process_obstacles([np.array([[-3.0, 0.0], [3.0, 0.0]])])
+    pos = np.array([[-5.0, 0.0], [5.0, 0.0], [-5.0, 1e-9], [-5.0, -1e-9], [0.0, 1.0]])
+    got = obstacle_neighbors(walls, _c(pos), np.full(5, 0.3), np.ones(5), 5.0)
+    assert [sorted(row) for row in got] == [[0, 1], [0, 1], [1], [0], [1]]
+
+
+@pytest.mark.parametrize("start", [(-5.0, 0.0), (5.0, 0.0), (0.0, -5.0), (0.0, 5.0)])
+def test_an_agent_heading_along_a_walls_line_stops_short_of_it(start) -> None:
+    """Two crossing walls (the partition splits one of them in two); an agent of radius
+    0.3 m starting on either wall's line, 2 m beyond its end, its goal straight through
+    it 10 m away. It must never come within its radius of a wall: it stops in front
+    of the wall's end, as ORCA stops for a vertex dead ahead."""
+    walls = [np.array([[-3.0, 0.0], [3.0, 0.0]]), np.array([[0.0, -3.0], [0.0, 3.0]])]
+    goal = -np.array(start)
+    sim = ORCASimulator(np.array([start]), 0.3, 1.0, DT, obstacles=walls)
+    gap = np.inf
+    for _ in range(150):
+        to_goal = goal - sim.pos[0]
+        sim.set_pref_velocities(to_goal[None] / max(1.0, float(np.hypot(*to_goal))))
+        sim.step()
+        p = sim.pos[0]
+        gap = min(gap, np.hypot(p[0], p[1] - np.clip(p[1], -3, 3)))  # the y-axis wall
+        gap = min(gap, np.hypot(p[0] - np.clip(p[0], -3, 3), p[1]))  # the x-axis wall
+    assert gap >= 0.3 - 1e-9
+    assert np.hypot(*(sim.pos[0] - start)) > 1.0  # it did set off towards the goal
 
 
 def test_agent_overlapping_a_corner_gets_one_half_plane_for_it() -> None:
