@@ -21,7 +21,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import ListedColormap
-from matplotlib.figure import Figure
+from matplotlib.figure import Figure, SubFigure
 from matplotlib.patches import Circle, Polygon
 
 from crowdnav_gym.config import is_number
@@ -167,8 +167,14 @@ class FrameRenderer:
         self._limits: tuple[float, float, float, float] | None = None
         # The case itself, not its id(): a freed case's address can be reused by the next.
         self._case: Any = None
+        self._closed = False
 
     def draw(self, world: World) -> np.ndarray:
+        if self._closed:
+            # close() cleared the figure, so a draw now would return a blank frame.
+            raise RuntimeError(
+                "FrameRenderer.draw: this renderer is closed; make a new FrameRenderer"
+            )
         if not isinstance(world, World):
             hint = (
                 ": pass env.unwrapped.world, or call env.render()"
@@ -234,7 +240,9 @@ class FrameRenderer:
             self.fig.tight_layout(pad=FRAME_PAD)
 
     def close(self) -> None:
+        """Free the figure; :meth:`draw` refuses afterwards."""
         self.fig.clear()
+        self._closed = True
 
 
 def _non_interactive_backends() -> set[str]:
@@ -369,8 +377,12 @@ def plot_trajectory(
         FigureCanvasAgg(fig)
         ax = fig.add_subplot(1, 1, 1)
     else:
-        # The Figure of a subplot (a SubFigure's axes would give that SubFigure)
-        fig = cast(Figure, ax.figure)
+        # The Figure itself: the axes of a SubFigure give that SubFigure, which cannot
+        # be saved and is not the Figure the docstring promises.
+        parent: Any = ax.figure
+        while isinstance(parent, SubFigure):
+            parent = parent.figure
+        fig = cast(Figure, parent)
     n = traj.position.shape[1]
     every = max(1, int(round(label_every / traj.dt)))
     draw_obstacles(ax, traj.case.obstacles)
@@ -379,7 +391,10 @@ def plot_trajectory(
         alive = _alive_until(traj, i)
         p = traj.position[: alive + 1, i]
         ax.plot(p[:, 0], p[:, 1], color=col, lw=1.5)
-        for t in list(range(0, alive + 1, every)) + [alive]:
+        marks = list(range(0, alive + 1, every))
+        if marks[-1] != alive:
+            marks.append(alive)  # the last position, off the label grid
+        for t in marks:
             ax.add_patch(
                 Circle(
                     p[t],
