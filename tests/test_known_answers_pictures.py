@@ -6,7 +6,6 @@ only loaded)."""
 
 from __future__ import annotations
 
-import importlib.util
 from pathlib import Path
 from types import ModuleType, SimpleNamespace
 
@@ -19,19 +18,14 @@ from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.render import COLORS
 from crowdnav_gym.scenarios import Case
-from crowdnav_gym.world import Trajectory
+from tests.crowdnav_gym.test_known_answers_render import hand_trajectory
+from tests.script_modules import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _module(script: str) -> ModuleType:
-    """A script loaded as a module (not run): its constants and functions."""
-    name = "pictures_" + Path(script).stem
-    spec = importlib.util.spec_from_file_location(name, ROOT / script)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(script, "pictures_")
 
 
 def _record_figures(module: ModuleType, monkeypatch: pytest.MonkeyPatch) -> list:
@@ -228,41 +222,16 @@ def test_compare_policies_draws_a_row_of_policies_per_case(tmp_path, monkeypatch
             assert png.size == (648, 342)
 
 
-def _gif_trajectory() -> Trajectory:
-    """9 steps of 0.5 s (t 0..4 s): agent 0 (r 0.3) east from (0, 0) to (4, 0), goal
-    (5, 0); agent 1 (r 0.5) west from (4, 2), stopped at (1.5, 2) from step 5, goal
-    (0, 2)."""
-    steps = 9
-    t = np.arange(steps)
-    pos = np.zeros((steps, 2, 2))
-    pos[:, 0, 0] = 0.5 * t
-    pos[:, 1, 0] = 4.0 - 0.5 * np.minimum(t, 5)
-    pos[:, 1, 1] = 2.0
-    active = np.ones((steps, 2), dtype=bool)
-    active[5:, 1] = False
-    return Trajectory(
-        time=0.5 * t,
-        position=pos,
-        velocity=np.zeros((steps, 2, 2)),
-        heading=np.zeros((steps, 2)),
-        active=active,
-        case=Case([[0.0, 0.0], [4.0, 2.0]], [[5.0, 0.0], [0.0, 2.0]], [0.3, 0.5], [1.0, 1.0]),
-        reached=np.array([False, False]),
-        collided=np.array([False, True]),
-        time_to_goal=np.full(2, np.nan),
-        dt=0.5,
-    )
-
-
 def test_the_gif_shows_every_other_step_at_half_the_frame_rate(tmp_path, monkeypatch):
     """9 steps: frames of steps 0, 2, 4, 6, 8 (5 frames), at fps 10 / 2 = 5: 200 ms each,
     4.5 in at 80 dpi (360 px). Its last picture is step 8 (t = 4.0 s): the agents' discs
     where they are then, their paths so far, stars at the goals; limits 1 m beyond the
-    positions and goals (x -1..6, y -1..3)."""
+    positions and goals (x -1..6, y -1..3). The trajectory is the render tests' hand-made
+    one, without its obstacles and agent 0's turning."""
     compare = _module("examples/compare_policies.py")
     figures = _record_figures(compare, monkeypatch)
     path = tmp_path / "a.gif"
-    compare.animate(_gif_trajectory(), path)
+    compare.animate(hand_trajectory(obstacles=False, turn=0.0), path)
     with Image.open(path) as gif:
         assert gif.size == (360, 360)
         assert gif.n_frames == 5

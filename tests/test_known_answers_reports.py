@@ -6,7 +6,6 @@ The scripts' evaluations and test sets are replaced by fakes, so no episode runs
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import math
 import runpy
@@ -26,19 +25,14 @@ from agents.json_records import dumps
 from agents.networks import CADRLValueNet
 from agents.weights_io import load_network, save_network
 from crowdnav_gym import metrics, scenarios
+from tests.script_modules import load_script
 
 ROOT = Path(__file__).resolve().parents[1]
 NAN = float("nan")
 
 
 def _module(script: str) -> ModuleType:
-    """A script loaded as a module (not run): its constants and functions."""
-    name = "reports_" + Path(script).stem
-    spec = importlib.util.spec_from_file_location(name, ROOT / script)
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(script, "reports_")
 
 
 def _run(script: str, *args: str, monkeypatch: pytest.MonkeyPatch, capsys) -> str:

@@ -180,12 +180,12 @@ def test_a_frame_is_square_of_its_size_in_pixels():
 # --- plot_trajectory -------------------------------------------------------------------
 
 
-def _hand_trajectory() -> Trajectory:
+def hand_trajectory(obstacles: bool = True, turn: float = 0.1) -> Trajectory:
     """9 steps of 0.5 s (t 0..4 s). Agent 0 (r 0.3) goes east 0.5 m a step from (0, 0)
-    to (4, 0), turning left 0.1 rad a step, in the scene to the end (goal (5, 0) not
+    to (4, 0), turning left ``turn`` rad a step, in the scene to the end (goal (5, 0) not
     reached). Agent 1 (r 0.5) goes west from (4, 2) and collides at step 5, at (1.5, 2);
-    out of the scene from then on. Obstacles: a 1 m box centred (2, -3) and a wall from
-    (-2, 5) to (-2, 6)."""
+    out of the scene from then on. Obstacles, unless left out: a 1 m box centred (2, -3)
+    and a wall from (-2, 5) to (-2, 6)."""
     steps = 9
     t = np.arange(steps)
     pos = np.zeros((steps, 2, 2))
@@ -195,7 +195,7 @@ def _hand_trajectory() -> Trajectory:
     active = np.ones((steps, 2), dtype=bool)
     active[5:, 1] = False
     heading = np.zeros((steps, 2))
-    heading[:, 0] = 0.1 * t
+    heading[:, 0] = turn * t
     heading[:, 1] = np.pi
     case = Case(
         [[0.0, 0.0], [4.0, 2.0]],
@@ -203,7 +203,9 @@ def _hand_trajectory() -> Trajectory:
         [0.3, 0.5],
         [1.0, 1.0],
         "hand",
-        obstacles=(maps.box(2.0, -3.0, 1.0, 1.0), maps.segment((-2.0, 5.0), (-2.0, 6.0))),
+        obstacles=(maps.box(2.0, -3.0, 1.0, 1.0), maps.segment((-2.0, 5.0), (-2.0, 6.0)))
+        if obstacles
+        else (),
     )
     return Trajectory(
         time=0.5 * t,
@@ -221,7 +223,7 @@ def _hand_trajectory() -> Trajectory:
 
 @pytest.fixture(scope="module")
 def traj() -> Trajectory:
-    return _hand_trajectory()
+    return hand_trajectory()
 
 
 def _circles(ax, radius: float) -> list[tuple[float, float]]:
