@@ -18,8 +18,16 @@ import numpy as np
 
 from agents.cli import HelpFormatter, description, integer
 from crowdnav_gym import CrowdNavEnv
+from crowdnav_gym.actions import unit_actions
 
 STRAIGHT = 40
+
+
+def nearest_feasible(mask: np.ndarray, units: np.ndarray) -> int:
+    """The feasible action (``mask``) whose goal-frame velocity (``units``, (A, 2) in
+    v_pref) is nearest the full-speed straight one's; stopping is always feasible."""
+    gap = np.hypot(*(units - units[STRAIGHT]).T)
+    return int(np.flatnonzero(mask)[np.argmin(gap[mask])])
 
 
 def steps_per_second(steps: int, repeats: int = 2, **kwargs) -> float:
@@ -27,11 +35,12 @@ def steps_per_second(steps: int, repeats: int = 2, **kwargs) -> float:
     best = 0.0
     for r in range(repeats):
         env = CrowdNavEnv(**kwargs)
+        units = unit_actions(env.config)
         _, info = env.reset(seed=r)
         t0 = time.perf_counter()
         for _ in range(steps):
             mask = info.get("action_mask")
-            a = STRAIGHT if mask is None or mask[STRAIGHT] else int(np.flatnonzero(mask)[-2])
+            a = STRAIGHT if mask is None or mask[STRAIGHT] else nearest_feasible(mask, units)
             _, _, term, trunc, info = env.step(a)
             if term or trunc:
                 _, info = env.reset()
