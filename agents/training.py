@@ -9,6 +9,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -45,10 +46,17 @@ class _Checkpoint(BaseCallback):
                 self.phase.clock()  # the open phase's time so far goes into the zip
             # Written beside it and moved over it: a run killed while saving (the zip now
             # holds E and E_b, tens of MB when full) keeps its last checkpoint whole.
-            part = self.path.with_name(f"{self.path.stem}.part.zip")
+            part = partial_checkpoint(self.path)
             self.model.save(part)
             os.replace(part, self.path)
         return True
+
+
+def partial_checkpoint(checkpoint: Path) -> Path:
+    """Where the checkpoint ``<out>.zip`` is written before it is moved over the last
+    one: ``<out>.zip.part``, a name no run's checkpoint, record or weight file has (a
+    ``<out>.part.zip`` would be the checkpoint of a run with weights ``<out>.part.pt``)."""
+    return checkpoint.with_name(f"{checkpoint.name}.part")
 
 
 class SettingsError(ValueError):
@@ -388,6 +396,12 @@ def train(
         except ValueError as e:
             raise SettingsError(f"train lookahead_norm_window: {e}") from e
         options["norm_window"] = float(lookahead_norm_window)
+    for name, given in (("algo_kwargs", algo_kwargs), ("env_kwargs", env_kwargs)):
+        if given is not None and not isinstance(given, Mapping):
+            what = "VLearning's settings" if name == "algo_kwargs" else "env config fields"
+            raise SettingsError(
+                f"train {name}: got {given!r}; allowed: a dict of {what} by name, or None"
+            )
     algo_kwargs = dict(algo_kwargs or {})
     policy_kwargs = {
         "network": network,
@@ -517,11 +531,13 @@ def _check_paths(out: Any, tensorboard_log: Any) -> Path:
     for beside, what in (
         (path.with_suffix(".json"), "record"),
         (path.with_suffix(".zip"), "checkpoint"),
+        (partial_checkpoint(path.with_suffix(".zip")), "checkpoint is first written"),
     ):
         if beside.is_dir():
+            goes = what if what.endswith("written") else f"its {what} goes"
             raise SettingsError(
-                f"train out: got {text!r}, but {beside} (where its {what} goes) is a folder; "
-                "allowed: a weight file path whose .json and .zip are not folders"
+                f"train out: got {text!r}, but {beside} (where {goes}) is a folder; "
+                "allowed: a weight file path whose .json, .zip and .zip.part are not folders"
             )
     blocker = file_in_the_way(path.parent)
     if blocker is not None:
