@@ -14,7 +14,7 @@ from typing import Any, cast
 import numpy as np
 
 from agents.base import Policy
-from crowdnav_gym.config import CrowdNavConfig, is_integer
+from crowdnav_gym.config import NORMS, CrowdNavConfig, is_integer
 
 __all__ = ["POLICY_NAMES", "TRAINED_POLICY_NAMES", "Policy", "load_policy", "weights_path"]
 
@@ -57,7 +57,8 @@ def load_policy(
     of 10 s (the longest allowed, no shorter than any horizon) charges the whole horizon
     whatever the file records.
     """
-    if name not in POLICY_NAMES:
+    # Not a str: a one-element numpy array would pass the membership test elementwise.
+    if not isinstance(name, str) or name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; allowed: {', '.join(POLICY_NAMES)}")
     if config is not None and not isinstance(config, CrowdNavConfig):
         # A dict here would fail later as "'dict' object has no attribute 'replace'".
@@ -137,15 +138,19 @@ def load_policy(
                 f"{path}: trained with norm {trained!r}; policy {name!r} acts with norm "
                 f"{norm!r}; {_policy_for(net, trained)}"
             )
+        # The kind first: a file of the wrong kind would otherwise get slot advice that
+        # leads only to this refusal.
+        want = CADRLValueNet if name == "cadrl" else SymmetricValueNet
+        if not isinstance(net, want):
+            advice = "" if trained is None else f"; {_policy_for(net, trained)}"
+            raise ValueError(
+                f"{path}: holds a {type(net).__name__}; policy {name!r} needs a "
+                f"{want.__name__}{advice}"
+            )
         check_slots(net, config.num_slots, path)
         config = _with_trained_reward(config, meta, path)
         if norm_window is None:
             norm_window = _recorded_norm_window(meta, path)
-        want = CADRLValueNet if name == "cadrl" else SymmetricValueNet
-        if not isinstance(net, want):
-            raise ValueError(
-                f"{path}: holds a {type(net).__name__}; policy {name!r} needs a {want.__name__}"
-            )
     if overrides:
         try:
             config = config.replace(**overrides)
@@ -161,6 +166,8 @@ def _policy_for(net: object, trained: str) -> str:
     """Which policy name loads a network of ``net``'s kind trained with norm ``trained``."""
     from agents.networks import CADRLValueNet
 
+    if trained not in NORMS:
+        return f"no policy acts with that norm; allowed norms: {', '.join(map(repr, NORMS))}"
     if not isinstance(net, CADRLValueNet):
         return f"load it as sa-cadrl-{trained}"
     if trained == "none":
