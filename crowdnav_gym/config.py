@@ -58,6 +58,18 @@ def is_number(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
+def is_finite_number(value: Any) -> bool:
+    """:func:`is_number` and finite. An int beyond a float's range (``10**400``) counts
+    as not finite: ``math.isfinite`` would raise ``OverflowError`` on it, and no setting
+    allows it."""
+    if not is_number(value):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
 def plain_value(value: Any) -> Any:
     """The Python value a numpy scalar stands for (``int``, ``float``, ``bool`` or
     ``str``); anything else as it is.
@@ -98,7 +110,7 @@ def _fail(name: str, value: Any, allowed: str) -> None:
 
 
 def _check_number(name: str, value: Any, lo: float, hi: float, *, lo_open: bool = False) -> None:
-    ok = is_number(value) and math.isfinite(value)
+    ok = is_finite_number(value)
     if ok:
         ok = (value > lo if lo_open else value >= lo) and value <= hi
     if not ok:
@@ -115,7 +127,7 @@ def _check_range(name: str, value: Any, lo: float, hi: float) -> None:
     if (
         not isinstance(value, (tuple, list))
         or len(value) != 2
-        or not all(is_number(v) and math.isfinite(v) for v in value)
+        or not all(is_finite_number(v) for v in value)
         or not lo <= value[0] <= value[1] <= hi
     ):
         _fail(name, value, f"a pair (low, high) with {lo} <= low <= high <= {hi}")
@@ -250,7 +262,8 @@ def _as_obstacles(value: Any) -> tuple[tuple[tuple[float, float], ...], ...]:
             if not ok:
                 _fail("obstacles", value, allowed)
             out.append(verts)
-    except (TypeError, ValueError) as err:
+    except (TypeError, ValueError, OverflowError) as err:
+        # float() of an int beyond a float's range raises OverflowError
         if isinstance(err, ValueError) and str(err).startswith("config field"):
             raise
         _fail("obstacles", value, allowed)
@@ -299,7 +312,8 @@ def _check_distinct_actions(speeds: tuple, headings: int, span: float) -> None:
 
 
 def _check_choice(name: str, value: Any, choices: tuple[str, ...]) -> None:
-    if value not in choices:
+    # Not a str: an array would be compared with each choice elementwise.
+    if not isinstance(value, str) or value not in choices:
         _fail(name, value, " | ".join(repr(c) for c in choices))
 
 

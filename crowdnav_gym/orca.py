@@ -31,7 +31,6 @@ Units: positions and radii in m, velocities and speeds in m/s, times in s.
 
 from __future__ import annotations
 
-import math
 import weakref
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -41,6 +40,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from crowdnav_gym.config import is_finite_number
 from crowdnav_gym.orca_lp import pad_lines, solve, solve_reference
 from crowdnav_gym.orca_obstacles import ObstacleSet, obstacle_lines, process_obstacles
 
@@ -98,7 +98,7 @@ class ORCAParams:
             ok = (
                 isinstance(value, (int, float))
                 and not isinstance(value, bool)
-                and math.isfinite(value)
+                and is_finite_number(value)
                 and (value > lo if lo_open else value >= lo)
                 and value <= hi
             )
@@ -349,7 +349,7 @@ def orca_velocities(
     pref = _as_points("pref_vel", pref_vel, n)
     r = _as_positive("radius", radius, n, "m")
     vmax = _as_positive("max_speed", max_speed, n, "m/s")
-    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+    if not (isinstance(dt, (int, float)) and is_finite_number(dt) and dt > 0):
         raise ValueError(f"dt: got {dt!r}; allowed: a finite number > 0 s")
     act = _as_mask("active", active, n)
     seen = _as_mask("observable", observable, n)
@@ -511,7 +511,7 @@ class ORCASimulator:
         self.params = _DEFAULT_PARAMS if params is None else params
         self.radius = _as_positive("radius", radius, n, "m")
         self.max_speed = _as_positive("max_speed", max_speed, n, "m/s")
-        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        if not (isinstance(dt, (int, float)) and is_finite_number(dt) and dt > 0):
             raise ValueError(f"dt: got {dt!r}; allowed: a finite number > 0 s")
         self.dt = float(dt)
         self.obstacles = _prepare_obstacles(obstacles)
@@ -586,7 +586,7 @@ class ORCACrowd:
     ) -> None:
         self.params = ORCAParams(safety_margin=CROWD_SAFETY_MARGIN) if params is None else params
         if not (
-            isinstance(perturb, (int, float)) and math.isfinite(perturb) and 0 <= perturb <= 10
+            isinstance(perturb, (int, float)) and is_finite_number(perturb) and 0 <= perturb <= 10
         ):
             raise ValueError(f"ORCACrowd perturb: got {perturb!r}; allowed: [0, 10] m/s")
         if backend not in ("numpy", "rvo2"):

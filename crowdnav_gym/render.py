@@ -10,7 +10,6 @@ figures, as they are. ``HumanWindow`` shows the frames in a pyplot window for
 
 from __future__ import annotations
 
-import math
 import os
 import warnings
 from pathlib import Path
@@ -24,7 +23,7 @@ from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.patches import Circle, Polygon
 
-from crowdnav_gym.config import is_number
+from crowdnav_gym.config import is_finite_number, is_number
 from crowdnav_gym.metrics import check_trajectory
 from crowdnav_gym.world import Trajectory, World
 
@@ -155,7 +154,7 @@ class FrameRenderer:
     def __init__(self, size_px: int = 480) -> None:
         # matplotlib takes 0, NaN or a negative size here and fails only at the first
         # draw ("cannot convert float NaN to integer", "figure size must be positive").
-        if not is_number(size_px) or not (math.isfinite(size_px) and 1 <= size_px <= MAX_SIZE_PX):
+        if not (is_finite_number(size_px) and 1 <= size_px <= MAX_SIZE_PX):
             raise ValueError(
                 f"FrameRenderer: size_px {size_px!r}; allowed: a number of pixels in "
                 f"[1, {MAX_SIZE_PX}]"
@@ -363,7 +362,7 @@ def plot_trajectory(
         raise TypeError(
             f"plot_trajectory: label_every {label_every!r}; allowed: a finite number > 0 (s)"
         )
-    if not (math.isfinite(label_every) and label_every > 0):
+    if not (is_finite_number(label_every) and label_every > 0):
         # NaN and inf would fail in int(round(...)); <= 0 would silently label every step.
         raise ValueError(
             f"plot_trajectory: label_every {label_every!r}; allowed: a finite number > 0 (s)"

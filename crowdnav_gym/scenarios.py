@@ -20,6 +20,7 @@ from crowdnav_gym.config import (
     MAX_COORD,
     TWO_AGENT_SCENARIOS,
     CrowdNavConfig,
+    is_finite_number,
     is_integer,
     is_number,
     plain_value,
@@ -560,7 +561,7 @@ def _check_count(where: str, num_agents: Any) -> None:
 
 
 def _check_length(where: str, name: str, value: Any) -> None:
-    if not is_number(value) or not math.isfinite(value) or value <= 0:
+    if not is_finite_number(value) or value <= 0:
         raise ValueError(f"{where}: {name} {value!r}; allowed: a finite number > 0 (m)")
 
 
