@@ -529,14 +529,13 @@ def _check_paths(out: Any, tensorboard_log: Any) -> Path:
                 f"suffix, e.g. {str(path.with_suffix('.pt'))!r}"
             )
     for beside, what in (
-        (path.with_suffix(".json"), "record"),
-        (path.with_suffix(".zip"), "checkpoint"),
-        (partial_checkpoint(path.with_suffix(".zip")), "checkpoint is first written"),
+        (path.with_suffix(".json"), "its record goes"),
+        (path.with_suffix(".zip"), "its checkpoint goes"),
+        (partial_checkpoint(path.with_suffix(".zip")), "its checkpoint is first written"),
     ):
         if beside.is_dir():
-            goes = what if what.endswith("written") else f"its {what} goes"
             raise SettingsError(
-                f"train out: got {text!r}, but {beside} (where {goes}) is a folder; "
+                f"train out: got {text!r}, but {beside} (where {what}) is a folder; "
                 "allowed: a weight file path whose .json, .zip and .zip.part are not folders"
             )
     blocker = file_in_the_way(path.parent)

@@ -340,7 +340,7 @@ def test_an_output_whose_partial_checkpoint_path_is_a_folder_is_refused(no_model
         train(tmp_path / "w.pt", agents=2, episodes=1)
     assert str(info.value) == (
         f"train out: got {str(tmp_path / 'w.pt')!r}, but {tmp_path / 'w.zip.part'} (where "
-        "checkpoint is first written) is a folder; allowed: a weight file path whose "
+        "its checkpoint is first written) is a folder; allowed: a weight file path whose "
         ".json, .zip and .zip.part are not folders"
     )
 
