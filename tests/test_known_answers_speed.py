@@ -379,12 +379,19 @@ def _orca_stubs(mod: ModuleType, clock: Clock, made: list) -> tuple[type, type]:
     return OursStub, TheirsStub
 
 
-def test_orca_speed_medians_ratio_and_fallback_share(monkeypatch, capsys) -> None:
+def _orca_speed_on_stubs(monkeypatch) -> tuple[ModuleType, list, type, type]:
+    """orca_speed with both simulators replaced by stubs on a fake clock: the module,
+    the runners it made (in order) and the two stub classes."""
     mod, clock, made = _module("orca_speed"), Clock(), []
     ours_cls, theirs_cls = _orca_stubs(mod, clock, made)
     monkeypatch.setattr(mod, "time", SimpleNamespace(perf_counter=clock))
     monkeypatch.setattr(mod, "Ours", ours_cls)
     monkeypatch.setattr(mod, "PyRVO", theirs_cls)
+    return mod, made, ours_cls, theirs_cls
+
+
+def test_orca_speed_medians_ratio_and_fallback_share(monkeypatch, capsys) -> None:
+    mod, made, ours_cls, theirs_cls = _orca_speed_on_stubs(monkeypatch)
     args = ("--steps", "3", "--reps", "2", "--sizes", "4", "10", "--seed", "7")
     code, out = _main(mod, monkeypatch, capsys, *args)
     assert code == 0
@@ -407,11 +414,7 @@ def test_orca_speed_medians_ratio_and_fallback_share(monkeypatch, capsys) -> Non
 
 
 def test_orca_speed_defaults(monkeypatch, capsys) -> None:
-    mod, clock, made = _module("orca_speed"), Clock(), []
-    ours_cls, theirs_cls = _orca_stubs(mod, clock, made)
-    monkeypatch.setattr(mod, "time", SimpleNamespace(perf_counter=clock))
-    monkeypatch.setattr(mod, "Ours", ours_cls)
-    monkeypatch.setattr(mod, "PyRVO", theirs_cls)
+    mod, made, ours_cls, theirs_cls = _orca_speed_on_stubs(monkeypatch)
     monkeypatch.setattr(mod.gc, "collect", lambda: 0)
     code, out = _main(mod, monkeypatch, capsys)
     assert code == 0 and [line.split()[0] for line in out[1:]] == ["4", "10", "50", "200"]

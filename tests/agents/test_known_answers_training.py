@@ -238,13 +238,19 @@ def test_a_resumed_run_adds_a_phase_with_its_own_rate(fake, tmp_path, monkeypatc
     assert again["resumed_at_episode"] == 5 and again["episodes_per_minute"] is None
 
 
-def test_a_killed_phase_run_again_at_another_commit_is_closed_where_it_stopped(
-    fake, tmp_path, monkeypatch
-):
+def _killed_after_2_of_4(tmp_path: Path, monkeypatch) -> Path:
+    """A run of 4 episodes killed right after its checkpoint at episode 2; its out."""
     out = tmp_path / "w.pt"
     FakeModel.kill_at = 2
     with pytest.raises(Killed):
         _run(out, 4, monkeypatch)
+    return out
+
+
+def test_a_killed_phase_run_again_at_another_commit_is_closed_where_it_stopped(
+    fake, tmp_path, monkeypatch
+):
+    out = _killed_after_2_of_4(tmp_path, monkeypatch)
     fake.commit = "beef"  # the same command, other code
     record = _run(out, 4, monkeypatch)
     command = "train_sa_cadrl.py --episodes 4"
@@ -257,10 +263,7 @@ def test_a_killed_phase_run_again_at_another_commit_is_closed_where_it_stopped(
 def test_a_killed_run_asked_for_no_more_closes_its_phase_where_it_stopped(
     fake, tmp_path, monkeypatch
 ):
-    out = tmp_path / "w.pt"
-    FakeModel.kill_at = 2
-    with pytest.raises(Killed):
-        _run(out, 4, monkeypatch)
+    out = _killed_after_2_of_4(tmp_path, monkeypatch)
     record = _run(out, 2, monkeypatch, ["--episodes", "4"])
     command = "train_sa_cadrl.py --episodes 4"
     assert record["phases"] == [_phase(0, 2, command, 20.0, None, interrupted=True)]
