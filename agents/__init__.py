@@ -15,6 +15,7 @@ import numpy as np
 
 from agents.base import Policy
 from crowdnav_gym.config import NORMS, CrowdNavConfig, is_integer
+from crowdnav_gym.orca import ORCAParams
 
 __all__ = ["POLICY_NAMES", "TRAINED_POLICY_NAMES", "Policy", "load_policy", "weights_path"]
 
@@ -38,6 +39,7 @@ def load_policy(
     lookahead_reward: dict[str, Any] | None = None,
     norm_window: float | None = None,
     seed: int | None = None,
+    orca_params: ORCAParams | None = None,
 ) -> Policy:
     """The policy called ``name`` (one of :data:`POLICY_NAMES`).
 
@@ -55,7 +57,11 @@ def load_policy(
     the window the weight file records (its ``"lookahead"`` metadata, see
     :func:`agents.training.train`), or the whole horizon where it records none. A window
     of 10 s (the longest allowed, no shorter than any horizon) charges the whole horizon
-    whatever the file records.
+    whatever the file records. ``orca_params`` (:class:`crowdnav_gym.orca.ORCAParams`,
+    for ``"orca"`` only) replaces the baseline's parameters, RVO2's with a 0.1 m safety
+    margin (:data:`agents.orca.BASELINE_MARGIN`); all of them, so give the margin too,
+    e.g. ``ORCAParams(time_horizon=2.0, safety_margin=0.1)`` (ORCAParams' own margin is
+    RVO2's 0, with which ORCA drives agents into contact).
     """
     # Not a str: a one-element numpy array would pass the membership test elementwise.
     if not isinstance(name, str) or name not in POLICY_NAMES:
@@ -68,6 +74,18 @@ def load_policy(
         )
     if not isinstance(untrained, (bool, np.bool_)):
         raise TypeError(f"load_policy({name!r}): untrained {untrained!r}; allowed: True or False")
+    if orca_params is not None and not isinstance(orca_params, ORCAParams):
+        raise TypeError(
+            f"load_policy({name!r}): orca_params: got {type(orca_params).__name__} "
+            f"{orca_params!r}; allowed: None or a crowdnav_gym.orca.ORCAParams, e.g. "
+            "ORCAParams(time_horizon=2.0, safety_margin=0.1)"
+        )
+    if orca_params is not None and name != "orca":
+        # A value policy runs no ORCA: the parameters would be ignored silently.
+        raise ValueError(
+            f"load_policy({name!r}): orca_params are ORCA's parameters; allowed: "
+            "orca_params only for 'orca'"
+        )
     config = config or CrowdNavConfig()
     if name == "orca":
         # ORCA has neither a network nor a lookahead: these would be ignored silently.
@@ -85,7 +103,7 @@ def load_policy(
                 )
         from agents.orca import ORCAPolicy
 
-        return ORCAPolicy(config)
+        return ORCAPolicy(config, params=orca_params)
     from agents.networks import CADRLValueNet, SymmetricValueNet, fresh_network
     from agents.value_policy import CADRLPolicy, SACADRLPolicy
     from agents.weights_io import check_slots, load_network

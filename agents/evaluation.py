@@ -37,6 +37,9 @@ from crowdnav_gym.crowd import SupportsVelocities
 from crowdnav_gym.scenarios import Case
 
 _WORKER: dict[str, Any] = {}
+#: The options of :func:`agents.load_policy` that :func:`evaluate` passes on
+#: (``policy_options``); load_policy refuses those that do not apply to the policy.
+POLICY_OPTIONS = ("lookahead_reward", "norm_window", "orca_params")
 
 # What a worker imports to load and run a policy. The forkserver imports them once, so
 # that each pool's workers start in a fraction of a second, not after torch's ~2 s import.
@@ -181,20 +184,22 @@ def evaluate(
     """Table 1 metrics of ``policy`` (a name of :data:`agents.POLICY_NAMES`, a
     :class:`Policy` or any :class:`crowdnav_gym.crowd.Crowd`) over ``cases``; worker
     processes need a policy name. ``TypeError`` for anything else, before any case runs.
-    ``policy_options`` are :func:`agents.load_policy`'s ``lookahead_reward`` and
-    ``norm_window`` for a policy given by name, e.g. ``{"lookahead_reward":
-    {"norm_penalty": -0.1}}``, and ``weights`` its weight file. ``config`` defaults to
-    the default config with the most agents of any case; case i runs with generator seed
-    ``seed + i``, so ``processes`` (worker processes) changes no figure; with
-    ``processes > 1`` a script calls this under ``if __name__ == "__main__":``, since the
-    workers import it (``RuntimeError`` saying so otherwise; :func:`_pool_context`). Returns
+    ``policy_options`` are :func:`agents.load_policy`'s ``lookahead_reward``,
+    ``norm_window`` and ``orca_params`` for a policy given by name, e.g.
+    ``{"lookahead_reward": {"norm_penalty": -0.1}}`` or ``{"orca_params":
+    ORCAParams(time_horizon=2.0, safety_margin=0.1)}``, and ``weights`` its weight file.
+    ``config`` defaults to the default config with the most agents of any case; case i
+    runs with generator seed ``seed + i``, so ``processes`` (worker processes) changes no
+    figure; with ``processes > 1`` a script calls this under ``if __name__ ==
+    "__main__":``, since the workers import it (``RuntimeError`` saying so otherwise;
+    :func:`_pool_context`). Returns
     ``{"policy": name, "summary": metrics.summarize(...), "cases": [per-case dicts]}``."""
     _check_policy(policy)
     options = dict(policy_options or {})
-    unknown = sorted(set(options) - {"lookahead_reward", "norm_window"})
+    unknown = sorted(set(options) - set(POLICY_OPTIONS))
     if unknown:
         raise ValueError(
-            f"evaluate: policy_options {', '.join(unknown)}; allowed: lookahead_reward, norm_window"
+            f"evaluate: policy_options {', '.join(unknown)}; allowed: {', '.join(POLICY_OPTIONS)}"
         )
     if options and not isinstance(policy, str):
         raise ValueError("evaluate: policy_options apply to a policy given by name")

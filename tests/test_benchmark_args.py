@@ -128,7 +128,10 @@ def test_table1_refuses_two_weight_files_for_one_policy(
     assert code == 2 and "--weights sa-cadrl-right: given twice" in err
 
 
-@pytest.mark.parametrize("script", ["benchmarks/table1.py", "benchmarks/norm_tradeoff.py"])
+@pytest.mark.parametrize(
+    "script",
+    ["benchmarks/table1.py", "benchmarks/norm_tradeoff.py", "benchmarks/orca_sensitivity.py"],
+)
 @pytest.mark.parametrize("below", [False, True], ids=["file", "below-a-file"])
 def test_an_out_that_is_a_file_is_refused_before_any_evaluation(
     script: str,

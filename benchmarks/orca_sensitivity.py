@@ -1,0 +1,236 @@
+"""ORCA's Table 1 row across its parameters, on Table 1's cases.
+
+The paper gives ORCA's figures (its Table 1's first rows) but not its parameters. The
+baseline here runs RVO2's (10 m neighbour distance, 10 neighbours, 5 s time horizon)
+with a 0.1 m safety margin added to each radius (:data:`agents.orca.BASELINE_MARGIN`),
+so that ORCA keeps the 0.2 m separation the learned policies are rewarded for. How much
+"below ORCA" means depends on that choice: this benchmark runs ORCA with each time
+horizon and margin asked, on the test sets and seeds of ``benchmarks/table1.py``, and
+prints each row beside the paper's ORCA row.
+
+    python benchmarks/orca_sensitivity.py [--time-horizons 0.5 1 2 5 10]
+        [--margins 0.05 0.1] [--agents 2 4] [--cases 200] [--seed 2017]
+        [--processes 2] [--table1 outputs/table1/table1.json]
+        [--out outputs/orca_sensitivity]
+
+``--table1`` reads the JSON that ``benchmarks/table1.py`` wrote for the same cases and
+seed, and names, for each setting, the learned policies whose average extra time is
+below that ORCA's. The obstacle time horizon stays RVO2's 5 s (Table 1 has no walls).
+Writes ``orca_sensitivity.json`` and ``orca_sensitivity.md`` to ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+from agents import TRAINED_POLICY_NAMES
+from agents.cli import HelpFormatter, description, integer, number
+from agents.evaluation import (
+    TABLE_HEADER,
+    evaluate,
+    markdown_row,
+    out_dir_or_usage_error,
+    write_json,
+)
+from agents.orca import BASELINE_MARGIN
+from crowdnav_gym import scenarios
+from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.orca import ORCAParams
+
+#: The baseline's own setting (time horizon s, margin m), marked in the table.
+OURS = (ORCAParams().time_horizon, BASELINE_MARGIN)
+#: Chen et al., IROS 2017, Table 1, ORCA: extra time avg/75th/90th (s), min separation
+#: 10th/avg (m), per agent count.
+PAPER_ORCA = {
+    2: "0.46 / 0.49 / 0.82 | 0.108 / 0.131",
+    4: "0.86 / 1.14 / 1.80 | 0.106 / 0.125",
+}
+#: The arguments of table1.py that decide its test sets and seeds: a --table1 file run
+#: with others scored other cases.
+SAME_CASES = ("cases", "seed", "plain", "symmetric_fraction")
+BELOW_HEADER = (
+    "| agents | ORCA time horizon (s) | margin (m) | ORCA extra time (s) | "
+    "learned policies below it |\n|---|---|---|---|---|"
+)
+
+
+def label(horizon: float, margin: float) -> str:
+    ours = " (ours)" if (horizon, margin) == OURS else ""
+    return f"ORCA, {horizon:g} s, {margin:g} m{ours}"
+
+
+def learned_times(ap: argparse.ArgumentParser, path: str, args: argparse.Namespace) -> dict:
+    """``{(agents, policy): average extra time}`` from table1.py's JSON at ``path``; a
+    usage error if it cannot be read, or was run on other cases than this run's."""
+    what = f"--table1 {path}"
+    try:
+        record = json.loads(Path(path).read_text())
+        ran, results = record["args"], record["results"]
+    except FileNotFoundError:
+        ap.error(f"{what}: no such file; write it with benchmarks/table1.py --out DIR")
+    except (OSError, ValueError, KeyError, TypeError) as err:
+        ap.error(f"{what}: not a table1.json written by benchmarks/table1.py ({err})")
+    for key in SAME_CASES:
+        if ran.get(key) != getattr(args, key):
+            ap.error(
+                f"{what}: run with {key} {ran.get(key)!r}, this run with {getattr(args, key)!r}; "
+                f"allowed: a table1.json of the same cases ({', '.join(SAME_CASES)} equal)"
+            )
+    times = {}
+    for n in args.agents:
+        for name in TRAINED_POLICY_NAMES:
+            entry = results.get(f"{n}-agents/{name}")
+            if entry is not None:
+                times[n, name] = entry["summary"]["extra_time_avg"]
+    if not times:
+        ap.error(f"{what}: holds no learned policy's row for agents {args.agents}")
+    return times
+
+
+def below(orca_time: float, n: int, times: dict) -> str:
+    """The learned policies of ``times`` at ``n`` agents whose average extra time is
+    below ``orca_time``: "none", or "-" where ``times`` holds no row for ``n`` agents."""
+    ran = {name: t for (m, name), t in times.items() if m == n}
+    names = [name for name, t in ran.items() if t < orca_time]
+    return ", ".join(names) if names else ("none" if ran else "-")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
+    ap.add_argument(
+        "--time-horizons",
+        type=number(0.0, 100.0, lo_open=True, unit="s"),
+        nargs="+",
+        default=[0.5, 1.0, 2.0, 5.0, 10.0],
+        metavar="S",
+        help="ORCA's time horizons to run (s)",
+    )
+    ap.add_argument(
+        "--margins",
+        type=number(0.0, 1.0, unit="m"),
+        nargs="+",
+        default=[0.05, BASELINE_MARGIN],
+        metavar="M",
+        help="safety margins added to each radius (m); 0 lets ORCA drive agents into contact",
+    )
+    ap.add_argument(
+        "--agents", type=integer(2, 200), nargs="+", default=[2, 4], help="agent counts to run"
+    )
+    ap.add_argument(
+        "--cases",
+        type=integer(1, 100_000),
+        default=200,
+        help="random test cases per agent count, each also run reflected in the x-axis",
+    )
+    ap.add_argument(
+        "--seed",
+        type=integer(0, 2**31),
+        default=2017,
+        help="seed of the episodes; each agent count's test set is drawn with seed + agents",
+    )
+    ap.add_argument(
+        "--symmetric-fraction",
+        type=number(0.0, 1.0),
+        default=scenarios.LAB_SYMMETRIC_FRACTION,
+        help="share of random symmetric cases, as in benchmarks/table1.py",
+    )
+    ap.add_argument(
+        "--plain", action="store_true", help="plain random cases, as table1.py's --plain"
+    )
+    ap.add_argument(
+        "--processes", type=integer(1, 256), default=2, help="worker processes for the episodes"
+    )
+    ap.add_argument(
+        "--table1",
+        default=None,
+        metavar="JSON",
+        help="table1.json of benchmarks/table1.py on the same cases, to compare against",
+    )
+    ap.add_argument(
+        "--out",
+        default="outputs/orca_sensitivity",
+        help="folder for orca_sensitivity.json and .md, made if missing",
+    )
+    args = ap.parse_args()
+    # A value named twice would run the same row twice under one JSON key; once each.
+    args.time_horizons = list(dict.fromkeys(args.time_horizons))
+    args.margins = list(dict.fromkeys(args.margins))
+    args.agents = list(dict.fromkeys(args.agents))
+    times = learned_times(ap, args.table1, args) if args.table1 else {}
+    out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
+
+    start = time.perf_counter()
+    results: dict[str, Any] = {}
+    rows, below_rows = [], []
+    print(TABLE_HEADER, flush=True)
+    for n in args.agents:
+        config = CrowdNavConfig(num_agents=n, num_slots=3)
+        cases = scenarios.test_set(
+            args.cases,
+            n,
+            seed=args.seed + n,
+            config=config,
+            interacting=not args.plain,
+            symmetric_fraction=args.symmetric_fraction,
+        )
+        for horizon in args.time_horizons:
+            for margin in args.margins:
+                params = ORCAParams(time_horizon=horizon, safety_margin=margin)
+                res = evaluate(
+                    "orca",
+                    cases,
+                    config,
+                    processes=args.processes,
+                    seed=args.seed,
+                    policy_options={"orca_params": params},
+                )
+                summary = res["summary"]
+                results[f"{n}-agents/time_horizon={horizon:g}/margin={margin:g}"] = summary
+                rows.append(markdown_row(label(horizon, margin), n, summary))
+                print(rows[-1], flush=True)
+                if times:
+                    te = summary["extra_time_avg"]
+                    below_rows.append(
+                        f"| {n} | {horizon:g} | {margin:g} | {te:.2f} | {below(te, n, times)} |"
+                    )
+    seconds = time.perf_counter() - start
+    paper = [f"| {n} | {PAPER_ORCA.get(n, '- | -')} |" for n in args.agents]
+    md = [
+        f"ORCA on {args.cases} cases + reflections per agent count "
+        f"({100 * args.symmetric_fraction:.0f} % symmetric, the rest "
+        f"{'plain' if args.plain else 'interacting'} random), seed {args.seed}, "
+        f"{seconds / 60:.1f} min.",
+        "",
+        TABLE_HEADER,
+        *rows,
+        "",
+        "Paper (Chen et al., IROS 2017, Table 1), ORCA:",
+        "",
+        "| agents | extra time avg / 75th / 90th (s) | min sep 10th / avg (m) |",
+        "|---|---|---|",
+        *paper,
+    ]
+    if times:
+        md += ["", f"Against {args.table1}:", "", BELOW_HEADER, *below_rows]
+    text = "\n".join(md)
+    (out / "orca_sensitivity.md").write_text(text + "\n")
+    write_json(
+        {
+            "args": vars(args),
+            "seconds": seconds,
+            "results": results,
+            "learned_extra_time": {f"{n}-agents/{name}": t for (n, name), t in times.items()},
+        },
+        out / "orca_sensitivity.json",
+    )
+    print()
+    print(text)
+    print(f"\nwrote {out / 'orca_sensitivity.md'} and {out / 'orca_sensitivity.json'}")
+
+
+if __name__ == "__main__":
+    main()
