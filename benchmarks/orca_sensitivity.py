@@ -81,11 +81,15 @@ def learned_times(ap: argparse.ArgumentParser, path: str, args: argparse.Namespa
                 f"allowed: a table1.json of the same cases ({', '.join(SAME_CASES)} equal)"
             )
     times = {}
-    for n in args.agents:
-        for name in TRAINED_POLICY_NAMES:
-            entry = results.get(f"{n}-agents/{name}")
-            if entry is not None:
-                times[n, name] = entry["summary"]["extra_time_avg"]
+    try:
+        for n in args.agents:
+            for name in TRAINED_POLICY_NAMES:
+                entry = results.get(f"{n}-agents/{name}")
+                # null where no case of the row succeeded: no average to compare.
+                if entry is not None and entry["summary"]["extra_time_avg"] is not None:
+                    times[n, name] = float(entry["summary"]["extra_time_avg"])
+    except (AttributeError, KeyError, TypeError, ValueError) as err:
+        ap.error(f"{what}: a row without an average extra time ({err!r})")
     if not times:
         ap.error(f"{what}: holds no learned policy's row for agents {args.agents}")
     return times

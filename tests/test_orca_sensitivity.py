@@ -196,6 +196,7 @@ def test_an_agent_count_the_table1_json_has_no_learned_row_for_shows_a_dash(
         ("other-seed", [], "run with seed 3000, this run with 2017; allowed: a table1.json"),
         ("other-set", ["--plain"], "run with plain False, this run with True"),
         ("no-rows", ["--agents", "3"], "holds no learned policy's row for agents [3]"),
+        ("no-summary", [], "a row without an average extra time (KeyError('summary'))"),
         (None, ["--time-horizons", "0"], "argument --time-horizons: '0'; allowed: (0, 100] s"),
         (None, ["--margins", "-0.1"], "argument --margins: '-0.1'; allowed: [0, 1] m"),
     ],
@@ -210,6 +211,10 @@ def test_bad_arguments_are_refused_before_any_episode(
         _table1_json(table1, seed=3000)
     elif setup in ("other-set", "no-rows"):
         _table1_json(table1)
+    elif setup == "no-summary":
+        record = json.loads(_table1_json(table1).read_text())
+        record["results"]["2-agents/cadrl"] = {"seconds": 1.0}
+        table1.write_text(json.dumps(record))
     if setup is not None:
         args = [*args, "--table1", str(table1)]
     monkeypatch.chdir(tmp_path)
@@ -218,3 +223,18 @@ def test_bad_arguments_are_refused_before_any_episode(
     assert stop.value.code == 2
     assert message in capsys.readouterr().err
     assert fake_runs["evaluate"] == [] and not (tmp_path / "out").exists()
+
+
+def test_a_learned_row_with_no_average_is_left_out(fake_runs, tmp_path, monkeypatch, capsys):
+    """A row none of whose cases succeeded has a null average in its JSON: it is below no
+    ORCA setting, and not listed."""
+    table1 = _table1_json(tmp_path / "table1.json")
+    record = json.loads(table1.read_text())
+    record["results"]["2-agents/sa-cadrl-left"] = {"summary": {"extra_time_avg": None}}
+    table1.write_text(json.dumps(record))
+    args = ["--agents", "2", "--time-horizons", "10", "--margins", "0.1", "--table1", str(table1)]
+    _run(*args, "--out", str(tmp_path), monkeypatch=monkeypatch, capsys=capsys)
+    found = json.loads((tmp_path / "orca_sensitivity.json").read_text())
+    assert "2-agents/sa-cadrl-left" not in found["learned_extra_time"]
+    md = (tmp_path / "orca_sensitivity.md").read_text()
+    assert md.splitlines()[-1] == "| 2 | 10 | 0.1 | 1.10 | cadrl, sa-cadrl-none, sa-cadrl-right |"
