@@ -238,3 +238,32 @@ def test_a_learned_row_with_no_average_is_left_out(fake_runs, tmp_path, monkeypa
     assert "2-agents/sa-cadrl-left" not in found["learned_extra_time"]
     md = (tmp_path / "orca_sensitivity.md").read_text()
     assert md.splitlines()[-1] == "| 2 | 10 | 0.1 | 1.10 | cadrl, sa-cadrl-none, sa-cadrl-right |"
+
+
+def test_plain_cases_a_value_named_twice_and_a_tie_with_orca(
+    fake_runs, tmp_path, monkeypatch, capsys
+):
+    """--plain draws plain random cases, as table1.py's --plain; a margin named twice runs
+    once; a learned policy exactly as quick as ORCA is not below it. 2 s at 0.1 m gives
+    0.201 + 0.1 = 0.301 s: the table1 row set to that is left out."""
+    table1 = _table1_json(tmp_path / "table1.json", plain=True)
+    record = json.loads(table1.read_text())
+    record["results"]["2-agents/cadrl"]["summary"]["extra_time_avg"] = 0.201 + 0.1
+    table1.write_text(json.dumps(record))
+    args = ["--plain", "--agents", "2", "--time-horizons", "2", "--margins", "0.1", "0.1"]
+    _run(
+        *args,
+        "--table1",
+        str(table1),
+        "--out",
+        str(tmp_path),
+        monkeypatch=monkeypatch,
+        capsys=capsys,
+    )
+    assert fake_runs["test_set"] == [(200, 2, 2019, False, {"symmetric_fraction": 0.3})]
+    assert len(fake_runs["evaluate"]) == 1
+    md = (tmp_path / "orca_sensitivity.md").read_text()
+    assert md.startswith(
+        "ORCA on 200 cases + reflections per agent count (30 % symmetric, the rest plain random)"
+    )
+    assert md.splitlines()[-1] == "| 2 | 2 | 0.1 | 0.30 | sa-cadrl-none |"
