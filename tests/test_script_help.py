@@ -105,3 +105,28 @@ def test_plot_training_writes_to_outputs_by_default_not_the_shipped_figure(
     assert capsys.readouterr().out.strip() == f"wrote {out}"
     assert (tmp_path / out).stat().st_size > 1000
     assert shipped.stat().st_mtime_ns == before
+
+
+#: A script named in the docs and the words after it, up to the end of its code span or
+#: line (a shell line continued with a backslash included).
+_DOC_COMMAND = re.compile(r"((?:examples|benchmarks)/\w+\.py)([^`\n]*(?:\\\n[^`\n]*)*)")
+
+
+def test_every_flag_the_docs_give_a_script_is_one_it_takes(helps) -> None:
+    """The README and docs/ quote commands to copy; a flag renamed or dropped in a
+    script would leave them failing with argparse's "unrecognized arguments"."""
+    docs = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
+    wrong, seen = [], 0
+    for doc in docs:
+        for match in _DOC_COMMAND.finditer(doc.read_text()):
+            script, words = match.group(1), match.group(2).replace("\\\n", " ")
+            if script not in helps:
+                wrong.append(f"{doc.name}: {script} does not exist")
+                continue
+            known = set(re.findall(r"--[a-z][a-z0-9-]*", helps[script].stdout))
+            for flag in re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", words):
+                seen += 1
+                if flag not in known:
+                    wrong.append(f"{doc.name}: {script} {flag}")
+    assert seen >= 15  # the docs' commands were found
+    assert not wrong, wrong
