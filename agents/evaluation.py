@@ -28,10 +28,11 @@ import numpy as np
 
 from agents import POLICY_NAMES, load_policy
 from agents.base import Policy
+from agents.cli import integer, number
 from agents.json_records import write_json  # noqa: F401  (the scripts' JSON writer)
 from agents.paths import file_in_the_way
 from agents.rollout import simulate
-from crowdnav_gym import metrics
+from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import CrowdNavConfig, is_integer
 from crowdnav_gym.crowd import SupportsVelocities
 from crowdnav_gym.scenarios import Case
@@ -282,6 +283,57 @@ def evaluate(
         "summary": metrics.summarize(per_case),
         "cases": [asdict(m) for m in per_case],
     }
+
+
+def add_table1_set_arguments(ap: argparse.ArgumentParser) -> None:
+    """The arguments that choose Table 1's test sets and run their episodes, shared by the
+    scripts that score on them (``benchmarks/table1.py``, ``orca_sensitivity.py``):
+    ``--cases``, ``--agents``, ``--processes``, ``--seed``, ``--plain`` and
+    ``--symmetric-fraction``; :func:`table1_cases` draws a set from them."""
+    ap.add_argument(
+        "--cases",
+        type=integer(1, 100_000),
+        default=200,
+        help="random test cases per agent count, each also run reflected in the x-axis",
+    )
+    ap.add_argument(
+        "--agents", type=integer(2, 200), nargs="+", default=[2, 4], help="agent counts to run"
+    )
+    ap.add_argument(
+        "--processes", type=integer(1, 256), default=2, help="worker processes for the episodes"
+    )
+    ap.add_argument(
+        "--seed",
+        type=integer(0, 2**31),
+        default=2017,
+        help="seed of the episodes; each agent count's test set is drawn with seed + agents",
+    )
+    ap.add_argument(
+        "--plain",
+        action="store_true",
+        help="plain random cases instead of interacting ones (see "
+        "crowdnav_gym.scenarios.random_case)",
+    )
+    ap.add_argument(
+        "--symmetric-fraction",
+        type=number(0.0, 1.0),
+        default=scenarios.LAB_SYMMETRIC_FRACTION,
+        help="share of random symmetric cases; the default is the lab's generator's",
+    )
+
+
+def table1_cases(args: argparse.Namespace, num_agents: int, config: CrowdNavConfig) -> list[Case]:
+    """The test set of ``num_agents`` agents that :func:`add_table1_set_arguments`'
+    ``args`` choose: ``--cases`` cases drawn with seed ``--seed`` + ``num_agents``,
+    interacting unless ``--plain``, with ``--symmetric-fraction`` symmetric ones."""
+    return scenarios.test_set(
+        args.cases,
+        num_agents,
+        seed=args.seed + num_agents,
+        config=config,
+        interacting=not args.plain,
+        symmetric_fraction=args.symmetric_fraction,
+    )
 
 
 # The benchmark scripts' checks of their input, shared here rather than copied into each

@@ -28,16 +28,17 @@ from pathlib import Path
 from typing import Any
 
 from agents import TRAINED_POLICY_NAMES
-from agents.cli import HelpFormatter, description, integer, number
+from agents.cli import HelpFormatter, description, number
 from agents.evaluation import (
     TABLE_HEADER,
+    add_table1_set_arguments,
     evaluate,
     markdown_row,
     out_dir_or_usage_error,
+    table1_cases,
     write_json,
 )
 from agents.orca import BASELINE_MARGIN
-from crowdnav_gym import scenarios
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.orca import ORCAParams
 
@@ -121,33 +122,8 @@ def main() -> None:
         metavar="M",
         help="safety margins added to each radius (m); 0 lets ORCA drive agents into contact",
     )
-    ap.add_argument(
-        "--agents", type=integer(2, 200), nargs="+", default=[2, 4], help="agent counts to run"
-    )
-    ap.add_argument(
-        "--cases",
-        type=integer(1, 100_000),
-        default=200,
-        help="random test cases per agent count, each also run reflected in the x-axis",
-    )
-    ap.add_argument(
-        "--seed",
-        type=integer(0, 2**31),
-        default=2017,
-        help="seed of the episodes; each agent count's test set is drawn with seed + agents",
-    )
-    ap.add_argument(
-        "--symmetric-fraction",
-        type=number(0.0, 1.0),
-        default=scenarios.LAB_SYMMETRIC_FRACTION,
-        help="share of random symmetric cases, as in benchmarks/table1.py",
-    )
-    ap.add_argument(
-        "--plain", action="store_true", help="plain random cases, as table1.py's --plain"
-    )
-    ap.add_argument(
-        "--processes", type=integer(1, 256), default=2, help="worker processes for the episodes"
-    )
+    # Table 1's own test sets and seeds, so that a table1.json can be set beside them.
+    add_table1_set_arguments(ap)
     ap.add_argument(
         "--table1",
         default=None,
@@ -173,14 +149,7 @@ def main() -> None:
     print(TABLE_HEADER, flush=True)
     for n in args.agents:
         config = CrowdNavConfig(num_agents=n, num_slots=3)
-        cases = scenarios.test_set(
-            args.cases,
-            n,
-            seed=args.seed + n,
-            config=config,
-            interacting=not args.plain,
-            symmetric_fraction=args.symmetric_fraction,
-        )
+        cases = table1_cases(args, n, config)
         for horizon in args.time_horizons:
             for margin in args.margins:
                 params = ORCAParams(time_horizon=horizon, safety_margin=margin)

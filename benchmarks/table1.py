@@ -30,16 +30,18 @@ import time
 from pathlib import Path
 
 import agents
-from agents.cli import HelpFormatter, description, integer, number
+from agents.cli import HelpFormatter, description
 from agents.evaluation import (
     TABLE_HEADER,
+    add_table1_set_arguments,
     evaluate,
     load_policy_or_usage_error,
     markdown_row,
     out_dir_or_usage_error,
+    table1_cases,
     write_json,
 )
-from crowdnav_gym import metrics, scenarios
+from crowdnav_gym import metrics
 from crowdnav_gym.config import CrowdNavConfig
 
 LABELS = {
@@ -118,38 +120,9 @@ def _weights(ap: argparse.ArgumentParser, pairs: list[str]) -> dict[str, str]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
-    ap.add_argument(
-        "--cases",
-        type=integer(1, 100_000),
-        default=200,
-        help="random test cases per agent count, each also run reflected in the x-axis",
-    )
-    ap.add_argument(
-        "--agents", type=integer(2, 200), nargs="+", default=[2, 4], help="agent counts to run"
-    )
-    ap.add_argument(
-        "--processes", type=integer(1, 256), default=2, help="worker processes for the episodes"
-    )
-    ap.add_argument(
-        "--seed",
-        type=integer(0, 2**31),
-        default=2017,
-        help="seed of the episodes; each agent count's test set is drawn with seed + agents",
-    )
+    add_table1_set_arguments(ap)
     ap.add_argument(
         "--out", default="outputs/table1", help="folder for table1.json and .md, made if missing"
-    )
-    ap.add_argument(
-        "--plain",
-        action="store_true",
-        help="plain random cases instead of interacting ones (see "
-        "crowdnav_gym.scenarios.random_case)",
-    )
-    ap.add_argument(
-        "--symmetric-fraction",
-        type=number(0.0, 1.0),
-        default=scenarios.LAB_SYMMETRIC_FRACTION,
-        help="share of random symmetric cases; the default is the lab's generator's",
     )
     ap.add_argument(
         "--policies",
@@ -187,14 +160,7 @@ def main() -> None:
     start = time.perf_counter()
     print(TABLE_HEADER, flush=True)  # the rows follow as they are measured
     for n, config in configs.items():
-        cases = scenarios.test_set(
-            args.cases,
-            n,
-            seed=args.seed + n,
-            config=config,
-            interacting=not args.plain,
-            symmetric_fraction=args.symmetric_fraction,
-        )
+        cases = table1_cases(args, n, config)
         for name in args.policies:
             path = weights.get(name)
             if name != "orca" and path is None and not agents.weights_path(name).exists():

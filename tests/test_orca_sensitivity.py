@@ -57,8 +57,9 @@ def _run(*args: str, monkeypatch: pytest.MonkeyPatch, capsys) -> str:
     return capsys.readouterr().out
 
 
-def _table1_json(path: Path, **args) -> Path:
-    """A table1.json as benchmarks/table1.py writes it, with hand-set extra times."""
+def _table1_json(path: Path, rows: dict | None = None, **args) -> Path:
+    """A table1.json as benchmarks/table1.py writes it, with hand-set extra times; its
+    ``rows`` replace those of the same key, and ``args`` the arguments it records."""
     ran = {"cases": 200, "seed": 2017, "plain": False, "symmetric_fraction": 0.3, **args}
     times = {
         "2-agents/orca": 0.30,
@@ -69,8 +70,17 @@ def _table1_json(path: Path, **args) -> Path:
         "4-agents/sa-cadrl-right": 0.68,
     }
     results = {k: {"summary": {"extra_time_avg": t}} for k, t in times.items()}
+    results.update(rows or {})
     path.write_text(json.dumps({"args": ran, "seconds": 1.0, "results": results}))
     return path
+
+
+def _against(table1: Path, *args: str, out: Path, monkeypatch, capsys) -> tuple[dict, str]:
+    """The script run with ``args`` and ``--table1 table1``, writing to ``out``: the JSON
+    and markdown it wrote."""
+    _run(*args, "--table1", str(table1), "--out", str(out), monkeypatch=monkeypatch, capsys=capsys)
+    found = json.loads((out / "orca_sensitivity.json").read_text())
+    return found, (out / "orca_sensitivity.md").read_text()
 
 
 def test_the_defaults_run_ten_settings_on_table1s_cases_and_seeds(
@@ -131,16 +141,7 @@ def test_with_a_table1_json_it_names_the_learned_policies_below_each_setting(
     cadrl's 0.41 s and below rh's 0.68 s. No 4-agent none row: it is not listed."""
     table1 = _table1_json(tmp_path / "table1.json")
     args = ["--time-horizons", "1", "10", "2", "--margins", "0.1", "0.05", "--processes", "1"]
-    _run(
-        *args,
-        "--table1",
-        str(table1),
-        "--out",
-        str(tmp_path),
-        monkeypatch=monkeypatch,
-        capsys=capsys,
-    )
-    found = json.loads((tmp_path / "orca_sensitivity.json").read_text())
+    found, md = _against(table1, *args, out=tmp_path, monkeypatch=monkeypatch, capsys=capsys)
     assert found["learned_extra_time"] == {
         "2-agents/cadrl": 0.26,
         "2-agents/sa-cadrl-none": 0.27,
@@ -148,7 +149,6 @@ def test_with_a_table1_json_it_names_the_learned_policies_below_each_setting(
         "4-agents/cadrl": 0.41,
         "4-agents/sa-cadrl-right": 0.68,
     }
-    md = (tmp_path / "orca_sensitivity.md").read_text()
     block = md.split(f"Against {table1}:\n\n")[1].splitlines()
     assert block == [
         "| agents | ORCA time horizon (s) | margin (m) | ORCA extra time (s) | "
@@ -174,16 +174,7 @@ def test_an_agent_count_the_table1_json_has_no_learned_row_for_shows_a_dash(
 ):
     table1 = _table1_json(tmp_path / "table1.json")
     args = ["--agents", "2", "3", "--time-horizons", "5", "--margins", "0.1"]
-    _run(
-        *args,
-        "--table1",
-        str(table1),
-        "--out",
-        str(tmp_path),
-        monkeypatch=monkeypatch,
-        capsys=capsys,
-    )
-    md = (tmp_path / "orca_sensitivity.md").read_text()
+    _, md = _against(table1, *args, out=tmp_path, monkeypatch=monkeypatch, capsys=capsys)
     assert md.splitlines()[-1] == "| 3 | 5 | 0.1 | 0.90 | - |"
     assert "| 3 | - | - |" in md  # the paper has no 3-agent ORCA row
 
@@ -212,9 +203,7 @@ def test_bad_arguments_are_refused_before_any_episode(
     elif setup in ("other-set", "no-rows"):
         _table1_json(table1)
     elif setup == "no-summary":
-        record = json.loads(_table1_json(table1).read_text())
-        record["results"]["2-agents/cadrl"] = {"seconds": 1.0}
-        table1.write_text(json.dumps(record))
+        _table1_json(table1, rows={"2-agents/cadrl": {"seconds": 1.0}})
     if setup is not None:
         args = [*args, "--table1", str(table1)]
     monkeypatch.chdir(tmp_path)
@@ -228,15 +217,11 @@ def test_bad_arguments_are_refused_before_any_episode(
 def test_a_learned_row_with_no_average_is_left_out(fake_runs, tmp_path, monkeypatch, capsys):
     """A row none of whose cases succeeded has a null average in its JSON: it is below no
     ORCA setting, and not listed."""
-    table1 = _table1_json(tmp_path / "table1.json")
-    record = json.loads(table1.read_text())
-    record["results"]["2-agents/sa-cadrl-left"] = {"summary": {"extra_time_avg": None}}
-    table1.write_text(json.dumps(record))
-    args = ["--agents", "2", "--time-horizons", "10", "--margins", "0.1", "--table1", str(table1)]
-    _run(*args, "--out", str(tmp_path), monkeypatch=monkeypatch, capsys=capsys)
-    found = json.loads((tmp_path / "orca_sensitivity.json").read_text())
+    failed = {"2-agents/sa-cadrl-left": {"summary": {"extra_time_avg": None}}}
+    table1 = _table1_json(tmp_path / "table1.json", rows=failed)
+    args = ["--agents", "2", "--time-horizons", "10", "--margins", "0.1"]
+    found, md = _against(table1, *args, out=tmp_path, monkeypatch=monkeypatch, capsys=capsys)
     assert "2-agents/sa-cadrl-left" not in found["learned_extra_time"]
-    md = (tmp_path / "orca_sensitivity.md").read_text()
     assert md.splitlines()[-1] == "| 2 | 10 | 0.1 | 1.10 | cadrl, sa-cadrl-none, sa-cadrl-right |"
 
 
@@ -246,23 +231,12 @@ def test_plain_cases_a_value_named_twice_and_a_tie_with_orca(
     """--plain draws plain random cases, as table1.py's --plain; a margin named twice runs
     once; a learned policy exactly as quick as ORCA is not below it. 2 s at 0.1 m gives
     0.201 + 0.1 = 0.301 s: the table1 row set to that is left out."""
-    table1 = _table1_json(tmp_path / "table1.json", plain=True)
-    record = json.loads(table1.read_text())
-    record["results"]["2-agents/cadrl"]["summary"]["extra_time_avg"] = 0.201 + 0.1
-    table1.write_text(json.dumps(record))
+    level = {"2-agents/cadrl": {"summary": {"extra_time_avg": 0.201 + 0.1}}}
+    table1 = _table1_json(tmp_path / "table1.json", rows=level, plain=True)
     args = ["--plain", "--agents", "2", "--time-horizons", "2", "--margins", "0.1", "0.1"]
-    _run(
-        *args,
-        "--table1",
-        str(table1),
-        "--out",
-        str(tmp_path),
-        monkeypatch=monkeypatch,
-        capsys=capsys,
-    )
+    _, md = _against(table1, *args, out=tmp_path, monkeypatch=monkeypatch, capsys=capsys)
     assert fake_runs["test_set"] == [(200, 2, 2019, False, {"symmetric_fraction": 0.3})]
     assert len(fake_runs["evaluate"]) == 1
-    md = (tmp_path / "orca_sensitivity.md").read_text()
     assert md.startswith(
         "ORCA on 200 cases + reflections per agent count (30 % symmetric, the rest plain random)"
     )
