@@ -336,6 +336,16 @@ def table1_cases(args: argparse.Namespace, num_agents: int, config: CrowdNavConf
     )
 
 
+def table1_set_description(args: argparse.Namespace, seconds: float) -> str:
+    """How the sets of :func:`table1_cases` were drawn and how long the run took, the
+    tail of a results file's first line."""
+    kind = "plain" if args.plain else "interacting"
+    return (
+        f"{args.cases} cases + reflections per agent count ({100 * args.symmetric_fraction:.0f} "
+        f"% symmetric, the rest {kind} random), seed {args.seed}, {seconds / 60:.1f} min."
+    )
+
+
 # The benchmark scripts' checks of their input, shared here rather than copied into each
 # script: each turns input that would fail only after minutes of work into an argparse
 # usage error (exit code 2) that names the argument, before that work starts.

@@ -36,6 +36,7 @@ from agents.evaluation import (
     markdown_row,
     out_dir_or_usage_error,
     table1_cases,
+    table1_set_description,
     write_json,
 )
 from agents.orca import BASELINE_MARGIN
@@ -173,10 +174,7 @@ def main() -> None:
     seconds = time.perf_counter() - start
     paper = [f"| {n} | {PAPER_ORCA.get(n, '- | -')} |" for n in args.agents]
     md = [
-        f"ORCA on {args.cases} cases + reflections per agent count "
-        f"({100 * args.symmetric_fraction:.0f} % symmetric, the rest "
-        f"{'plain' if args.plain else 'interacting'} random), seed {args.seed}, "
-        f"{seconds / 60:.1f} min.",
+        f"ORCA on {table1_set_description(args, seconds)}",
         "",
         TABLE_HEADER,
         *rows,

@@ -39,6 +39,7 @@ from agents.evaluation import (
     markdown_row,
     out_dir_or_usage_error,
     table1_cases,
+    table1_set_description,
     write_json,
 )
 from crowdnav_gym import metrics
@@ -188,10 +189,7 @@ def main() -> None:
     seconds = time.perf_counter() - start
     md = "\n".join(
         [
-            f"Ours: {args.cases} cases + reflections per agent count "
-            f"({100 * args.symmetric_fraction:.0f} % symmetric, the rest "
-            f"{'plain' if args.plain else 'interacting'} random), seed {args.seed}, "
-            f"{seconds / 60:.1f} min.",
+            f"Ours: {table1_set_description(args, seconds)}",
             "",
             TABLE_HEADER,
             *rows,
