@@ -94,6 +94,13 @@ class ValueNetPolicy(BasePolicy):
         )
         if network not in NETWORKS:
             raise ValueError(f"network {network!r}; allowed: {' | '.join(NETWORKS)}")
+        if lr_schedule is not None and not callable(lr_schedule):
+            # A number here would be dropped for the 1e-3 default without a word.
+            raise ValueError(
+                f"ValueNetPolicy: lr_schedule {lr_schedule!r}; allowed: None (rate 1e-3) or "
+                "SB3's schedule, a function of the progress remaining (e.g. lambda _: 3e-4); "
+                "with VLearning give learning_rate instead"
+            )
         if isinstance(config, dict):
             config = CrowdNavConfig.from_kwargs(**config)
         self.config = config or CrowdNavConfig()
@@ -226,10 +233,13 @@ class ValueNetPolicy(BasePolicy):
             raise
         except Exception as e:  # truncated, corrupt or foreign files fail in many ways
             raise ValueError(f"{path}: not a saved ValueNetPolicy ({e})") from e
-        if "horizon_distance" not in data:
-            data = {**LEGACY_LOOKAHEAD, **data}
-        model = cls(**data)
-        model.load_state_dict(state)
+        try:
+            if "horizon_distance" not in data:
+                data = {**LEGACY_LOOKAHEAD, **data}
+            model = cls(**data)
+            model.load_state_dict(state)
+        except (TypeError, RuntimeError) as e:  # another policy's file, or a broken one
+            raise ValueError(f"{path}: not a saved ValueNetPolicy ({e})") from e
         return model.to(device)
 
     def sync_target(self) -> None:
