@@ -513,3 +513,61 @@ def test_orca_policy_keeps_its_safety_margin() -> None:
     js = _joint_state({DG: 5.0, VPREF: 1.0, R: 0.3}, [ahead], 1)
     vel = agents.load_policy("orca", config).goal_frame_velocities(js[None])
     np.testing.assert_allclose(vel, [[0.02, 0.0]], atol=1e-12)
+
+
+# --- the line-by-line re-solve -------------------------------------------------------
+
+#: Three walls and four agents of different max speeds, obstacles looked at 1 s ahead.
+#: Agent 1 heads into the first wall between agents 0 and 2, whose lines with it and the
+#: wall's leave it no velocity (fallback); it sees that wall's edge only. Agent 3 stands
+#: in a corner, 0.5 m from its wall at y = -4 (its nearest obstacle, listed first) and
+#: 0.6 m from the one at x = 3, over 3.5 m from the others (beyond the 2 m neighbour
+#: distance, so its agent lines are padding). It heads for the second wall, which
+#: allows (0.6 - 0.3) / 1 s = 0.3 m/s towards it, and away from the first: on that line,
+#: the point nearest its preferred (-1, 0.6) within its 0.5 m/s is (-0.3, 0.4).
+_RESOLVE_SCENE = (
+    np.array([[-0.9, 0.0], [0.0, 0.4], [0.9, 0.1], [3.6, -3.5]]),
+    np.array([[1.0, 0.0], [0.0, 0.8], [-1.0, 0.0], [0.0, 0.0]]),
+    0.3,
+    np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [-1.0, 0.6]]),
+    np.array([1.0, 0.8, 1.2, 0.5]),
+    DT,
+    ORCAParams(neighbor_dist=2.0, time_horizon_obst=1.0),
+    [
+        np.array([[-2.0, 1.0], [2.0, 1.0]]),
+        np.array([[3.0, -1.0], [3.0, -4.0]]),
+        np.array([[3.0, -4.0], [6.0, -4.0]]),
+    ],
+)
+
+
+@pytest.mark.parametrize("unsettled", [1, 3])
+def test_an_agent_the_vectorised_solver_leaves_unsettled_gets_the_reference_answer(
+    unsettled: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The vectorised solver may leave an agent unsettled (rounding trouble in the
+    fallback, too rare to meet in a test scene): that agent is re-solved line by line,
+    from its own valid lines, obstacle lines counted, its preferred velocity and max
+    speed, and marked in ``info.reference``. Marked here by hand, with a wrong answer
+    left in its place, it gets what the vectorised solver gives when it is exact."""
+    import crowdnav_gym.orca as orca_module
+
+    want, settled = orca_velocities(*_RESOLVE_SCENE)
+    assert settled.fallback.tolist() == [False, True, False, False]
+    assert settled.num_obstacle_lines.tolist() == [1, 1, 1, 2]
+    np.testing.assert_allclose(want[3], [-0.3, 0.4], rtol=0, atol=1e-12)
+    real_solve = orca_module.solve
+
+    def leave_unsettled(P, D, n_obst, opt, R):
+        new, fallback, _ = real_solve(P, D, n_obst, opt, R)
+        new = new.copy()
+        new[unsettled] = 99 + 99j
+        exact = np.ones(len(opt), dtype=bool)
+        exact[unsettled] = False
+        return new, fallback, exact
+
+    monkeypatch.setattr(orca_module, "solve", leave_unsettled)
+    got, info = orca_velocities(*_RESOLVE_SCENE)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    assert np.flatnonzero(info.reference).tolist() == [unsettled]
+    assert info.fallback.tolist() == settled.fallback.tolist()
