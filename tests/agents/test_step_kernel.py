@@ -102,6 +102,12 @@ def test_the_kernel_finds_the_same_free_runs_and_values_as_numpy(norm, slots, mo
     compiled, numpy = numpy_only(monkeypatch, lambda: la.free_run_values(nxt))
     assert same(compiled[0], numpy[0]) and same(compiled[1], numpy[1])
     assert 0.2 < compiled[0].mean() < 0.95  # free runs and others
+    # With the R_norm kernel alone (an install whose step kernel failed to build), the
+    # clearance is numpy's and the norm's sets along the run the kernel's.
+    with monkeypatch.context() as m:
+        m.setattr(lookahead, "_step_kernel", None)
+        norm_kernel_only = la.free_run_values(nxt)
+    assert same(norm_kernel_only[0], numpy[0]) and same(norm_kernel_only[1], numpy[1])
     # One row of states at once (the network's asks), and a batch where no run starts
     # clear.
     row = nxt[3]
