@@ -338,3 +338,41 @@ def test_a_file_that_holds_no_value_net_policy_is_refused_naming_it(
     path = make_file(tmp_path)
     with pytest.raises(ValueError, match=f"^{re.escape(str(path))}: not a saved ValueNetPolicy"):
         ValueNetPolicy.load(str(path))
+
+
+# -- the experience sets across a save and a load with another experience_size -------------
+def _saved_with_a_full_set(tmp_path: Path) -> tuple[Path, gym.Env]:
+    """A model whose E (room for 5) took pairs valued 1 ... 7, saved: E holds 6, 7, 3, 4,
+    5 in its slots and replaces slot 2 next, so the pairs oldest first are 3 ... 7."""
+    env = gym.make("CrowdNav-v0", num_agents=2, num_slots=1)
+    model = VLearning("ValueNetPolicy", env, init_cases=0, experience_size=5)
+    dim = model.experience.states.shape[1]
+    values = np.arange(1.0, 8.0)
+    model.experience.add(np.repeat(values[:, None], dim, axis=1), values)
+    assert model.experience.values.tolist() == [6.0, 7.0, 3.0, 4.0, 5.0]
+    path = tmp_path / "model.zip"
+    model.save(path)
+    return path, env
+
+
+def test_a_full_set_loaded_into_less_room_keeps_its_newest_pairs(tmp_path: Path) -> None:
+    """Room for 3: the newest three, 5, 6 and 7, added oldest first (3 ... 7 into 3
+    slots: 6 and 7 land in slots 0 and 1), so that 5 is the next to go, as it would
+    have been."""
+    path, env = _saved_with_a_full_set(tmp_path)
+    loaded = VLearning.load(path, env=env, experience_size=3)
+    e = loaded.experience
+    assert (e.capacity, len(e)) == (3, 3)
+    assert e.values.tolist() == [6.0, 7.0, 5.0] and e.states[:, 0].tolist() == [6.0, 7.0, 5.0]
+    e.add(np.full((1, e.states.shape[1]), 8.0), np.array([8.0]))
+    assert e.values.tolist() == [6.0, 7.0, 8.0]
+
+
+def test_a_full_set_loaded_into_more_room_lies_oldest_first(tmp_path: Path) -> None:
+    """Room for 10: 3 ... 7 in slots 0-4, and the next pair goes to slot 5."""
+    path, env = _saved_with_a_full_set(tmp_path)
+    e = VLearning.load(path, env=env, experience_size=10).experience
+    assert (e.capacity, len(e)) == (10, 5)
+    assert e.values[:5].tolist() == [3.0, 4.0, 5.0, 6.0, 7.0]
+    e.add(np.full((1, e.states.shape[1]), 8.0), np.array([8.0]))
+    assert e.values[:6].tolist() == [3.0, 4.0, 5.0, 6.0, 7.0, 8.0]
