@@ -229,16 +229,13 @@ class ValueNetPolicy(BasePolicy):
         try:
             saved = torch.load(path, map_location=device, weights_only=False)
             data, state = saved["data"], saved["state_dict"]
-        except FileNotFoundError:
-            raise
-        except Exception as e:  # truncated, corrupt or foreign files fail in many ways
-            raise ValueError(f"{path}: not a saved ValueNetPolicy ({e})") from e
-        try:
             if "horizon_distance" not in data:
                 data = {**LEGACY_LOOKAHEAD, **data}
             model = cls(**data)
             model.load_state_dict(state)
-        except (TypeError, RuntimeError) as e:  # another policy's file, or a broken one
+        except FileNotFoundError:
+            raise
+        except Exception as e:  # truncated, corrupt, broken or another policy's files
             raise ValueError(f"{path}: not a saved ValueNetPolicy ({e})") from e
         return model.to(device)
 
