@@ -285,6 +285,23 @@ def evaluate(
     }
 
 
+#: Chen et al., IROS 2017, Table 1, as printed, per (agents, policy): extra time
+#: avg/75th/90th, min sep 10th/avg, passing, crossing, overtaking [left / right] %. The
+#: benchmarks print it beside their own figures (table1.py, orca_sensitivity.py).
+PAPER = {
+    (2, "orca"): "0.46 / 0.49 / 0.82 | 0.108 / 0.131 | 45 / 55 | 51 / 49 | 50 / 50",
+    (2, "cadrl"): "0.25 / 0.30 / 0.47 | 0.153 / 0.189 | 37 / 63 | 38 / 62 | 43 / 57",
+    (2, "sa-cadrl-none"): "0.27 / 0.28 / 0.54 | 0.169 / 0.189 | 10 / 90 | 32 / 68 | 63 / 37",
+    (2, "sa-cadrl-left"): "0.30 / 0.36 / 0.67 | 0.163 / 0.192 | 98 / 2 | 85 / 15 | 86 / 14",
+    (2, "sa-cadrl-right"): "0.31 / 0.38 / 0.69 | 0.168 / 0.199 | 2 / 98 | 15 / 85 | 17 / 83",
+    (4, "orca"): "0.86 / 1.14 / 1.80 | 0.106 / 0.125 | 46 / 54 | 50 / 50 | 48 / 52",
+    (4, "cadrl"): "0.41 / 0.54 / 0.76 | 0.096 / 0.173 | 31 / 69 | 41 / 59 | 46 / 54",
+    (4, "sa-cadrl-none"): "0.44 / 0.63 / 0.85 | 0.162 / 0.183 | 33 / 67 | 33 / 67 | 62 / 38",
+    (4, "sa-cadrl-left"): "0.49 / 0.69 / 1.00 | 0.155 / 0.178 | 83 / 17 | 67 / 33 | 73 / 27",
+    (4, "sa-cadrl-right"): "0.46 / 1.63 / 1.02 | 0.155 / 0.180 | 12 / 88 | 29 / 71 | 30 / 70",
+}
+
+
 def add_table1_set_arguments(ap: argparse.ArgumentParser) -> None:
     """The arguments that choose Table 1's test sets and run their episodes, shared by the
     scripts that score on them (``benchmarks/table1.py``, ``orca_sensitivity.py``):

@@ -30,6 +30,7 @@ from typing import Any
 from agents import TRAINED_POLICY_NAMES
 from agents.cli import HelpFormatter, description, number
 from agents.evaluation import (
+    PAPER,
     TABLE_HEADER,
     add_table1_set_arguments,
     evaluate,
@@ -45,11 +46,10 @@ from crowdnav_gym.orca import ORCAParams
 
 #: The baseline's own setting (time horizon s, margin m), marked in the table.
 OURS = (ORCAParams().time_horizon, BASELINE_MARGIN)
-#: Chen et al., IROS 2017, Table 1, ORCA: extra time avg/75th/90th (s), min separation
-#: 10th/avg (m), per agent count.
+#: The paper's ORCA rows: extra time avg/75th/90th (s), min separation 10th/avg (m), per
+#: agent count (its Table 1 has 2 and 4).
 PAPER_ORCA = {
-    2: "0.46 / 0.49 / 0.82 | 0.108 / 0.131",
-    4: "0.86 / 1.14 / 1.80 | 0.106 / 0.125",
+    n: " | ".join(cells.split(" | ")[:2]) for (n, name), cells in PAPER.items() if name == "orca"
 }
 #: The arguments of table1.py that decide its test sets and seeds: a --table1 file run
 #: with others scored other cases.
