@@ -218,6 +218,14 @@ def _parse_training_state(
                 f"{tuple(states.shape)} with {len(values)} values; the model's joint states "
                 f"have {e_set.states.shape[1]} values"
             )
+        if not (n <= capacity and 0 <= nxt < capacity and (n == capacity or nxt == n)):
+            # Restoring it would fail in numpy's broadcasting, or add pairs over others.
+            raise ValueError(
+                f"VLearning.load: {name} holds experience {what} ('{key}') of {n} pairs "
+                f"with capacity {capacity} and next slot {nxt}; allowed: at most capacity "
+                "pairs, the next slot in [0, capacity), and equal to the pairs held "
+                "unless full"
+            )
         parts.append((states, values, nxt, capacity))
     hold = state.get("holdout")
     try:
@@ -227,6 +235,18 @@ def _parse_training_state(
             f"VLearning.load: {name} holds a hold-out ('holdout') that is not two tensors "
             f"({_first_line(e)}); {allowed}"
         ) from e
+    dim = m.experience.states.shape[1]
+    if holdout is not None and not (
+        holdout[0].ndim == 2
+        and holdout[0].shape[1] == dim
+        and holdout[1].shape == holdout[0].shape[:1]
+    ):
+        # validation_loss would fail in torch's matmul at the next episode.
+        raise ValueError(
+            f"VLearning.load: {name} holds a hold-out ('holdout') of shape "
+            f"{tuple(holdout[0].shape)} with values {tuple(holdout[1].shape)}; the model's "
+            f"joint states have {dim} values"
+        )
     return rng, parts[0], parts[1], holdout
 
 
@@ -955,6 +975,9 @@ class VLearning(BaseAlgorithm):
             self.logger.record("init/validation_loss", self.validation_loss())
             self.logger.record("init/seconds", time.perf_counter() - start)
         while self.num_timesteps < total:
+            # The progress of this learn, not the one a previous learn left (a second
+            # learn would start its schedule where the first ended), nor of another total.
+            self._update_current_progress_remaining(self.num_timesteps, total)
             self.exploration_rate = self._exploration()
             rollouts = self._rollouts(
                 self._random_cases(self.cases_per_episode), self.exploration_rate
