@@ -339,6 +339,42 @@ def add_table1_set_arguments(ap: argparse.ArgumentParser) -> None:
     )
 
 
+#: The discrete action set's headings by default (:class:`CrowdNavConfig`'s).
+DEFAULT_ACTION_HEADINGS: int = CrowdNavConfig.action_headings
+
+
+def add_action_headings_argument(ap: argparse.ArgumentParser) -> None:
+    """``--action-headings``: the value policies' candidate headings, for the scripts that
+    score them on test sets (``benchmarks/table1.py``, ``norm_tradeoff.py``);
+    :func:`benchmark_config` builds the config that carries it."""
+    ap.add_argument(
+        "--action-headings",
+        type=integer(1, 360),
+        default=DEFAULT_ACTION_HEADINGS,
+        metavar="K",
+        help="headings of the value policies' discrete actions, evenly spread within 60 "
+        "degrees of the goal direction (the config's action_headings; ORCA has none)",
+    )
+
+
+def benchmark_config(args: argparse.Namespace, num_agents: int) -> CrowdNavConfig:
+    """The config of a benchmark's runs of ``num_agents`` agents: the shipped networks'
+    3 neighbour slots and ``args.action_headings`` (which argparse has held to the
+    config's own bounds)."""
+    return CrowdNavConfig(num_agents=num_agents, num_slots=3, action_headings=args.action_headings)
+
+
+def action_set_description(args: argparse.Namespace) -> str:
+    """What a results file's first line says of the action set: nothing for the default
+    one, since then every figure is the README's kind."""
+    if args.action_headings == DEFAULT_ACTION_HEADINGS:
+        return ""
+    return (
+        f" Value policies' actions: {args.action_headings} headings "
+        f"(default {DEFAULT_ACTION_HEADINGS})."
+    )
+
+
 def table1_cases(args: argparse.Namespace, num_agents: int, config: CrowdNavConfig) -> list[Case]:
     """The test set of ``num_agents`` agents that :func:`add_table1_set_arguments`'
     ``args`` choose: ``--cases`` cases drawn with seed ``--seed`` + ``num_agents``,

@@ -12,7 +12,7 @@ whether the extra time is below ORCA's on the same cases.
 
     python benchmarks/norm_tradeoff.py [--policy sa-cadrl-right] [--agents 2]
         [--norm-penalties 0 -0.05 -0.1 -0.25] [--windows 0.5] [--cases 200]
-        [--seed S] [--processes 2] [--out outputs/norm_tradeoff]
+        [--seed S] [--processes 2] [--action-headings K] [--out outputs/norm_tradeoff]
 
 A q_n of 0 leaves R_norm out of the lookahead: what the network alone has learnt. The
 default set is the gate set of the shipped weights' records (400 cases plus
@@ -30,6 +30,9 @@ import agents
 from agents.cli import HelpFormatter, description, integer, number
 from agents.evaluation import (
     TABLE_HEADER,
+    action_set_description,
+    add_action_headings_argument,
+    benchmark_config,
     evaluate,
     format_cell,
     load_policy_or_usage_error,
@@ -38,7 +41,6 @@ from agents.evaluation import (
     write_json,
 )
 from crowdnav_gym import scenarios
-from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.norms import NORM_KINDS
 
 #: The norm targets set from the paper's Table 1 (rh at 2 agents: 98 / 85 / 83 %): the
@@ -115,6 +117,7 @@ def main() -> None:
     ap.add_argument(
         "--weights", default=None, help="weight file for --policy; default: the shipped one"
     )
+    add_action_headings_argument(ap)
     ap.add_argument(
         "--out",
         default="outputs/norm_tradeoff",
@@ -132,7 +135,7 @@ def main() -> None:
 
     n = args.agents
     seed = 4037 + n if args.seed is None else args.seed
-    config = CrowdNavConfig(num_agents=n, num_slots=3)
+    config = benchmark_config(args, n)
     what = "--weights" if args.weights else f"{args.policy}'s shipped weights"
     policy = load_policy_or_usage_error(ap, what, args.policy, config, args.weights)
     recorded = policy.lookahead.norm_window
@@ -193,7 +196,7 @@ def main() -> None:
         [
             f"{args.policy}, {n} agents, {args.cases} cases + reflections (30 % symmetric, "
             f"the rest interacting random), seed {seed}, weights "
-            f"{args.weights or 'shipped'}, {seconds / 60:.1f} min.",
+            f"{args.weights or 'shipped'}, {seconds / 60:.1f} min.{action_set_description(args)}",
             "",
             TABLE_HEADER,
             *reference_rows,

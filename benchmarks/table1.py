@@ -10,7 +10,7 @@ row, average minimum separation 0.13 m, shows its set is of that kind).
 ``--symmetric-fraction 0`` gives interacting random cases only; ``--plain`` plain ones.
 
     python benchmarks/table1.py [--cases 200] [--processes 2] [--out outputs/table1]
-        [--policies NAME ...] [--weights NAME=PATH ...]
+        [--policies NAME ...] [--weights NAME=PATH ...] [--action-headings K]
 
 Every agent of a case runs the same policy (as in the paper). Prints our table beside
 the paper's figures and writes ``table1.json`` and ``table1.md`` to ``--out``. Any
@@ -34,7 +34,10 @@ from agents.cli import HelpFormatter, description
 from agents.evaluation import (
     PAPER,
     TABLE_HEADER,
+    action_set_description,
+    add_action_headings_argument,
     add_table1_set_arguments,
+    benchmark_config,
     evaluate,
     load_policy_or_usage_error,
     markdown_row,
@@ -44,7 +47,6 @@ from agents.evaluation import (
     write_json,
 )
 from crowdnav_gym import metrics
-from crowdnav_gym.config import CrowdNavConfig
 
 LABELS = {
     "orca": "ORCA",
@@ -109,6 +111,7 @@ def _weights(ap: argparse.ArgumentParser, pairs: list[str]) -> dict[str, str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
     add_table1_set_arguments(ap)
+    add_action_headings_argument(ap)
     ap.add_argument(
         "--out", default="outputs/table1", help="folder for table1.json and .md, made if missing"
     )
@@ -136,7 +139,7 @@ def main() -> None:
     unused = sorted(set(weights) - set(args.policies))
     if unused:
         ap.error(f"--weights for {', '.join(unused)}, which --policies leaves out")
-    configs = {n: CrowdNavConfig(num_agents=n, num_slots=3) for n in args.agents}
+    configs = {n: benchmark_config(args, n) for n in args.agents}
     # Every weight file is loaded for every agent count before the first row runs, so
     # that one it cannot use (corrupt, or for another norm or network) stops the run now
     # rather than as a traceback after the rows before it.
@@ -176,7 +179,7 @@ def main() -> None:
     seconds = time.perf_counter() - start
     md = "\n".join(
         [
-            f"Ours: {table1_set_description(args, seconds)}",
+            f"Ours: {table1_set_description(args, seconds)}{action_set_description(args)}",
             "",
             TABLE_HEADER,
             *rows,

@@ -329,6 +329,87 @@ def test_table1_says_plain_for_plain_random_cases(fake_table1_runs, tmp_path, mo
     )
 
 
+def test_table1_runs_the_value_policies_with_the_headings_asked_and_says_so(
+    fake_table1_runs, tmp_path, monkeypatch, capsys
+):
+    """--action-headings reaches every row's config and the weight files' checks; the
+    test sets are drawn as without it, and the results file names the action set."""
+    faked, seen = evaluation.evaluate, []
+
+    def evaluate(policy, cases, config, **kw):
+        seen.append((policy, config.num_agents, config.action_headings, len(config.action_speeds)))
+        return faked(policy, cases, config, **kw)
+
+    monkeypatch.setattr(evaluation, "evaluate", evaluate)
+    loaded = []
+    real_load = agents.load_policy
+
+    def load_policy(name, config=None, weights=None, **kw):
+        loaded.append((name, config.action_headings))
+        return real_load(name, config, weights, **kw)
+
+    monkeypatch.setattr(agents, "load_policy", load_policy)  # the rows' reward record
+    monkeypatch.setattr(evaluation, "load_policy", load_policy)  # the weight files' check
+    weights = tmp_path / "mine.pt"
+    shutil.copy(agents.weights_path("sa-cadrl-right"), weights)
+    args = ["--cases", "2", "--agents", "2", "4", "--processes", "1", "--action-headings", "17"]
+    args += ["--policies", "orca", "sa-cadrl-right", "--weights", f"sa-cadrl-right={weights}"]
+    _run(
+        "benchmarks/table1.py",
+        *args,
+        "--out",
+        str(tmp_path),
+        monkeypatch=monkeypatch,
+        capsys=capsys,
+    )
+    assert seen == [(name, n, 17, 5) for n in (2, 4) for name in ("orca", "sa-cadrl-right")]
+    # The weight file is checked for both agent counts before any row, then read per row.
+    assert set(loaded) == {("sa-cadrl-right", 17)} and len(loaded) == 4
+    assert [call[:4] for call in fake_table1_runs["test_set"]] == [
+        (2, 2, 2019, True),
+        (2, 4, 2021, True),
+    ]
+    first = (tmp_path / "table1.md").read_text().splitlines()[0]
+    assert first.endswith(" min. Value policies' actions: 17 headings (default 9).")
+    assert json.loads((tmp_path / "table1.json").read_text())["args"]["action_headings"] == 17
+
+
+def test_table1_with_the_default_headings_says_nothing_of_them(
+    fake_table1_runs, tmp_path, monkeypatch, capsys
+):
+    faked, seen = evaluation.evaluate, []
+    monkeypatch.setattr(
+        evaluation,
+        "evaluate",
+        lambda policy, cases, config, **kw: (
+            seen.append(config.action_headings) or faked(policy, cases, config, **kw)
+        ),
+    )
+    args = ["--cases", "2", "--agents", "2", "--processes", "1", "--policies", "orca"]
+    _run(
+        "benchmarks/table1.py",
+        *args,
+        "--out",
+        str(tmp_path),
+        monkeypatch=monkeypatch,
+        capsys=capsys,
+    )
+    assert seen == [9] == [evaluation.DEFAULT_ACTION_HEADINGS]
+    first = (tmp_path / "table1.md").read_text().splitlines()[0]
+    assert first.endswith(" min.") and "headings" not in first
+
+
+@pytest.mark.parametrize("bad", ["0", "361", "4.5"])
+def test_table1_refuses_headings_the_config_cannot_take(bad, tmp_path, monkeypatch, capsys):
+    monkeypatch.setattr("sys.argv", ["table1.py", "--action-headings", bad, "--out", str(tmp_path)])
+    with pytest.raises(SystemExit) as stop:
+        _module("benchmarks/table1.py").main()
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert f"argument --action-headings: '{bad}'; allowed: an integer in [1, 360]" in err
+    assert not (tmp_path / "table1.json").exists()
+
+
 # --- norm_tradeoff.py ----------------------------------------------------------------
 
 
@@ -485,6 +566,32 @@ def test_the_norm_tradeoff_writes_hand_made_results_with_its_defaults(
     assert out.rstrip().endswith(
         f"wrote {tmp_path / 'norm_tradeoff.md'} and {tmp_path / 'norm_tradeoff.json'}"
     )
+
+
+@pytest.mark.parametrize(
+    ("asked", "headings", "said"),
+    [
+        ([], 9, ""),
+        (["--action-headings", "25"], 25, " Value policies' actions: 25 headings (default 9)."),
+    ],
+)
+def test_the_norm_tradeoff_runs_every_row_with_the_headings_asked(
+    asked, headings, said, tmp_path, monkeypatch, capsys
+):
+    seen = []
+    summary = _summary(0.3, {kind: [50.0, 50.0] for kind in ("passing", "crossing", "overtaking")})
+
+    def evaluate(policy, cases, config, **kw):
+        seen.append((policy, config.action_headings))
+        return {"policy": policy, "summary": summary, "cases": []}
+
+    monkeypatch.setattr(scenarios, "test_set", lambda *a, **kw: [SimpleNamespace(name="random")])
+    monkeypatch.setattr(evaluation, "evaluate", evaluate)
+    args = ["--norm-penalties", "-0.1", "--out", str(tmp_path), *asked]
+    _run("benchmarks/norm_tradeoff.py", *args, monkeypatch=monkeypatch, capsys=capsys)
+    assert seen == [(p, headings) for p in ("orca", "sa-cadrl-none", "sa-cadrl-right")]
+    first = (tmp_path / "norm_tradeoff.md").read_text().splitlines()[0]
+    assert first.endswith(" min." + said)
 
 
 # --- compare_policies.py -------------------------------------------------------------
