@@ -354,14 +354,8 @@ def test_table1_runs_the_value_policies_with_the_headings_asked_and_says_so(
     shutil.copy(agents.weights_path("sa-cadrl-right"), weights)
     args = ["--cases", "2", "--agents", "2", "4", "--processes", "1", "--action-headings", "17"]
     args += ["--policies", "orca", "sa-cadrl-right", "--weights", f"sa-cadrl-right={weights}"]
-    _run(
-        "benchmarks/table1.py",
-        *args,
-        "--out",
-        str(tmp_path),
-        monkeypatch=monkeypatch,
-        capsys=capsys,
-    )
+    args += ["--out", str(tmp_path)]
+    _run("benchmarks/table1.py", *args, monkeypatch=monkeypatch, capsys=capsys)
     assert seen == [(name, n, 17, 5) for n in (2, 4) for name in ("orca", "sa-cadrl-right")]
     # The weight file is checked for both agent counts before any row, then read per row.
     assert set(loaded) == {("sa-cadrl-right", 17)} and len(loaded) == 4
@@ -386,14 +380,8 @@ def test_table1_with_the_default_headings_says_nothing_of_them(
         ),
     )
     args = ["--cases", "2", "--agents", "2", "--processes", "1", "--policies", "orca"]
-    _run(
-        "benchmarks/table1.py",
-        *args,
-        "--out",
-        str(tmp_path),
-        monkeypatch=monkeypatch,
-        capsys=capsys,
-    )
+    args += ["--out", str(tmp_path)]
+    _run("benchmarks/table1.py", *args, monkeypatch=monkeypatch, capsys=capsys)
     assert seen == [9] == [evaluation.DEFAULT_ACTION_HEADINGS]
     first = (tmp_path / "table1.md").read_text().splitlines()[0]
     assert first.endswith(" min.") and "headings" not in first
