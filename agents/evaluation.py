@@ -364,15 +364,12 @@ def benchmark_config(args: argparse.Namespace, num_agents: int) -> CrowdNavConfi
     return CrowdNavConfig(num_agents=num_agents, num_slots=3, action_headings=args.action_headings)
 
 
-def action_set_description(args: argparse.Namespace) -> str:
-    """What a results file's first line says of the action set: nothing for the default
-    one, since then every figure is the README's kind."""
-    if args.action_headings == DEFAULT_ACTION_HEADINGS:
+def action_set_description(headings: int) -> str:
+    """What a results file says of the value policies' ``headings``: nothing for the
+    default set, since then every figure is the README's kind."""
+    if headings == DEFAULT_ACTION_HEADINGS:
         return ""
-    return (
-        f" Value policies' actions: {args.action_headings} headings "
-        f"(default {DEFAULT_ACTION_HEADINGS})."
-    )
+    return f" Value policies' actions: {headings} headings (default {DEFAULT_ACTION_HEADINGS})."
 
 
 def table1_cases(args: argparse.Namespace, num_agents: int, config: CrowdNavConfig) -> list[Case]:

@@ -196,7 +196,8 @@ def main() -> None:
         [
             f"{args.policy}, {n} agents, {args.cases} cases + reflections (30 % symmetric, "
             f"the rest interacting random), seed {seed}, weights "
-            f"{args.weights or 'shipped'}, {seconds / 60:.1f} min.{action_set_description(args)}",
+            f"{args.weights or 'shipped'}, {seconds / 60:.1f} min."
+            + action_set_description(args.action_headings),
             "",
             TABLE_HEADER,
             *reference_rows,

@@ -30,8 +30,10 @@ from typing import Any
 from agents import TRAINED_POLICY_NAMES
 from agents.cli import HelpFormatter, description, number
 from agents.evaluation import (
+    DEFAULT_ACTION_HEADINGS,
     PAPER,
     TABLE_HEADER,
+    action_set_description,
     add_table1_set_arguments,
     evaluate,
     markdown_row,
@@ -65,9 +67,13 @@ def label(horizon: float, margin: float) -> str:
     return f"ORCA, {horizon:g} s, {margin:g} m{ours}"
 
 
-def learned_times(ap: argparse.ArgumentParser, path: str, args: argparse.Namespace) -> dict:
-    """``{(agents, policy): average extra time}`` from table1.py's JSON at ``path``; a
-    usage error if it cannot be read, or was run on other cases than this run's."""
+def learned_times(
+    ap: argparse.ArgumentParser, path: str, args: argparse.Namespace
+) -> tuple[dict, Any]:
+    """``{(agents, policy): average extra time}`` from table1.py's JSON at ``path``, and
+    the value policies' action headings it records (a file from before
+    ``--action-headings`` ran the default); a usage error if it cannot be read, or was
+    run on other cases than this run's."""
     what = f"--table1 {path}"
     try:
         record = json.loads(Path(path).read_text())
@@ -94,7 +100,7 @@ def learned_times(ap: argparse.ArgumentParser, path: str, args: argparse.Namespa
         ap.error(f"{what}: a row without an average extra time ({err!r})")
     if not times:
         ap.error(f"{what}: holds no learned policy's row for agents {args.agents}")
-    return times
+    return times, ran.get("action_headings", DEFAULT_ACTION_HEADINGS)
 
 
 def below(orca_time: float, n: int, times: dict) -> str:
@@ -141,7 +147,7 @@ def main() -> None:
     args.time_horizons = list(dict.fromkeys(args.time_horizons))
     args.margins = list(dict.fromkeys(args.margins))
     args.agents = list(dict.fromkeys(args.agents))
-    times = learned_times(ap, args.table1, args) if args.table1 else {}
+    times, headings = learned_times(ap, args.table1, args) if args.table1 else ({}, None)
     out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
 
     start = time.perf_counter()
@@ -186,7 +192,8 @@ def main() -> None:
         *paper,
     ]
     if times:
-        md += ["", f"Against {args.table1}:", "", BELOW_HEADER, *below_rows]
+        against = f"Against {args.table1}:{action_set_description(headings)}"
+        md += ["", against, "", BELOW_HEADER, *below_rows]
     text = "\n".join(md)
     (out / "orca_sensitivity.md").write_text(text + "\n")
     write_json(
@@ -195,6 +202,7 @@ def main() -> None:
             "seconds": seconds,
             "results": results,
             "learned_extra_time": {f"{n}-agents/{name}": t for (n, name), t in times.items()},
+            "learned_action_headings": headings,
         },
         out / "orca_sensitivity.json",
     )

@@ -179,7 +179,8 @@ def main() -> None:
     seconds = time.perf_counter() - start
     md = "\n".join(
         [
-            f"Ours: {table1_set_description(args, seconds)}{action_set_description(args)}",
+            f"Ours: {table1_set_description(args, seconds)}"
+            + action_set_description(args.action_headings),
             "",
             TABLE_HEADER,
             *rows,

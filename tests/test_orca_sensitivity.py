@@ -169,6 +169,31 @@ def test_with_a_table1_json_it_names_the_learned_policies_below_each_setting(
     ]
 
 
+@pytest.mark.parametrize(
+    ("recorded", "headings", "said"),
+    [
+        ({}, 9, ""),  # written before table1.py took --action-headings: the default ran
+        ({"action_headings": 9}, 9, ""),
+        ({"action_headings": 17}, 17, " Value policies' actions: 17 headings (default 9)."),
+    ],
+)
+def test_the_comparison_says_which_action_set_the_learned_figures_were_run_with(
+    recorded, headings, said, fake_runs, tmp_path, monkeypatch, capsys
+):
+    table1 = _table1_json(tmp_path / "table1.json", **recorded)
+    args = ["--time-horizons", "5", "--margins", "0.1", "--agents", "2", "--processes", "1"]
+    found, md = _against(table1, *args, out=tmp_path, monkeypatch=monkeypatch, capsys=capsys)
+    assert found["learned_action_headings"] == headings
+    assert f"\n\nAgainst {table1}:{said}\n\n| agents | ORCA time horizon" in md
+
+
+def test_without_a_table1_json_no_action_set_is_recorded(fake_runs, tmp_path, monkeypatch, capsys):
+    args = ["--time-horizons", "5", "--margins", "0.1", "--agents", "2", "--processes", "1"]
+    _run(*args, "--out", str(tmp_path), monkeypatch=monkeypatch, capsys=capsys)
+    found = json.loads((tmp_path / "orca_sensitivity.json").read_text())
+    assert found["learned_action_headings"] is None and found["learned_extra_time"] == {}
+
+
 def test_an_agent_count_the_table1_json_has_no_learned_row_for_shows_a_dash(
     fake_runs, tmp_path, monkeypatch, capsys
 ):
