@@ -22,7 +22,12 @@ from agents.json_records import dumps, json_ready, read_json
 from agents.lookahead import check_norm_window
 from agents.paths import file_in_the_way
 from agents.sb3.policies import LEGACY_LOOKAHEAD, NETWORKS
-from agents.sb3.vlearning import SETTING_RANGES, VLearning, check_learning_rate
+from agents.sb3.vlearning import (
+    SETTING_RANGES,
+    TrainingDivergedError,
+    VLearning,
+    check_learning_rate,
+)
 from agents.value_policy import LOOKAHEAD_COMFORT_DISTANCE
 from agents.weights_io import save_network
 from crowdnav_gym.config import CrowdNavConfig, is_integer, is_number
@@ -330,7 +335,9 @@ def train(
     Raises :class:`SettingsError` before any training for a setting out of range (of
     this function, the env's config or :class:`VLearning`) and for a checkpoint that
     cannot be read or was trained with another norm, agent count, network, reward,
-    lookahead or seed than asked for. A resumed run takes the fine-tuning settings it is
+    lookahead or seed than asked for, and :class:`TrainingDivergedError` if a gradient
+    step leaves the loss or weights NaN or inf (its message names the checkpoint to
+    resume from). A resumed run takes the fine-tuning settings it is
     given (:meth:`VLearning.update_settings`, ``learning_rate``). A run killed after a
     checkpoint and run again with the same arguments ends bit for bit as the run never
     killed: weights, record (but for its timings and ``resumed_at_episode``) and weight
@@ -455,13 +462,23 @@ def train(
     if remaining > 0:
         phases, phase = _this_phase(phases, resumed_at, command, commit)
         model.training_phases = [*phases, phase.entry]  # saved open with each checkpoint
-        model.learn(
-            remaining,
-            callback=_Checkpoint(ckpt, checkpoint_every, phase),
-            reset_num_timesteps=False,
-            progress_bar=progress_bar,
-            tb_log_name=out.stem,
-        )
+        try:
+            model.learn(
+                remaining,
+                callback=_Checkpoint(ckpt, checkpoint_every, phase),
+                reset_num_timesteps=False,
+                progress_bar=progress_bar,
+                tb_log_name=out.stem,
+            )
+        except TrainingDivergedError as e:
+            # The run's own way back: its checkpoint resumes with another learning rate.
+            back = (
+                f"{ckpt} holds the last checkpoint: run again with a smaller learning rate "
+                "to resume from it"
+                if ckpt.exists()
+                else "no checkpoint was written before it"
+            )
+            raise TrainingDivergedError(f"{e}. {back}") from e
         phase.close(model.num_timesteps)
         phases = model.training_phases = [*phases, phase.entry]
         model.save(ckpt)

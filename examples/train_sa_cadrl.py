@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 
 from agents.cli import HelpFormatter, description, number
+from agents.sb3 import TrainingDivergedError
 from agents.training import SettingsError, train
 
 
@@ -185,6 +187,8 @@ def main() -> None:
         rec = run(a, env_kwargs)
     except SettingsError as e:
         ap.error(str(e))  # a usage error, before any training
+    except TrainingDivergedError as e:
+        sys.exit(f"{ap.prog}: error: {e}")
     print(json.dumps(rec["final_validation_metrics"], indent=1, default=str))
     print(f"episodes per minute: {rec['episodes_per_minute']}")
 

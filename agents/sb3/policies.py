@@ -152,7 +152,11 @@ class ValueNetPolicy(BasePolicy):
             )
         self.value_net_target = copy.deepcopy(self.value_net)
         self.value_net_target.requires_grad_(False)
-        lr = lr_schedule(1.0) if callable(lr_schedule) else 1e-3
+        lr = (
+            schedule_rate(lr_schedule, 1.0, "ValueNetPolicy lr_schedule")
+            if callable(lr_schedule)
+            else 1e-3
+        )
         # Optimizer's own __init__ takes (params, defaults); the classes passed here
         # (RMSprop by default, as SB3's own policies do) take lr.
         self.optimizer = self.optimizer_class(  # type: ignore[call-arg]
@@ -275,3 +279,24 @@ def _checked_net_kwargs(network: str, net_kwargs: Any) -> dict[str, Any]:
             f"{', '.join(allowed)}"
         )
     return dict(net_kwargs)
+
+
+def schedule_rate(schedule: Any, progress_remaining: float, who: str) -> float:
+    """``schedule(progress_remaining)`` as a Python float; raises ``ValueError`` naming
+    ``who``, the progress and the value unless it is a finite number in [0, 1] (0 is
+    allowed: SB3's linear schedules end there)."""
+    try:
+        lr = schedule(progress_remaining)
+    except Exception as err:  # the user's function: whatever it raises, say whose it is
+        raise ValueError(
+            f"{who}: the schedule raised {type(err).__name__} ({err}) at progress "
+            f"remaining {progress_remaining:g}; allowed: a function of the progress "
+            "remaining (1 -> 0) returning a rate in [0, 1]"
+        ) from err
+    number = isinstance(lr, (int, float, np.integer, np.floating)) and not isinstance(lr, bool)
+    if not (number and 0.0 <= lr <= 1.0):  # NaN fails the comparison
+        raise ValueError(
+            f"{who}: the schedule gives {lr!r} at progress remaining "
+            f"{progress_remaining:g}; allowed: a rate in [0, 1]"
+        )
+    return float(lr)

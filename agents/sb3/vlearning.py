@@ -26,6 +26,7 @@ from __future__ import annotations
 import copy
 import inspect
 import io
+import math
 import os
 import sys
 import time
@@ -56,7 +57,12 @@ from agents.sb3.model_files import (
     read_model,
     rewind,
 )
-from agents.sb3.policies import LEGACY_LOOKAHEAD, LOOKAHEAD_DEFAULTS, ValueNetPolicy
+from agents.sb3.policies import (
+    LEGACY_LOOKAHEAD,
+    LOOKAHEAD_DEFAULTS,
+    ValueNetPolicy,
+    schedule_rate,
+)
 from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import MAP_SCENARIOS, SCENARIOS, CrowdNavConfig, is_integer
 from crowdnav_gym.crowd import make_crowd
@@ -398,6 +404,8 @@ class VLearning(BaseAlgorithm):
         if not callable(learning_rate):
             # SB3's schedule takes Python numbers only (np.float32 fails its assert).
             learning_rate = check_learning_rate(learning_rate)
+        else:  # read at the start, as SB3 does when it builds the optimizer
+            schedule_rate(learning_rate, 1.0, "VLearning learning_rate")
         _check_seed(seed)
         fixed = {
             "mirror_prob": mirror_prob,
@@ -844,14 +852,42 @@ class VLearning(BaseAlgorithm):
             out.append(scenarios.mixed_case(self.rng, p, self.config, busy, share))
         return out
 
-    def _fit(self, states: np.ndarray, values: np.ndarray) -> float:
+    def _update_learning_rate(
+        self, optimizers: list[torch.optim.Optimizer] | torch.optim.Optimizer
+    ) -> None:
+        # SB3's own would hand a schedule's NaN to torch (a bare "Invalid learning rate"
+        # from inside the optimizer, or NaN weights from inf), or fail float() on a
+        # string; the schedule is read once here and checked first.
+        progress = self._current_progress_remaining
+        lr = schedule_rate(self.lr_schedule, progress, "VLearning learning_rate")
+        self.logger.record("train/learning_rate", lr)
+        for optimizer in optimizers if isinstance(optimizers, list) else [optimizers]:
+            for group in optimizer.param_groups:
+                group["lr"] = lr
+
+    def _fit(self, states: np.ndarray, values: np.ndarray, where: str = "") -> float:
         self.policy.set_training_mode(True)
         pred = self.policy.value_net(torch.as_tensor(states))
         loss = torch.nn.functional.mse_loss(pred, torch.as_tensor(values))
         self.policy.optimizer.zero_grad()
         loss.backward()
         self.policy.optimizer.step()
-        return float(loss.item())
+        value = float(loss.item())
+        weights_ok = all(bool(torch.isfinite(w).all()) for w in self.policy.value_net.parameters())
+        if not (math.isfinite(value) and weights_ok):
+            # Left to run on, every later episode would act on NaN scores (argmax picks
+            # action 0) and the weights would be saved into a file load refuses.
+            found = [f"the loss was {value:g}"] if not math.isfinite(value) else []
+            if not weights_ok:
+                found.append("the value network's weights are no longer all finite")
+            lr = self.policy.optimizer.param_groups[0]["lr"]
+            raise TrainingDivergedError(
+                f"VLearning: training diverged in {where or f'episode {self._episode_num + 1}'}"
+                f" at learning rate {lr:g}: {' and '.join(found)}; allowed: a finite loss "
+                "and weights, e.g. with a smaller learning_rate (the last checkpoint, if "
+                "any, holds the weights before)"
+            )
+        return value
 
     def _train_step(self) -> float:
         # The optimizer follows the schedule, as in SB3's algorithms: a callable
@@ -903,7 +939,7 @@ class VLearning(BaseAlgorithm):
             perm = self.rng.permutation(train)
             for start in range(0, len(perm), self.batch_size):
                 b = perm[start : start + self.batch_size]
-                self._fit(s[b], v[b])
+                self._fit(s[b], v[b], where="line 1 (the regression on ORCA trajectories)")
             self.init_validation_loss.append(self.validation_loss())
         self.policy.sync_target()
 
@@ -1095,6 +1131,11 @@ FIXED_RANGES: dict[str, Range] = {
         f"{GAMMA_PER_METRE:.4f}",
     ),
 }
+
+
+class TrainingDivergedError(RuntimeError):
+    """A gradient step of Algorithm 1 left the value network's loss or weights NaN or
+    inf; the message names the episode and the learning rate."""
 
 
 def check_learning_rate(lr: Any) -> float:
