@@ -2,6 +2,7 @@
 are stopped with a message naming what happened and where, not left to torch's bare
 "Invalid learning rate" or to NaN weights that every later episode acts on."""
 
+import json
 import math
 
 import pytest
@@ -11,6 +12,7 @@ from agents.sb3 import TrainingDivergedError, ValueNetPolicy, VLearning
 from agents.sb3.policies import schedule_rate
 from tests.agents.test_training import SMALL_ENV, TINY, TRAIN_SCRIPT
 from tests.agents.test_vlearning import brisk_env, tiny_model
+from tests.script_modules import load_script
 
 # SGD with heavy momentum at rate 1 blows the value network up within a few steps; the
 # default RMSprop at the same rate does not.
@@ -119,26 +121,21 @@ def test_the_training_script_says_which_checkpoint_to_resume_from(
 ):
     out = tmp_path / "net.pt"
     _diverging_fit(monkeypatch, at_episode=3)
-    code, _ = run_script(
-        TRAIN_SCRIPT,
-        "--out",
-        str(out),
-        "--agents",
-        "2",
-        "--episodes",
-        "4",
-        "--checkpoint-every",
-        "1",
-        "--init-cases",
-        "2",
-        "--cases-per-episode",
-        "1",
-    )
+    args = ("--out", str(out), "--agents", "2", "--episodes", "4", "--checkpoint-every", "1")
+    args += ("--init-cases", "2", "--cases-per-episode", "1")
+    code, _ = run_script(TRAIN_SCRIPT, *args)
     assert isinstance(code, str)  # sys.exit(message): exit status 1, message on stderr
     assert code.startswith("train_sa_cadrl.py: error: VLearning: training diverged in episode 3.")
     assert f"{out.with_suffix('.zip')} holds the last checkpoint" in code
     assert VLearning.load(out.with_suffix(".zip")).num_timesteps == 2
     assert not out.exists()  # no weight file from a diverged run
+    # The advice works: the same command with a smaller rate resumes and finishes.
+    monkeypatch.undo()
+    monkeypatch.setattr("sys.argv", [TRAIN_SCRIPT, *args, "--learning-rate", "5e-4"])
+    load_script(TRAIN_SCRIPT, "divergence_").main()
+    record = json.loads(out.with_suffix(".json").read_text())
+    assert record["episodes"] == 4
+    assert [p["episodes"] for p in record["phases"]][-1] == [2, 4]
 
 
 def test_train_says_when_no_checkpoint_was_written(tmp_path, monkeypatch):
