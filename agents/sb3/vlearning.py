@@ -33,7 +33,7 @@ import time
 import warnings
 import zipfile
 from contextvars import ContextVar
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple, NoReturn
 
 import numpy as np
 import torch
@@ -873,21 +873,26 @@ class VLearning(BaseAlgorithm):
         loss.backward()
         self.policy.optimizer.step()
         value = float(loss.item())
-        weights_ok = all(bool(torch.isfinite(w).all()) for w in self.policy.value_net.parameters())
-        if not (math.isfinite(value) and weights_ok):
-            # Left to run on, every later episode would act on NaN scores (argmax picks
-            # action 0) and the weights would be saved into a file load refuses.
-            found = [f"the loss was {value:g}"] if not math.isfinite(value) else []
-            if not weights_ok:
-                found.append("the value network's weights are no longer all finite")
-            lr = self.policy.optimizer.param_groups[0]["lr"]
-            raise TrainingDivergedError(
-                f"VLearning: training diverged in {where or f'episode {self._episode_num + 1}'}"
-                f" at learning rate {lr:g}: {' and '.join(found)}; allowed: a finite loss "
-                "and weights, e.g. with a smaller learning_rate (the last checkpoint, if "
-                "any, holds the weights before)"
-            )
+        if not math.isfinite(value):
+            self._diverged(where, f"the loss was {value:g}")
         return value
+
+    def _check_weights(self, where: str = "") -> None:
+        # Once per episode and per epoch of line 1, not per step: the test costs a tenth
+        # of a fit, and weights turned NaN by a step make the next step's loss NaN.
+        if not all(bool(torch.isfinite(w).all()) for w in self.policy.value_net.parameters()):
+            self._diverged(where, "the value network's weights are no longer all finite")
+
+    def _diverged(self, where: str, found: str) -> NoReturn:
+        # Left to run on, every later episode would act on NaN scores (argmax picks
+        # action 0) and the weights would be saved into a file load refuses.
+        lr = self.policy.optimizer.param_groups[0]["lr"]
+        raise TrainingDivergedError(
+            f"VLearning: training diverged in {where or f'episode {self._episode_num + 1}'} "
+            f"at learning rate {lr:g}: {found}; allowed: a finite loss and weights, e.g. "
+            "with a smaller learning_rate (the last checkpoint, if any, holds the weights "
+            "before)"
+        )
 
     def _train_step(self) -> float:
         # The optimizer follows the schedule, as in SB3's algorithms: a callable
@@ -913,6 +918,7 @@ class VLearning(BaseAlgorithm):
             s = np.concatenate([p[0] for p in parts])
             v = np.concatenate([p[1] for p in parts])
             losses.append(self._fit(s, v))
+        self._check_weights()
         return float(np.mean(losses)) if losses else float("nan")
 
     def initialise(self) -> None:
@@ -939,7 +945,8 @@ class VLearning(BaseAlgorithm):
             perm = self.rng.permutation(train)
             for start in range(0, len(perm), self.batch_size):
                 b = perm[start : start + self.batch_size]
-                self._fit(s[b], v[b], where="line 1 (the regression on ORCA trajectories)")
+                self._fit(s[b], v[b], where=LINE_1)
+            self._check_weights(LINE_1)
             self.init_validation_loss.append(self.validation_loss())
         self.policy.sync_target()
 
@@ -1131,6 +1138,10 @@ FIXED_RANGES: dict[str, Range] = {
         f"{GAMMA_PER_METRE:.4f}",
     ),
 }
+
+
+#: Where a divergence in Algorithm 1's initialisation is said to have happened.
+LINE_1 = "line 1 (the regression on ORCA trajectories)"
 
 
 class TrainingDivergedError(RuntimeError):

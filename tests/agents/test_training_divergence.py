@@ -83,7 +83,35 @@ def test_weights_that_blow_up_in_line_1_stop_the_run_there():
         model.learn(3)
     text = str(err.value)
     assert "diverged in line 1 (the regression on ORCA trajectories) at learning rate 1:" in text
-    assert "weights are no longer all finite" in text and "smaller learning_rate" in text
+    assert "the loss was inf" in text and "smaller learning_rate" in text
+    assert model.num_timesteps == 0
+
+
+class _PoisonsItsSecondStep(torch.optim.RMSprop):
+    """RMSprop whose second step leaves a NaN weight, as a step that overflows would."""
+
+    def step(self, closure=None):
+        out = super().step(closure)
+        self.steps = getattr(self, "steps", 0) + 1
+        if self.steps == 2:
+            with torch.no_grad():
+                self.param_groups[0]["params"][0].view(-1)[0] = math.nan
+        return out
+
+
+def test_weights_left_nan_by_an_episodes_last_step_stop_the_run_in_that_episode():
+    # Its loss was finite: the episode's weight check, not the next step's loss, says so.
+    model = tiny_model(
+        brisk_env(),
+        init_cases=0,
+        gradient_steps=2,
+        policy_kwargs={"optimizer_class": _PoisonsItsSecondStep},
+    )
+    with pytest.raises(TrainingDivergedError) as err:
+        model.learn(3)
+    assert "diverged in episode 1 at learning rate 0.001: the value network's weights are " in str(
+        err.value
+    )
     assert model.num_timesteps == 0
 
 
