@@ -16,13 +16,13 @@ import math
 import multiprocessing
 import os
 import sys
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Callable, Iterable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import asdict
 from multiprocessing.context import BaseContext
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -36,6 +36,8 @@ from crowdnav_gym import metrics, scenarios
 from crowdnav_gym.config import CrowdNavConfig, is_integer
 from crowdnav_gym.crowd import SupportsVelocities
 from crowdnav_gym.scenarios import Case
+
+T = TypeVar("T")
 
 _WORKER: dict[str, Any] = {}
 #: The options of :func:`agents.load_policy` that :func:`evaluate` passes on
@@ -416,6 +418,17 @@ def load_policy_or_usage_error(
     try:
         return load_policy(name, config, weights=weights, **options)
     except (ValueError, OSError) as err:  # load_policy's refusals; an OSError: unreadable
+        ap.error(f"{what}: {err}")
+
+
+def cases_or_usage_error(ap: argparse.ArgumentParser, what: str, draw: Callable[[], T]) -> T:
+    """``draw()`` (the cases or a probe case of a script's config), or a usage error of
+    ``ap`` that starts with ``what`` (e.g. ``"--agents 100"``) where the config cannot
+    place its agents (:class:`crowdnav_gym.scenarios.PlacementError`: too many for the
+    area)."""
+    try:
+        return draw()
+    except scenarios.PlacementError as err:
         ap.error(f"{what}: {err}")
 
 

@@ -22,11 +22,12 @@ from __future__ import annotations
 
 import argparse
 import time
+from functools import partial
 
 import numpy as np
 
 from agents.cli import HelpFormatter, description, integer
-from agents.evaluation import load_policy_or_usage_error
+from agents.evaluation import cases_or_usage_error, load_policy_or_usage_error
 from crowdnav_gym import CrowdNavConfig, CrowdNavEnv
 from crowdnav_gym.metrics import norm_violation_times, violates
 from crowdnav_gym.norms import NORM_KINDS
@@ -141,6 +142,14 @@ def main() -> None:
                 # An untrained network's weights come from --seed too: one table per seed.
                 seed=args.seed if args.untrained else None,
             )
+    # Drawn before the first row too: a crowd the scenario's area cannot place is a usage
+    # error now, not a traceback after the rows before it.
+    cases = {}
+    for scenario in args.scenarios:
+        base = CrowdNavConfig(num_agents=args.agents, scenario=scenario, norm="right")
+        draw = partial(draw_cases, base, args.cases, args.seed, base.max_linear_speed)
+        what = f"--agents {args.agents} (scenario {scenario!r})"
+        cases[scenario] = cases_or_usage_error(ap, what, draw)
     print(
         f"sa-cadrl-right ({'untrained' if args.untrained else args.weights or 'shipped weights'}), "
         f"{args.agents} agents, {args.cases} cases per scenario, ORCA crowd"
@@ -151,13 +160,13 @@ def main() -> None:
     )
     print("|---|---|---|---|---|---|---|")
     for scenario in args.scenarios:
-        base = CrowdNavConfig(num_agents=args.agents, scenario=scenario, norm="right")
-        cases = draw_cases(base, args.cases, args.seed, base.max_linear_speed)
         for vehicle in VEHICLES:
             env = CrowdNavEnv(config=configs[scenario, vehicle])
             policy = policies[scenario, vehicle]
             t0 = time.perf_counter()
-            rows = [run_episode(env, policy, c, args.seed + i) for i, c in enumerate(cases)]
+            rows = [
+                run_episode(env, policy, c, args.seed + i) for i, c in enumerate(cases[scenario])
+            ]
             print(f"| {scenario} | {vehicle} | {summary(rows)} | {time.perf_counter() - t0:.0f} |")
 
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from functools import partial
 from pathlib import Path
 
 import agents
@@ -33,6 +34,7 @@ from agents.evaluation import (
     action_set_description,
     add_action_headings_argument,
     benchmark_config,
+    cases_or_usage_error,
     evaluate,
     format_cell,
     load_policy_or_usage_error,
@@ -142,7 +144,8 @@ def main() -> None:
     windows = args.windows or [recorded]
     # Made now, not after the sweep: an --out that is a file fails before minutes of work.
     out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
-    cases = scenarios.test_set(
+    draw = partial(
+        scenarios.test_set,
         args.cases,
         n,
         seed=seed,
@@ -150,6 +153,7 @@ def main() -> None:
         interacting=True,
         symmetric_fraction=scenarios.LAB_SYMMETRIC_FRACTION,
     )
+    cases = cases_or_usage_error(ap, f"--agents {n}", draw)
     start = time.perf_counter()
     results: dict[str, dict] = {}
     reference_rows = []

@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import time
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -35,6 +36,7 @@ from agents.evaluation import (
     TABLE_HEADER,
     action_set_description,
     add_table1_set_arguments,
+    cases_or_usage_error,
     evaluate,
     markdown_row,
     out_dir_or_usage_error,
@@ -149,14 +151,19 @@ def main() -> None:
     args.agents = list(dict.fromkeys(args.agents))
     times, headings = learned_times(ap, args.table1, args) if args.table1 else ({}, None)
     out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
+    # Drawn before the first row, as in table1.py: an agent count the area cannot place
+    # is a usage error before any episode.
+    test_sets = {}
+    for n in args.agents:
+        config = CrowdNavConfig(num_agents=n, num_slots=3)
+        draw = partial(table1_cases, args, n, config)
+        test_sets[n] = config, cases_or_usage_error(ap, f"--agents {n}", draw)
 
     start = time.perf_counter()
     results: dict[str, Any] = {}
     rows, below_rows = [], []
     print(TABLE_HEADER, flush=True)
-    for n in args.agents:
-        config = CrowdNavConfig(num_agents=n, num_slots=3)
-        cases = table1_cases(args, n, config)
+    for n, (config, cases) in test_sets.items():
         for horizon in args.time_horizons:
             for margin in args.margins:
                 params = ORCAParams(time_horizon=horizon, safety_margin=margin)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from functools import partial
 from pathlib import Path
 
 import agents
@@ -38,6 +39,7 @@ from agents.evaluation import (
     add_action_headings_argument,
     add_table1_set_arguments,
     benchmark_config,
+    cases_or_usage_error,
     evaluate,
     load_policy_or_usage_error,
     markdown_row,
@@ -147,11 +149,17 @@ def main() -> None:
         for config in configs.values():
             load_policy_or_usage_error(ap, f"--weights {name}", name, config, path)
     out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
+    # Every set is drawn before the first row, so that an agent count the area cannot
+    # place is a usage error now, not a traceback after the rows before it.
+    test_sets = {
+        n: cases_or_usage_error(ap, f"--agents {n}", partial(table1_cases, args, n, config))
+        for n, config in configs.items()
+    }
     results, rows, paper_rows, split_rows, paper_notes = {}, [], [], [], []
     start = time.perf_counter()
     print(TABLE_HEADER, flush=True)  # the rows follow as they are measured
     for n, config in configs.items():
-        cases = table1_cases(args, n, config)
+        cases = test_sets[n]
         for name in args.policies:
             path = weights.get(name)
             if name != "orca" and path is None and not agents.weights_path(name).exists():

@@ -13,12 +13,15 @@ from __future__ import annotations
 
 import argparse
 import time
+from functools import partial
 
 import numpy as np
 
 from agents.cli import HelpFormatter, description, integer
-from crowdnav_gym import CrowdNavEnv
+from agents.evaluation import cases_or_usage_error
+from crowdnav_gym import CrowdNavConfig, CrowdNavEnv
 from crowdnav_gym.actions import unit_actions
+from crowdnav_gym.scenarios import case_from_config
 
 STRAIGHT = 40
 
@@ -63,6 +66,14 @@ def main() -> None:
         ("holonomic", "pillars", "orca"),
         ("diff_drive", "pillars", "orca"),
     ]
+    # A scene of each row is drawn first, by its own generator (the timed runs' draws are
+    # unchanged): a crowd the area cannot place is a usage error before any timing.
+    for vehicle, scenario, crowd in rows:
+        config = CrowdNavConfig(
+            num_agents=args.agents, vehicle=vehicle, scenario=scenario, crowd=crowd
+        )
+        what = f"--agents {args.agents} (scenario {scenario!r})"
+        cases_or_usage_error(ap, what, partial(case_from_config, np.random.default_rng(0), config))
     print(f"{args.agents} agents, {args.steps} steps per run, best of 2")
     print(
         f"{'vehicle':>11} {'scenario':>9} {'crowd':>15} {'steps/s':>9} {'us/step':>8} "

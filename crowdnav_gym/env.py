@@ -553,6 +553,14 @@ def _reset_options(options: Any) -> dict[str, Any]:
     return options
 
 
+#: What a refused action of the other action type most likely is: a policy's, loaded with
+#: a config of that type (the default config is discrete).
+_OTHER_ACTION_TYPE = (
+    "; it looks like a {kind} action: a policy acts in the action type of the config it "
+    "was loaded with: agents.load_policy(name, env.unwrapped.config)"
+)
+
+
 def _discrete_index(action: Any, n: int | np.integer[Any]) -> int:
     if isinstance(action, (int, np.integer)) and not isinstance(action, bool):
         if 0 <= action < n:  # the common case, without building an array
@@ -560,7 +568,9 @@ def _discrete_index(action: Any, n: int | np.integer[Any]) -> int:
         raise ValueError(f"action {action}: out of range; allowed: integers in [0, {n})")
     a = np.asarray(action)
     if a.size != 1 or a.dtype.kind not in "iuf":
-        raise ValueError(f"action {action!r}: allowed: one integer in [0, {n})")
+        velocity = a.shape == (2,) and a.dtype.kind == "f"
+        hint = _OTHER_ACTION_TYPE.format(kind="continuous") if velocity else ""
+        raise ValueError(f"action {action!r}: allowed: one integer in [0, {n}){hint}")
     value = a.reshape(()).item()
     if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
         raise ValueError(f"action {action!r}: allowed: one integer in [0, {n})")
@@ -575,6 +585,9 @@ def _continuous_action(action: Any) -> np.ndarray:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"action {action!r}: allowed: 2 numbers in [-1, 1]") from None
+    if a.shape == ():
+        hint = _OTHER_ACTION_TYPE.format(kind="discrete")
+        raise ValueError(f"action {action!r}: one number; allowed: 2 numbers in [-1, 1]{hint}")
     if a.shape != (2,):
         raise ValueError(f"action shape {a.shape}: allowed: (2,) in [-1, 1]")
     if not np.all(np.isfinite(a)):

@@ -29,6 +29,13 @@ from crowdnav_gym.config import (
 #: Least surface gap between any two starts, and any two goals, of a generated case (m):
 #: the paper's desired minimum separation, so no case starts in collision or in contact.
 MIN_SPACING = 0.2
+
+
+class PlacementError(ValueError):
+    """A scene's generator found no place for its agents: too many for the area (or
+    circle) and spacing its config gives. The message names the count and the area."""
+
+
 #: Largest preferred speed (m/s) a case may hold, as MAX_COORD (m) is the largest
 #: coordinate: keeps every joint-state entry inside the env's declared observation space.
 MAX_SPEED = 100.0
@@ -327,7 +334,7 @@ def random_case(
         case = _random_case(rng, num_agents, config)
         if num_agents < 2 or straight_line_conflicts(case).any(axis=1).all():
             return case
-    raise ValueError(f"no interacting case of {num_agents} agents found in 10,000 draws")
+    raise PlacementError(f"no interacting case of {num_agents} agents found in 10,000 draws")
 
 
 #: Share of symmetric cases (half swaps, half circles) in the lab's public test-case
@@ -383,7 +390,7 @@ def symmetric_case(rng: np.random.Generator, num_agents: int, config: CrowdNavCo
             if attempt % 10 == 0:
                 circle_r *= 1.01
         else:
-            raise ValueError(f"cannot place {n} agents on a circle of {circle_r:.1f} m")
+            raise PlacementError(f"cannot place {n} agents on a circle of {circle_r:.1f} m")
         starts[i], goals[i] = s, g
     turn = rng.uniform(-math.pi, math.pi)
     rot = np.array([[math.cos(turn), math.sin(turn)], [-math.sin(turn), math.cos(turn)]])
@@ -438,23 +445,50 @@ def place_agents(
     """Radii and preferred speeds drawn from the config's ranges, then each agent's start
     and goal by rejection: ``draw(radius)`` proposes a pair, ``accept(start, goal,
     radius)`` may refuse it, and every pair of starts and every pair of goals keeps a
-    surface gap of at least ``MIN_SPACING``. Returns starts, goals (n, 2), radii and
-    preferred speeds (n,); raises ``ValueError`` naming ``where`` when it cannot."""
+    surface gap of at least ``MIN_SPACING``. An agent that finds no place in
+    ``PLACEMENT_TRIES`` proposals starts the case afresh, up to ``PLACEMENT_RESTARTS``
+    times. Returns starts, goals (n, 2), radii and preferred speeds (n,); raises
+    ``ValueError`` naming ``where`` when it cannot."""
+    for _ in range(PLACEMENT_RESTARTS + 1):
+        placed = _place_once(rng, num_agents, config, draw, accept)
+        if placed is not None:
+            return placed
+    tries = PLACEMENT_RESTARTS + 1
+    raise PlacementError(
+        f"cannot place {num_agents} agents {where} (no case in {tries} "
+        f"attempt{'s' if tries > 1 else ''}); enlarge area_size or lower num_agents"
+    )
+
+
+#: Proposals for one agent's start and goal before :func:`place_agents` starts afresh.
+PLACEMENT_TRIES = 10_000
+#: Fresh starts of :func:`place_agents`. Crowded scenes fail by the luck of the first
+#: agents' places (60 agents in the default 10 m square: 1 reset in 30 failed with
+#: none), and a fresh draw of the same distribution succeeds; the draws of a case that
+#: places at the first attempt are unchanged.
+PLACEMENT_RESTARTS = 20
+
+
+def _place_once(
+    rng: np.random.Generator,
+    num_agents: int,
+    config: CrowdNavConfig,
+    draw: Callable[[float], tuple[np.ndarray, np.ndarray]],
+    accept: Callable[[np.ndarray, np.ndarray, float], bool],
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
     radius = rng.uniform(*config.radius_range, size=num_agents)
     v_pref = rng.uniform(*config.v_pref_range, size=num_agents)
     starts = np.zeros((num_agents, 2))
     goals = np.zeros((num_agents, 2))
     for i in range(num_agents):
-        for _ in range(10_000):
+        for _ in range(PLACEMENT_TRIES):
             s, g = draw(radius[i])
             if not accept(s, g, radius[i]):
                 continue
             if _keeps_spacing(starts[:i], goals[:i], radius[:i], s, g, radius[i]):
                 break
         else:
-            raise ValueError(
-                f"cannot place {num_agents} agents {where}; enlarge area_size or lower num_agents"
-            )
+            return None
         starts[i], goals[i] = s, g
     return starts, goals, radius, v_pref
 
@@ -636,7 +670,7 @@ def _jittered(
         if found is None:
             return moved
         pair = found
-    raise ValueError(
+    raise PlacementError(
         f"{where}: noise={noise:g} m moved the starts of agents {pair[0]} and {pair[1]} into "
         f"contact in each of {JITTER_DRAWS} draws ({layout}, {len(start)} agents); "
         f"allowed: {allowed}"

@@ -22,6 +22,7 @@ from matplotlib.patches import Circle
 
 import agents
 from agents.cli import HelpFormatter, description, integer
+from agents.evaluation import out_dir_or_usage_error
 from agents.orca import ORCAPolicy
 from agents.rollout import simulate
 from crowdnav_gym import metrics, scenarios
@@ -101,8 +102,7 @@ def main() -> None:
         "--random", type=integer(0, 1000), default=3, help="number of random 4-agent cases"
     )
     args = ap.parse_args()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
     config = CrowdNavConfig(num_agents=4, num_slots=3)
     pols = policies(config)
     print(

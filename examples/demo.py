@@ -10,7 +10,6 @@ writes the trajectory pictures (PNG) to ``--out``.
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -18,6 +17,7 @@ from matplotlib.figure import Figure
 
 import agents
 from agents.cli import HelpFormatter, description
+from agents.evaluation import out_dir_or_usage_error
 from agents.orca import ORCAPolicy
 from agents.rollout import simulate
 from crowdnav_gym import metrics, scenarios
@@ -41,8 +41,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=description(__doc__), formatter_class=HelpFormatter)
     ap.add_argument("--out", default="outputs", help="folder for demo.png, made if missing")
     args = ap.parse_args()
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = out_dir_or_usage_error(ap, f"--out {args.out}", args.out)
     config = CrowdNavConfig(num_agents=4, num_slots=3)
     rng = np.random.default_rng(2017)
     cases = [scenarios.passing(), scenarios.random_case(rng, 4, config)]

@@ -151,6 +151,21 @@ def test_an_out_that_is_a_file_is_refused_before_any_evaluation(
     assert existing.read_text() == "keep me\n" and "|" not in printed
 
 
+@pytest.mark.parametrize("script", ["examples/demo.py", "examples/compare_policies.py"])
+@pytest.mark.parametrize("below", [False, True], ids=["file", "below-a-file"])
+def test_an_example_given_a_file_as_out_says_so_before_any_episode(
+    script: str, below: bool, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    # demo.py --out outputs/demo.png: the file the README names, given as the folder.
+    existing = tmp_path / "demo.png"
+    existing.write_bytes(b"a picture")
+    out = existing / "sub" if below else existing
+    code, printed, err = _run(script, "--out", str(out), monkeypatch=monkeypatch, capsys=capsys)
+    assert code == 2 and f"error: --out {out}: {existing} is a file" in err
+    assert "allowed: an existing or new folder" in err
+    assert existing.read_bytes() == b"a picture" and printed == ""
+
+
 # --- norm_tradeoff.py, diff_drive_eval.py ---------------------------------------------
 
 

@@ -267,3 +267,24 @@ def test_reset_info_has_the_keys_of_a_steps_info():
     assert set(first) == set(later)
     assert first["min_gap"] > 0 and math.isfinite(first["min_gap"])
     assert gym.make("CrowdNav-v0", num_agents=1).reset(seed=0)[1]["min_gap"] == math.inf
+
+
+def test_an_action_of_the_other_action_type_says_how_to_load_the_policy_for_this_env():
+    # A policy loaded with the default (discrete) config acting in a continuous env, and
+    # the reverse: the refusal names the likely cause and the fix.
+    fix = "agents.load_policy(name, env.unwrapped.config)"
+    env = CrowdNavEnv(action_type="continuous")
+    env.reset(seed=0)
+    with pytest.raises(ValueError) as err:
+        env.step(17)
+    assert str(err.value).startswith("action 17: one number; allowed: 2 numbers in [-1, 1];")
+    assert "looks like a discrete action" in str(err.value) and fix in str(err.value)
+    env = CrowdNavEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError) as err:
+        env.step(np.array([0.5, 0.1]))
+    assert "allowed: one integer in [0, 46); it looks like a continuous action" in str(err.value)
+    assert fix in str(err.value)
+    with pytest.raises(ValueError) as err:  # two integers: no guess
+        env.step([1, 2])
+    assert str(err.value) == "action [1, 2]: allowed: one integer in [0, 46)"
