@@ -9,6 +9,9 @@ config is whole), and keyword arguments then override the config.
 
 from __future__ import annotations
 
+import importlib
+from typing import TYPE_CHECKING, Any
+
 import gymnasium
 
 from crowdnav_gym.config import CrowdNavConfig
@@ -43,3 +46,65 @@ def _register() -> None:
 
 
 _register()
+
+#: The package's modules, each imported on first use as an attribute: the README's
+#: ``crowdnav_gym.render.plot_trajectory`` works after ``import crowdnav_gym`` alone,
+#: while importing the package does not pay for matplotlib, pymunk or the ORCA solver.
+SUBMODULES = (
+    "actions",
+    "config",
+    "crowd",
+    "env",
+    "geometry",
+    "joint_state",
+    "maps",
+    "metrics",
+    "navigation",
+    "norms",
+    "orca",
+    "orca_lp",
+    "orca_obstacles",
+    "physics",
+    "raycast",
+    "render",
+    "rewards",
+    "scenarios",
+    "vehicle",
+    "world",
+)
+
+if TYPE_CHECKING:
+    # Type checkers see them as the imports they stand for; a module __getattr__ would
+    # make every misspelt attribute of the package type as Any.
+    from crowdnav_gym import (  # noqa: F401
+        actions,
+        config,
+        crowd,
+        env,
+        geometry,
+        joint_state,
+        maps,
+        metrics,
+        navigation,
+        norms,
+        orca,
+        orca_lp,
+        orca_obstacles,
+        physics,
+        raycast,
+        render,
+        rewards,
+        scenarios,
+        vehicle,
+        world,
+    )
+else:
+
+    def __getattr__(name: str) -> Any:
+        if name in SUBMODULES:
+            return importlib.import_module(f"{__name__}.{name}")
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *SUBMODULES})

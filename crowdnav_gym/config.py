@@ -233,14 +233,26 @@ def _polygon_problem(verts: tuple[tuple[float, float], ...]) -> str | None:
     xs, ys = [v[0] for v in verts], [v[1] for v in verts]
     scale = (max(xs) - min(xs)) ** 2 + (max(ys) - min(ys)) ** 2
     # Collinear vertices leave rounding noise, not an exact 0.
-    if abs(twice) <= 1e-9 * scale:
+    if abs(twice) <= 1e-9 * scale and _collinear(verts, 1e-9 * scale):
         return "of zero area (its vertices lie on one line)"
     crossing = _self_intersection(verts, 1e-12 * scale)
     if crossing is not None:
         return crossing
+    if abs(twice) <= 1e-9 * scale:
+        # Not on one line and no edges crossing, yet no area: a boundary that doubles
+        # back over itself.
+        return "of zero area (its boundary doubles back over itself)"
     if twice < 0.0:
         return f"clockwise (signed area {twice / 2:.6g} m^2)"
     return None
+
+
+def _collinear(verts: tuple[tuple[float, float], ...], tolerance: float) -> bool:
+    # Twice the area of the triangle each vertex makes with the first vertex and the
+    # one farthest from it, against the same scale as the polygon's area.
+    x0, y0 = verts[0]
+    fx, fy = max(verts, key=lambda v: (v[0] - x0) ** 2 + (v[1] - y0) ** 2)
+    return all(abs((fx - x0) * (y - y0) - (fy - y0) * (x - x0)) <= tolerance for x, y in verts)
 
 
 def _as_obstacles(value: Any) -> tuple[tuple[tuple[float, float], ...], ...]:

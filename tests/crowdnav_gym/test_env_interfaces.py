@@ -150,6 +150,9 @@ def test_config_refuses_clockwise_and_flat_polygons_by_index():
         CrowdNavConfig(obstacles=(CCW, CW))
     with pytest.raises(ValueError, match=r"obstacle 0 .*zero area.*counter-clockwise"):
         CrowdNavConfig(obstacles=(((0, 0), (1, 1), (2, 2)),))
+    # More than three vertices on one line: still of zero area, not self-intersecting.
+    with pytest.raises(ValueError, match=r"obstacle 0 .*of zero area \(its vertices lie on one"):
+        CrowdNavConfig(obstacles=(((0, 0), (1, 1), (2, 2), (3, 3)),))
     # A wall segment runs either way; a counter-clockwise polygon is solid.
     cfg = CrowdNavConfig(obstacles=(((1, 0), (0, 0)), ((0, 0), (1, 0)), CCW))
     assert len(cfg.obstacles) == 3
@@ -169,6 +172,9 @@ def test_config_refuses_clockwise_and_flat_polygons_by_index():
         (((0, 0), (4, 0), (4, 4), (2, 0), (0, 4)), r"self-intersecting \(edges 0 and 2 meet\)"),
         # A spike: the boundary runs out along a line and back.
         (((0, 0), (3, 0), (1, 0), (1, 2)), r"self-overlapping \(edges 0 and 1 fold back"),
+        # A symmetric bow-tie: its two lobes' areas cancel, but its vertices are not on
+        # one line (it was called "of zero area (its vertices lie on one line)").
+        (((0, 0), (1, 1), (1, 0), (0, 1)), r"self-intersecting \(edges 0 and 2 meet\)"),
     ],
 )
 def test_config_refuses_self_intersecting_polygons_by_index(polygon, problem):
