@@ -252,7 +252,14 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         for ``"human"``, shown in a matplotlib window (at each reset and step too, at the
         env's ``render_fps``) and None, or only None where no window can open (the env
         warned when it was made); None without a render mode."""
-        if self.render_mode is None or self.world is None:
+        if self.render_mode is None:
+            # As gymnasium's own envs do: a call that can draw nothing says why.
+            gym.logger.warn(
+                "render() without a render_mode draws nothing; make the env with "
+                'render_mode="rgb_array" (frames) or "human" (a window)'
+            )
+            return None
+        if self.world is None:
             return None
         if self.render_mode == "human" and not self._can_show:
             return None  # warned when the env was made; drawing would be for nobody

@@ -92,3 +92,10 @@ def test_drawing_frames_and_episodes_keeps_the_users_pyplot_backend(tmp_path):
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip() == "svg"
+
+
+def test_render_without_a_render_mode_says_why_it_draws_nothing():
+    env = gym.make("CrowdNav-v0")
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match=r'without a render_mode draws nothing.*"rgb_array"'):
+        assert env.render() is None
