@@ -7,9 +7,11 @@ env observations to env actions, and the object can drive the env's crowd
 
 from __future__ import annotations
 
+import importlib
 import os
 from pathlib import Path
-from typing import Any, cast
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -17,7 +19,37 @@ from agents.base import Policy
 from crowdnav_gym.config import NORMS, CrowdNavConfig, is_integer
 from crowdnav_gym.orca import ORCAParams
 
+if TYPE_CHECKING:
+    # For type checkers only: at run time they are imported on first use (__getattr__).
+    from agents import evaluation as evaluation
+    from agents import fast_inference as fast_inference
+    from agents import lookahead as lookahead
+    from agents import networks as networks
+    from agents import orca as orca
+    from agents import rollout as rollout
+    from agents import sb3 as sb3
+    from agents import training as training
+    from agents import value_policy as value_policy
+    from agents import weights_io as weights_io
+
 __all__ = ["POLICY_NAMES", "TRAINED_POLICY_NAMES", "Policy", "load_policy", "weights_path"]
+
+#: The public submodules that ``agents.NAME`` imports on first use, so that the dotted
+#: names the README gives work after a bare ``import agents`` (importing them all up
+#: front would load torch and Stable-Baselines3 for ORCA alone).
+_SUBMODULES = (
+    "base",
+    "evaluation",
+    "fast_inference",
+    "lookahead",
+    "networks",
+    "orca",
+    "rollout",
+    "sb3",
+    "training",
+    "value_policy",
+    "weights_io",
+)
 
 #: Every name ``load_policy`` accepts.
 POLICY_NAMES = ("orca", "cadrl", "sa-cadrl-none", "sa-cadrl-left", "sa-cadrl-right")
@@ -61,7 +93,10 @@ def load_policy(
     for ``"orca"`` only) replaces the baseline's parameters, RVO2's with a 0.1 m safety
     margin (:data:`agents.orca.BASELINE_MARGIN`); all of them, so give the margin too,
     e.g. ``ORCAParams(time_horizon=2.0, safety_margin=0.1)`` (ORCAParams' own margin is
-    RVO2's 0, with which ORCA drives agents into contact).
+    RVO2's 0, with which ORCA drives agents into contact). ``"cadrl"`` and
+    ``"sa-cadrl-none"`` act with no norm and charge no R_norm: they refuse
+    ``norm_window`` and a ``lookahead_reward`` of ``norm_penalty``, which would be
+    ignored, and take its other fields.
     """
     # Not a str: a one-element numpy array would pass the membership test elementwise.
     if not isinstance(name, str) or name not in POLICY_NAMES:
@@ -138,6 +173,8 @@ def load_policy(
     overrides = _reward_fields(
         {} if lookahead_reward is None else lookahead_reward, "lookahead_reward"
     )
+    if norm == "none":
+        _refuse_norm_options(name, overrides, norm_window)
     if untrained:
         net = fresh_network(name == "cadrl", config.num_slots, int(seed or 0))
     else:
@@ -178,6 +215,36 @@ def load_policy(
     if name == "cadrl":
         return CADRLPolicy(cast(CADRLValueNet, net), config, name=name, norm_window=norm_window)
     return SACADRLPolicy(cast(SymmetricValueNet, net), config, name=name, norm_window=norm_window)
+
+
+#: The reward fields that only R_norm reads: a policy without a norm never uses them.
+_NORM_ONLY_FIELDS = ("norm_penalty",)
+
+
+def _refuse_norm_options(name: str, overrides: dict[str, Any], norm_window: float | None) -> None:
+    """``ValueError`` naming the options of ``load_policy`` that only R_norm reads
+    (``overrides``: its ``lookahead_reward``), given for policy ``name``, which acts with
+    norm 'none' and charges no R_norm: they would be ignored without a word. Its other
+    reward fields do score its lookahead (R_col, the proximity penalty, the goal), so
+    they stay allowed."""
+    ignored = [
+        f"lookahead_reward {k!r} (got {overrides[k]!r})"
+        for k in _NORM_ONLY_FIELDS
+        if k in overrides
+    ]
+    if norm_window is not None:
+        ignored.append(f"norm_window (got {norm_window!r})")
+    if not ignored:
+        return
+    from crowdnav_gym.config import REWARD_FIELDS
+
+    others = ", ".join(f for f in REWARD_FIELDS if f not in _NORM_ONLY_FIELDS)
+    raise ValueError(
+        f"load_policy({name!r}): {' and '.join(ignored)} would be ignored: {name} acts with "
+        "norm 'none' and charges no R_norm; allowed: norm_window None and lookahead_reward "
+        f"fields that score its lookahead without a norm ({others}); for a norm, load "
+        "sa-cadrl-left or sa-cadrl-right"
+    )
 
 
 def _policy_for(net: object, trained: str) -> str:
@@ -242,3 +309,19 @@ def _with_trained_reward(
         return config.replace(**merged)
     except (TypeError, ValueError) as err:
         raise ValueError(f"{path}: recorded training reward is invalid: {err}") from err
+
+
+# Hidden from type checkers, which read the submodules from the imports above: seen, it
+# would type every misspelt ``agents.NAME`` as a module instead of reporting it.
+if not TYPE_CHECKING:
+
+    def __getattr__(name: str) -> ModuleType:
+        """``agents.NAME`` for a submodule of ``_SUBMODULES`` not yet imported (PEP 562):
+        imported now, after which it is a plain attribute of the package."""
+        if name in _SUBMODULES:
+            return importlib.import_module(f"{__name__}.{name}")
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_SUBMODULES})

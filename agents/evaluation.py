@@ -415,8 +415,19 @@ def load_policy_or_usage_error(
     of ``ap`` that starts with ``what`` (e.g. ``"--weights"``) and says why the weights
     cannot be used, naming the file: a missing, corrupt or truncated one, or one trained
     for another norm, network or slot count."""
+    from agents.weights_io import SlotCountError  # here: torch only where a policy loads
+
     try:
         return load_policy(name, config, weights=weights, **options)
+    except SlotCountError as err:
+        # The env's advice ("set the env's num_slots") is not the script's to take: its
+        # config's slots are the shipped networks'.
+        ap.error(
+            f"{what}: {weights or name} holds a network of {err.have} neighbour slots; "
+            f"{ap.prog} runs {name} with {err.wanted}, the shipped networks'; allowed: a "
+            f"file trained with {err.wanted} slots (examples/train_sa_cadrl.py --agents "
+            f"{err.wanted + 1})"
+        )
     except (ValueError, OSError) as err:  # load_policy's refusals; an OSError: unreadable
         ap.error(f"{what}: {err}")
 

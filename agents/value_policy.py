@@ -9,6 +9,7 @@ scales to n > 2 agents. Both act for any number of agents in one batched forward
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Callable
 from typing import Any
 
@@ -20,7 +21,7 @@ from agents.base import Policy
 from agents.fast_inference import NumpyValueNet
 from agents.lookahead import Lookahead
 from agents.networks import CADRLValueNet, SymmetricValueNet, fresh_network
-from crowdnav_gym.config import CrowdNavConfig
+from crowdnav_gym.config import CrowdNavConfig, is_finite_number, is_integer
 from crowdnav_gym.geometry import TWO_PI, clip, wrap_angle
 from crowdnav_gym.joint_state import BON, DG, EGO_DIM, OTHER_DIM, OVX, OVY, PSI, VPREF, VX, VY
 
@@ -142,20 +143,16 @@ class ValuePolicy(Policy):
         norm_window: float | None = None,
     ) -> None:
         super().__init__(config)
-        for field, value, unit in (
-            ("turn_cost", turn_cost, "s/rad"),
-            ("speed_cost", speed_cost, "s per v_pref of change"),
-        ):
-            if not (isinstance(value, (int, float)) and 0.0 <= value <= 100.0):
-                raise ValueError(f"{name}: {field} {value!r}; allowed: [0, 100] {unit}")
-        self.net = net
+        _check_network(name, net)
         self.name = name
+        # Through their setters: the constructor and a later assignment share one check.
+        self.turn_cost = turn_cost
+        self.speed_cost = speed_cost
+        self.net = net
         self.horizon = horizon
         self.horizon_distance = horizon_distance
         self.shortest_horizon = shortest_horizon
         self.norm_window = norm_window
-        self.turn_cost = float(turn_cost)
-        self.speed_cost = float(speed_cost)
         self.lookahead = self._lookahead(self.config)
         # The turning cost's per-action terms: each candidate's heading in the goal frame
         # and whether it moves at all (stopping turns nothing).
@@ -169,6 +166,30 @@ class ValuePolicy(Policy):
         self.epsilon = 0.0
         self.rng = np.random.default_rng(0)
         self.numpy_net = NumpyValueNet(net) if NumpyValueNet.supports(net) else None
+
+    @property
+    def turn_cost(self) -> float:
+        """Seconds of travel charged per radian of turn beyond ``FREE_TURN`` (0: none);
+        settable, checked as the constructor checks it."""
+        return self._turn_cost
+
+    @turn_cost.setter
+    def turn_cost(self, value: float) -> None:
+        # Unchecked, NaN made every score NaN (argmax: action 0 at every step) and a
+        # negative cost rewarded sharp turns.
+        self._turn_cost = _checked_cost(self.name, "turn_cost", value, "s/rad")
+
+    @property
+    def speed_cost(self) -> float:
+        """Seconds of travel charged per v_pref of speed change beyond
+        ``FREE_SPEED_CHANGE`` (0: none); settable, checked as the constructor checks it."""
+        return self._speed_cost
+
+    @speed_cost.setter
+    def speed_cost(self, value: float) -> None:
+        self._speed_cost = _checked_cost(
+            self.name, "speed_cost", value, "s per v_pref of speed change"
+        )
 
     def _lookahead(self, config: CrowdNavConfig) -> Lookahead:
         """A lookahead of this policy's horizons for ``config``."""
@@ -549,6 +570,36 @@ class ValuePolicy(Policy):
         return np.broadcast_to(mask, shape)
 
 
+def _checked_cost(owner: str, field: str, value: Any, unit: str) -> float:
+    """A smoothness cost (``turn_cost``, ``speed_cost``) as a float; ``ValueError`` naming
+    ``owner`` (the policy), the field and its range otherwise."""
+    if not (is_finite_number(value) and 0.0 <= value <= 100.0):
+        raise ValueError(
+            f"{owner}: {field} {value!r}; allowed: a number in [0, 100] {unit} (0 turns it off)"
+        )
+    # float() as before: a numpy number keeps the value it had (np.float32 widened).
+    return float(value)
+
+
+def _check_network(owner: str, net: Any) -> None:
+    """``TypeError`` naming ``owner`` (the policy) for a value network that is not a torch
+    module: it would fail later, at its first use, with an unrelated message."""
+    if not isinstance(net, torch.nn.Module):
+        shown = repr(net)
+        if len(shown) > 80:  # a state dict's repr runs to pages
+            shown = shown[:77] + "..."
+        hint = (
+            "; for a weight file, agents.weights_io.load_network(path)[0] is its network"
+            if isinstance(net, (str, os.PathLike))
+            else ""
+        )
+        raise TypeError(
+            f"{owner}: net: got {type(net).__name__} {shown}; allowed: None (a fresh "
+            "network) or a value network (torch.nn.Module), e.g. agents.networks."
+            f"fresh_network(...) or agents.load_policy(name).net{hint}"
+        )
+
+
 class SACADRLPolicy(ValuePolicy):
     """SA-CADRL: lookahead on the symmetric multiagent value network (Fig. 4)."""
 
@@ -564,6 +615,18 @@ class SACADRLPolicy(ValuePolicy):
         :class:`ValuePolicy`'s lookahead and smoothness settings, by keyword."""
         config = config or CrowdNavConfig()
         net = net if net is not None else fresh_network(False, config.num_slots)
+        _check_network(name, net)
+        slots = getattr(net, "num_slots", None)
+        if not is_integer(slots):
+            # CADRL's network has num_slots None (one neighbour at a time); a module
+            # without the attribute would fail here with a bare AttributeError.
+            has = f"num_slots {slots!r}" if hasattr(net, "num_slots") else "no num_slots"
+            raise ValueError(
+                f"{name}: net: got {type(net).__name__} with {has}; allowed: a multiagent "
+                "value network with an integer num_slots (SymmetricValueNet, e.g. "
+                "agents.networks.fresh_network(False, num_slots)); a two-agent "
+                "CADRLValueNet acts in CADRLPolicy"
+            )
         if net.num_slots != config.num_slots:
             raise ValueError(
                 f"{name}: network built for {net.num_slots} neighbour slots, env config has "
@@ -591,6 +654,16 @@ class CADRLPolicy(ValuePolicy):
         lookahead and smoothness settings, by keyword."""
         config = config or CrowdNavConfig()
         net = net if net is not None else fresh_network(True)
+        _check_network(name, net)
+        slots = getattr(net, "num_slots", None)
+        if slots is not None and slots != 1:
+            # Scored one neighbour at a time, a network of K > 1 slots would get inputs of
+            # one slot: its torch forward refuses them, its numpy mirror would take them.
+            raise ValueError(
+                f"{name}: net: got {type(net).__name__} with num_slots {slots!r}; allowed: "
+                "a two-agent network (CADRLValueNet, or num_slots 1), as CADRL scores each "
+                "neighbour alone; a multiagent SymmetricValueNet acts in SACADRLPolicy"
+            )
         super().__init__(net, config, name, **options)
         self.pair_lookahead = self._lookahead(self.config.replace(num_slots=1))
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -25,7 +26,15 @@ from torch import nn
 
 from agents.networks import CADRLValueNet, SymmetricValueNet
 
-__all__ = ["FORMAT", "NETWORK_CLASSES", "VERSION", "check_slots", "load_network", "save_network"]
+__all__ = [
+    "FORMAT",
+    "NETWORK_CLASSES",
+    "VERSION",
+    "SlotCountError",
+    "check_slots",
+    "load_network",
+    "save_network",
+]
 
 FORMAT = "crowdnav-gym-weights"
 VERSION = 1
@@ -107,19 +116,22 @@ def load_network(
 
     Raises:
         FileNotFoundError: ``path`` does not exist.
-        ValueError: the file is corrupt or not a weight file, names an unknown network
-            class, its kwargs or state dict do not fit the class, its weights are not
-            finite, or its slot count differs from ``num_slots``.
+        ValueError: ``path`` is a folder, the file is corrupt or not a weight file (a
+            JSON training record, text, another program's pickle), names an unknown
+            network class, its kwargs or state dict do not fit the class, its weights
+            are not finite, or its slot count differs from ``num_slots``.
     """
     path = Path(path)
+    if path.is_dir():
+        # Not "not found": the folder is there, it is just not a file.
+        raise ValueError(f"{path} is a folder (directory), not a weight file; {_ALLOWED}")
     if not path.is_file():
         raise FileNotFoundError(f"weight file not found: {path}")
     try:
         data = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as err:  # torch raises many types for bad bytes; all mean "unreadable"
         raise ValueError(
-            f"{path} is not a readable weight file (corrupt, truncated or not written by "
-            f"save_network): {type(err).__name__}: {err}"
+            f"{path} is not a readable weight file: {_why_unreadable(path, err)}"
         ) from err
     if not isinstance(data, dict) or data.get("format") != FORMAT:
         raise ValueError(f"{path} is not a {FORMAT} file (no '{FORMAT}' format tag)")
@@ -171,6 +183,68 @@ def load_network(
     return net, metadata
 
 
+#: What :func:`load_network` reads, for its messages.
+_ALLOWED = "allowed: a .pt weight file written by agents.weights_io.save_network"
+#: Bytes of a file that :func:`_why_unreadable` looks at to tell what it is.
+_HEAD = 4096
+
+
+def _why_unreadable(path: Path, err: Exception) -> str:
+    """Why ``torch.load`` failed on ``path`` with ``err``, in a line: what the file looks
+    like where that is clear (a JSON record, text, pickled objects), else torch's reason.
+    Torch's own text for the weights-only unpickler advises ``weights_only=False``, which
+    would run any code the file pickles: it is never passed on."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(_HEAD)
+    except OSError as e:
+        return f"it cannot be read ({e.strerror}); {_ALLOWED}"
+    if not head:
+        return f"it is empty (0 bytes); {_ALLOWED}"
+    text = _as_text(head)
+    if text is not None:
+        if path.suffix.lower() == ".json" or text.lstrip().startswith(("{", "[")):
+            # The training script writes its record as NAME.json beside NAME.pt.
+            beside = path.with_suffix(".pt")
+            record = (
+                "it is JSON text, which looks like the training record written beside a "
+                "weight file, not a weight file"
+            )
+            if beside.is_file():
+                return f"{record}; pass the .pt beside it: {beside}"
+            return f"{record}; {_ALLOWED}"
+        return f"it is a text file, not one written by save_network; {_ALLOWED}"
+    message = str(err)
+    # Torch words it "Unsupported global: GLOBAL x.y" or "unsupported GLOBAL x.y whose
+    # module x is blocked".
+    found = re.search(r"unsupported (?:global: )?GLOBAL (\S+)", message, re.IGNORECASE)
+    if found:
+        return (
+            f"it pickles Python objects ({found.group(1)}) that a weight file never holds "
+            "(a whole module or optimizer saved with torch.save?), which are not unpickled "
+            f"here since that could run code from the file; {_ALLOWED}"
+        )
+    reason = type(err).__name__
+    first = message.strip().split(". ")[0].splitlines()[0] if message.strip() else ""
+    if first and not first.startswith("Weights only load failed") and len(first) <= 120:
+        reason += f": {first}"
+    return f"corrupt, truncated or not written by save_network ({reason}); {_ALLOWED}"
+
+
+def _as_text(head: bytes) -> str | None:
+    """``head`` (a file's first bytes) as text where it reads as UTF-8 with no NUL
+    (torch's zip and pickle files have both), else None."""
+    if b"\0" in head:
+        return None
+    try:
+        return head.decode("utf-8")
+    except UnicodeDecodeError as e:
+        # The read may have cut a character in two at its end.
+        if e.start < len(head) - 3:
+            return None
+        return head[: e.start].decode("utf-8")
+
+
 def check_slots(
     net: nn.Module, num_slots: int, source: str | os.PathLike[str] | None = None
 ) -> None:
@@ -184,8 +258,20 @@ def check_slots(
     if have is None or int(have) == int(num_slots):
         return
     where = f" (from {source})" if source is not None else ""
-    raise ValueError(
+    raise SlotCountError(
         f"{type(net).__name__}{where} has {have} neighbour slots but the env has "
         f"num_slots={num_slots}; use a weight file trained with {num_slots} slots or set "
-        f"the env's num_slots to {have}"
+        f"the env's num_slots to {have}",
+        have=int(have),
+        wanted=int(num_slots),
     )
+
+
+class SlotCountError(ValueError):
+    """A network built for another neighbour-slot count than the env's
+    (:func:`check_slots`); ``have`` and ``wanted`` are the two counts, for callers whose
+    env's count is fixed and which word the advice otherwise."""
+
+    def __init__(self, message: str, have: int, wanted: int) -> None:
+        super().__init__(message)
+        self.have, self.wanted = have, wanted

@@ -166,6 +166,31 @@ def test_an_example_given_a_file_as_out_says_so_before_any_episode(
     assert existing.read_bytes() == b"a picture" and printed == ""
 
 
+@pytest.mark.parametrize(
+    ("script", "args"),
+    [
+        ("benchmarks/table1.py", ["--policies", "sa-cadrl-right", "--weights"]),
+        ("benchmarks/norm_tradeoff.py", ["--weights"]),
+    ],
+)
+def test_weights_of_another_slot_count_say_which_file_to_train_not_the_envs_advice(
+    script: str, args: list, no_evaluation: None, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    # A network trained with --agents 3 has 2 slots; these scripts run the shipped 3, and
+    # have no way to "set the env's num_slots", which the env's own message advises.
+    from agents.networks import SymmetricValueNet
+    from agents.weights_io import save_network
+
+    two = save_network(SymmetricValueNet(num_slots=2), tmp_path / "two.pt", {"norm": "right"})
+    given = f"sa-cadrl-right={two}" if script.endswith("table1.py") else str(two)
+    out = ["--out", str(tmp_path / "out")]
+    code, printed, err = _run(script, *args, given, *out, monkeypatch=monkeypatch, capsys=capsys)
+    assert code == 2 and printed == ""
+    assert f"{two} holds a network of 2 neighbour slots; {Path(script).name} runs " in err
+    assert "with 3, the shipped networks'; allowed: a file trained with 3 slots" in err
+    assert "examples/train_sa_cadrl.py --agents 4" in err and "set the env's" not in err
+
+
 # --- norm_tradeoff.py, diff_drive_eval.py ---------------------------------------------
 
 

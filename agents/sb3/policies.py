@@ -78,14 +78,7 @@ class ValueNetPolicy(BasePolicy):
         **unexpected: Any,
     ) -> None:
         if unexpected:
-            # PPO, A2C and the like pass their action-distribution settings here.
-            raise TypeError(
-                f"ValueNetPolicy: unexpected argument(s) {', '.join(sorted(unexpected))}. "
-                "It is the state-value network of VLearning (Algorithm 1) and has no "
-                "action distribution; with PPO or A2C use 'MlpPolicy' with "
-                "policy_kwargs={'features_extractor_class': SymmetricFeaturesExtractor} "
-                "(agents.networks)"
-            )
+            raise TypeError(_unexpected_arguments(unexpected))
         super().__init__(
             observation_space,
             action_space,
@@ -111,12 +104,19 @@ class ValueNetPolicy(BasePolicy):
                 f"ValueNetPolicy needs the env's Discrete candidate set; got {action_space}"
             )
         if observation_space.shape != (self.config.obs_dim,):
+            # Without a config, the default one's: what another algorithm's load of a
+            # VLearning zip (DQN.load) gets, as VLearning gives the config itself.
+            hint = (
+                "; give config=the env's CrowdNavConfig (a model saved by VLearning loads "
+                "with agents.sb3.VLearning.load(path))"
+                if config is None
+                else ""
+            )
             raise ValueError(
                 f"observation space {observation_space.shape} does not match the config's "
-                f"joint state ({self.config.obs_dim},)"
+                f"joint state ({self.config.obs_dim},){hint}"
             )
-        # Numpy numbers as Python's: the agents-level policy's checks take Python floats
-        # (np.float32 would be refused as "not in [0, 100]"), and SB3 saves these as JSON.
+        # Numpy numbers as Python's: SB3 saves these as JSON (numpy's as pickles).
         horizon, turn_cost, speed_cost = _python(horizon), _python(turn_cost), _python(speed_cost)
         horizon_distance, shortest_horizon = _python(horizon_distance), _python(shortest_horizon)
         self.network = network
@@ -249,6 +249,45 @@ class ValueNetPolicy(BasePolicy):
 
 
 _T = TypeVar("_T")
+
+
+def _unexpected_arguments(unexpected: dict[str, Any]) -> str:
+    """The message for arguments ``ValueNetPolicy`` does not take: where some are another
+    SB3 policy's (PPO and A2C pass ``use_sde`` to any policy, also when they load a zip),
+    how to use the network with those algorithms and how to load a VLearning model; for
+    others (a misspelt name in VLearning's ``policy_kwargs``), the arguments it takes."""
+    names = ", ".join(sorted(unexpected))
+    # The spaces and lr_schedule are the algorithm's to pass, not a user's setting.
+    given_by_sb3 = {"self", "observation_space", "action_space", "lr_schedule", "unexpected"}
+    own = [
+        p for p in inspect.signature(ValueNetPolicy.__init__).parameters if p not in given_by_sb3
+    ]
+    message = f"ValueNetPolicy: unexpected argument(s) {names}"
+    if not set(unexpected) & _other_policies_arguments():
+        return f"{message}; allowed: {', '.join(own)}"
+    return (
+        f"{message}, another SB3 policy's settings. It is the state-value network of "
+        "VLearning (Algorithm 1) and has no action distribution; with PPO or A2C use "
+        "'MlpPolicy' with policy_kwargs={'features_extractor_class': "
+        "SymmetricFeaturesExtractor} (agents.networks). A model saved by VLearning loads "
+        "with agents.sb3.VLearning.load(path), not PPO.load or A2C.load"
+    )
+
+
+def _other_policies_arguments() -> set[str]:
+    """The arguments SB3's own policies take and ``ValueNetPolicy`` does not: read from
+    their signatures, so that a new SB3 argument is recognised too."""
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.dqn.policies import DQNPolicy
+    from stable_baselines3.sac.policies import SACPolicy
+    from stable_baselines3.td3.policies import TD3Policy
+
+    theirs = {
+        name
+        for cls in (ActorCriticPolicy, DQNPolicy, SACPolicy, TD3Policy)
+        for name in inspect.signature(cls.__init__).parameters
+    }
+    return theirs - set(inspect.signature(ValueNetPolicy.__init__).parameters)
 
 
 def _python(value: _T) -> _T:

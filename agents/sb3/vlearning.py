@@ -91,6 +91,9 @@ TRAINING_STATE = "training_state"
 
 # The file VLearning.load is reading, for the warning on a zip without training state.
 _loading: ContextVar[str | None] = ContextVar("vlearning_loading", default=None)
+#: Where the fits now running belong, for a divergence's message: line 1, or (empty) the
+#: current episode.
+_fitting_in: ContextVar[str] = ContextVar("vlearning_fitting_in", default="")
 
 
 class IncompleteCheckpointWarning(UserWarning):
@@ -136,6 +139,21 @@ class _TrainingState:
         _restore_experience(m.experience, *experience)
         _restore_experience(m.bad_experience, *bad_experience)
         m._holdout = holdout
+
+
+def _check_policy(policy: Any, aliases: dict[str, Any]) -> None:
+    """``ValueError`` naming ``policy`` unless it is VLearning's (one of the names
+    ``aliases``, or the class): SB3's own refusal ("Policy MlpPolicy unknown") says
+    neither what is allowed nor why SB3's policies do not fit."""
+    if isinstance(policy, str) and policy in aliases:
+        return
+    if isinstance(policy, type) and issubclass(policy, ValueNetPolicy):
+        return
+    raise ValueError(
+        f"VLearning policy {policy!r}; allowed: 'ValueNetPolicy' (or the class "
+        "agents.sb3.ValueNetPolicy or a subclass of it): VLearning trains a state-value "
+        "network that acts by its lookahead, not SB3's MlpPolicy or the like"
+    )
 
 
 def _missing_and_unknown(missing: set[str], unknown: set[str], shown: int | None = None) -> str:
@@ -401,6 +419,7 @@ class VLearning(BaseAlgorithm):
         # Every setting is checked before SB3 wraps the env or anything is built, so a bad
         # one costs nothing and is named, not found later as NaN values or a bare
         # TypeError deep in the buffers.
+        _check_policy(policy, self.policy_aliases)
         if not callable(learning_rate):
             # SB3's schedule takes Python numbers only (np.float32 fails its assert).
             learning_rate = check_learning_rate(learning_rate)
@@ -865,7 +884,7 @@ class VLearning(BaseAlgorithm):
             for group in optimizer.param_groups:
                 group["lr"] = lr
 
-    def _fit(self, states: np.ndarray, values: np.ndarray, where: str = "") -> float:
+    def _fit(self, states: np.ndarray, values: np.ndarray) -> float:
         self.policy.set_training_mode(True)
         pred = self.policy.value_net(torch.as_tensor(states))
         loss = torch.nn.functional.mse_loss(pred, torch.as_tensor(values))
@@ -874,21 +893,22 @@ class VLearning(BaseAlgorithm):
         self.policy.optimizer.step()
         value = float(loss.item())
         if not math.isfinite(value):
-            self._diverged(where, f"the loss was {value:g}")
+            self._diverged(f"the loss was {value:g}")
         return value
 
-    def _check_weights(self, where: str = "") -> None:
+    def _check_weights(self) -> None:
         # Once per episode and per epoch of line 1, not per step: the test costs a tenth
         # of a fit, and weights turned NaN by a step make the next step's loss NaN.
         if not all(bool(torch.isfinite(w).all()) for w in self.policy.value_net.parameters()):
-            self._diverged(where, "the value network's weights are no longer all finite")
+            self._diverged("the value network's weights are no longer all finite")
 
-    def _diverged(self, where: str, found: str) -> NoReturn:
+    def _diverged(self, found: str) -> NoReturn:
         # Left to run on, every later episode would act on NaN scores (argmax picks
         # action 0) and the weights would be saved into a file load refuses.
         lr = self.policy.optimizer.param_groups[0]["lr"]
+        where = _fitting_in.get() or f"episode {self._episode_num + 1}"
         raise TrainingDivergedError(
-            f"VLearning: training diverged in {where or f'episode {self._episode_num + 1}'} "
+            f"VLearning: training diverged in {where} "
             f"at learning rate {lr:g}: {found}; allowed: a finite loss and weights, e.g. "
             "with a smaller learning_rate (the last checkpoint, if any, holds the weights "
             "before)"
@@ -941,13 +961,17 @@ class VLearning(BaseAlgorithm):
         hold, train = order[:cut], order[cut:]
         self._holdout = (s[hold], v[hold])
         self.experience.add(s[train], v[train])
-        for _ in range(self.init_epochs):
-            perm = self.rng.permutation(train)
-            for start in range(0, len(perm), self.batch_size):
-                b = perm[start : start + self.batch_size]
-                self._fit(s[b], v[b], where=LINE_1)
-            self._check_weights(LINE_1)
-            self.init_validation_loss.append(self.validation_loss())
+        token = _fitting_in.set(LINE_1)
+        try:
+            for _ in range(self.init_epochs):
+                perm = self.rng.permutation(train)
+                for start in range(0, len(perm), self.batch_size):
+                    b = perm[start : start + self.batch_size]
+                    self._fit(s[b], v[b])
+                self._check_weights()
+                self.init_validation_loss.append(self.validation_loss())
+        finally:
+            _fitting_in.reset(token)
         self.policy.sync_target()
 
     def validation_loss(self) -> float:

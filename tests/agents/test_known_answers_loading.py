@@ -164,8 +164,10 @@ def test_options_reach_the_policy_last():
     )
     assert policy.config.norm_penalty == -0.1 and policy.config.comfort_distance == 0.3
     assert policy.norm_window == 2.0 and type(policy.norm_window) is float
-    cadrl = load_policy("cadrl", norm_window=1.5, lookahead_reward={"comfort_distance": 0.25})
-    assert cadrl.norm_window == 1.5 and cadrl.pair_lookahead.norm_window == 1.5
+    # CADRL has no norm: a norm_window would be ignored, and is refused
+    # (test_user_mistakes.py); its other reward fields reach it.
+    cadrl = load_policy("cadrl", lookahead_reward={"comfort_distance": 0.25})
+    assert cadrl.norm_window is None and cadrl.pair_lookahead.norm_window is None
     assert cadrl.config.comfort_distance == 0.25
 
 

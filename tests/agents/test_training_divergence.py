@@ -136,10 +136,10 @@ def test_the_same_rate_with_the_default_optimizer_trains_on():
 def _diverging_fit(monkeypatch, at_episode):
     fit = VLearning._fit
 
-    def diverging(self, states, values, where=""):
-        if self.num_timesteps + 1 >= at_episode and not where:
+    def diverging(self, states, values):
+        if self.initialised and self.num_timesteps + 1 >= at_episode:
             raise TrainingDivergedError(f"VLearning: training diverged in episode {at_episode}")
-        return fit(self, states, values, where)
+        return fit(self, states, values)
 
     monkeypatch.setattr(VLearning, "_fit", diverging)
 
