@@ -448,7 +448,7 @@ def place_agents(
     surface gap of at least ``MIN_SPACING``. An agent that finds no place in
     ``PLACEMENT_TRIES`` proposals starts the case afresh, up to ``PLACEMENT_RESTARTS``
     times. Returns starts, goals (n, 2), radii and preferred speeds (n,); raises
-    ``ValueError`` naming ``where`` when it cannot."""
+    :class:`PlacementError` (a ``ValueError``) naming ``where`` when it cannot."""
     for _ in range(PLACEMENT_RESTARTS + 1):
         placed = _place_once(rng, num_agents, config, draw, accept)
         if placed is not None:
