@@ -421,12 +421,41 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         else:
             heads, inverse = np.unique(self._action_offsets, return_inverse=True)
             free = disc_free_range(w.pos[:1], w.radius[0], theta + heads, self._edges(), horizon)
-            mask = (
-                free[0][inverse]
-                >= np.minimum(speed * self.config.obstacle_time_horizon, horizon) - 1e-9
-            )
+            run = free[0][inverse]
+            mask = run >= np.minimum(speed * self.config.obstacle_time_horizon, horizon) - 1e-9
+            mask |= self._arrives_clear(theta + self._action_offsets, speed, run)
         mask[self._action_speeds < 1e-12] = True
         return mask
+
+    def _arrives_clear(
+        self, headings: np.ndarray, speed: np.ndarray, free: np.ndarray
+    ) -> np.ndarray:
+        """(A,) bool: the straight runs (``headings``, ``speed`` m/s) that end by arriving
+        at agent 0's goal within ``free`` m of clear travel: the step in which the disc's
+        centre comes within ``goal_tolerance`` of the goal, whole, keeps off the walls.
+
+        A goal nearer a wall than the radius is reachable when the tolerance lets the disc
+        stop short of it (the world's test, :func:`scenarios.goals_too_near`), but a full
+        hold toward it would touch the wall: without these runs, agent 0 stood 0.14-0.18 m
+        from such a goal with only "stop" allowed until its time ran out."""
+        w = self._live_world("_arrives_clear")
+        tol = self.config.goal_tolerance
+        g = w.goal[0] - w.pos[0]
+        along = np.cos(headings) * g[0] + np.sin(headings) * g[1]
+        across2 = np.maximum(g @ g - along**2, 0.0)
+        half = np.sqrt(np.maximum(tol**2 - across2, 0.0))
+        step = speed * self.config.dt
+        # Distance along the run at which the centre enters the tolerance, and the end of
+        # the step in which it does: the world scores arrival on the step's whole segment
+        # and a collision anywhere on it first.
+        enter = np.maximum(along - half, 0.0)
+        moving = step > 0.0
+        steps = np.ones_like(step)
+        # A step that would end on the tolerance's very edge may round outside it: the
+        # next one counts.
+        steps[moving] = np.maximum(np.ceil(enter[moving] / step[moving] + 1e-9), 1.0)
+        reaches = (across2 <= tol**2) & (along + half >= 0.0) & moving
+        return reaches & (steps * step <= free + 1e-9)
 
     def _vehicle_mask(self, car: DiffDriveVehicle, theta: float, speed: np.ndarray) -> np.ndarray:
         """action_mask for the differential drive: each candidate's stopping path
@@ -462,7 +491,40 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         rows = mask & (speed > 0.0) & ~sure_hold
         if rows.any():
             mask[rows] = paths_clear(car.stopping_paths(vel[rows], hold[rows]), car.radius, edges)
+        rows = ~mask & (speed > 0.0)
+        if rows.any():
+            mask[rows] = self._vehicle_arrives_clear(car, vel[rows], hold[rows], edges)
         return mask
+
+    def _vehicle_arrives_clear(
+        self, car: DiffDriveVehicle, vel: np.ndarray, hold: np.ndarray, edges: np.ndarray
+    ) -> np.ndarray:
+        """(R,) bool: the vehicle's runs (:meth:`DiffDriveVehicle.stopping_paths` of
+        ``vel`` held ``hold`` s) that arrive at agent 0's goal before touching a wall: some
+        env step's segment comes within ``goal_tolerance`` of the goal, and every substep up
+        to that step's end is clear (:meth:`_arrives_clear`, for the holonomic run)."""
+        from crowdnav_gym.raycast import paths_clear
+
+        w = self._live_world("_vehicle_arrives_clear")
+        tol = self.config.goal_tolerance
+        out = np.zeros(len(vel), dtype=bool)
+        paths = car.stopping_paths(vel, hold)
+        ends = paths[:, :: car.substeps]  # where each env step starts and ends
+        if ends.shape[1] < 2:
+            return out
+        start, seg = ends[:, :-1], np.diff(ends, axis=1)
+        g = w.goal[0]
+        length2 = np.einsum("rsk,rsk->rs", seg, seg)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            frac = np.clip(np.einsum("rsk,rsk->rs", g - start, seg) / length2, 0.0, 1.0)
+        frac = np.where(length2 > 0.0, frac, 0.0)
+        closest = start + seg * frac[..., None]
+        arrives = np.hypot(closest[..., 0] - g[0], closest[..., 1] - g[1]) <= tol
+        for r in np.flatnonzero(arrives.any(axis=1)):
+            step = int(np.argmax(arrives[r])) + 1  # the first arriving step
+            prefix = paths[r : r + 1, : step * car.substeps + 1]
+            out[r] = bool(paths_clear(prefix, car.radius, edges)[0])
+        return out
 
     def _edges(self) -> np.ndarray:
         w = self._live_world("_edges")
