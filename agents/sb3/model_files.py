@@ -15,7 +15,15 @@ import gymnasium as gym
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.save_util import load_from_zip_file
-from stable_baselines3.common.vec_env import DummyVecEnv, VecEnv, VecEnvWrapper, VecNormalize
+from stable_baselines3.common.vec_env import (
+    DummyVecEnv,
+    VecEnv,
+    VecEnvWrapper,
+    VecExtractDictObs,
+    VecFrameStack,
+    VecNormalize,
+    VecTransposeImage,
+)
 
 from agents.sb3.policies import ValueNetPolicy
 from agents.weights_io import FORMAT as WEIGHTS_FORMAT
@@ -86,6 +94,13 @@ def _check_raw_observations(env: Any) -> None:
     while isinstance(inner, VecEnvWrapper):
         if isinstance(inner, VecNormalize) and inner.norm_obs:
             found = "VecNormalize (norm_obs=True)"
+            break
+        if isinstance(inner, (VecFrameStack, VecTransposeImage, VecExtractDictObs)) or (
+            inner.observation_space != inner.venv.observation_space
+        ):
+            # Stacked or reshaped, the joint state would reach the network only to fail
+            # its shape check ("observation space (60,) does not match ... (30,)").
+            found = type(inner).__name__
             break
         inner = inner.venv
     if found is None and isinstance(inner, DummyVecEnv):

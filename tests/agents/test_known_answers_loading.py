@@ -19,7 +19,7 @@ import pytest
 import torch
 from gymnasium import spaces
 from stable_baselines3.common.save_util import save_to_zip_file
-from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+from stable_baselines3.common.vec_env import DummyVecEnv, VecFrameStack, VecMonitor, VecNormalize
 
 import agents
 from agents import load_policy, weights_path
@@ -650,3 +650,7 @@ def test_crowdnav_config_refuses_transformed_observations():
     with pytest.raises(ValueError, match=r"pass through TransformObservation; allowed"):
         crowdnav_config(wrapped)
     assert crowdnav_config(gym.wrappers.RecordEpisodeStatistics(env)) == CrowdNavConfig()
+    # Stacked frames: named, not left to the network's shape check.
+    with pytest.raises(ValueError, match=r"pass through VecFrameStack; allowed"):
+        crowdnav_config(VecFrameStack(DummyVecEnv([lambda: env]), 2))
+    assert crowdnav_config(VecMonitor(DummyVecEnv([lambda: env]))) == CrowdNavConfig()
