@@ -44,6 +44,7 @@ from gymnasium import spaces
 from crowdnav_gym import actions as act
 from crowdnav_gym.config import CrowdNavConfig
 from crowdnav_gym.crowd import SupportsVelocities, crowd_velocities, make_crowd, reset_crowd
+from crowdnav_gym.geometry import disc_entry_fraction, segment_fraction
 from crowdnav_gym.joint_state import (
     BON,
     DA,
@@ -440,22 +441,22 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         from such a goal with only "stop" allowed until its time ran out."""
         w = self._live_world("_arrives_clear")
         tol = self.config.goal_tolerance
-        g = w.goal[0] - w.pos[0]
-        along = np.cos(headings) * g[0] + np.sin(headings) * g[1]
-        across2 = np.maximum(g @ g - along**2, 0.0)
-        half = np.sqrt(np.maximum(tol**2 - across2, 0.0))
+        (px, py), (gx, gy) = w.pos[0], w.goal[0]
+        # Where along its clear stretch each run's centre first comes within the
+        # tolerance, if it does.
+        dx, dy = np.cos(headings) * free, np.sin(headings) * free
+        near = segment_fraction(px, py, dx, dy, gx, gy)
+        # Short of the tolerance's very edge, which the world's own sums may round past.
+        reaches = np.hypot(px + dx * near - gx, py + dy * near - gy) <= tol - 1e-9
+        frac = disc_entry_fraction(px, py, dx, dy, gx, gy, tol)
         step = speed * self.config.dt
-        # Distance along the run at which the centre enters the tolerance, and the end of
-        # the step in which it does: the world scores arrival on the step's whole segment
-        # and a collision anywhere on it first.
-        enter = np.maximum(along - half, 0.0)
         moving = step > 0.0
+        # The step in which it does must end within the stretch: the world scores arrival
+        # on the step's whole segment, and a collision anywhere on it first. A step that
+        # would end on the tolerance's very edge may round outside it: the next counts.
         steps = np.ones_like(step)
-        # A step that would end on the tolerance's very edge may round outside it: the
-        # next one counts.
-        steps[moving] = np.maximum(np.ceil(enter[moving] / step[moving] + 1e-9), 1.0)
-        reaches = (across2 <= tol**2) & (along + half >= 0.0) & moving
-        return reaches & (steps * step <= free + 1e-9)
+        steps[moving] = np.maximum(np.ceil(frac[moving] * free[moving] / step[moving] + 1e-9), 1)
+        return reaches & moving & (steps * step <= free + 1e-9)
 
     def _vehicle_mask(self, car: DiffDriveVehicle, theta: float, speed: np.ndarray) -> np.ndarray:
         """action_mask for the differential drive: each candidate's stopping path
@@ -513,13 +514,10 @@ class CrowdNavEnv(gym.Env[np.ndarray, Any]):
         if ends.shape[1] < 2:
             return out
         start, seg = ends[:, :-1], np.diff(ends, axis=1)
-        g = w.goal[0]
-        length2 = np.einsum("rsk,rsk->rs", seg, seg)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            frac = np.clip(np.einsum("rsk,rsk->rs", g - start, seg) / length2, 0.0, 1.0)
-        frac = np.where(length2 > 0.0, frac, 0.0)
-        closest = start + seg * frac[..., None]
-        arrives = np.hypot(closest[..., 0] - g[0], closest[..., 1] - g[1]) <= tol
+        (gx, gy), (sx, sy), (dx, dy) = w.goal[0], start.transpose(2, 0, 1), seg.transpose(2, 0, 1)
+        frac = segment_fraction(sx, sy, dx, dy, gx, gy)  # as the world scores arrival
+        # Short of the tolerance's very edge, which the world's own sums may round past.
+        arrives = np.hypot(sx + dx * frac - gx, sy + dy * frac - gy) <= tol - 1e-9
         for r in np.flatnonzero(arrives.any(axis=1)):
             step = int(np.argmax(arrives[r])) + 1  # the first arriving step
             prefix = paths[r : r + 1, : step * car.substeps + 1]
