@@ -26,6 +26,15 @@ class ExperienceSet:
         return self.size
 
     def add(self, states: np.ndarray, values: np.ndarray) -> None:
+        """Store pairs (``states`` (m, D), ``values`` (m,)); ``ValueError`` naming the
+        shapes for any other (numpy would broadcast one value over many states, or fail
+        deep in its indexing)."""
+        dim = self.states.shape[1]
+        if np.ndim(states) != 2 or np.shape(states)[1] != dim or np.shape(values) != (len(states),):
+            raise ValueError(
+                f"experience set add: states {np.shape(states)} and values "
+                f"{np.shape(values)}; allowed: (m, {dim}) and (m,), one value per state"
+            )
         for start in range(0, len(states), self.capacity):
             s, v = states[start : start + self.capacity], values[start : start + self.capacity]
             idx = (self._next + np.arange(len(s))) % self.capacity
@@ -62,8 +71,14 @@ def find_values(
     under epsilon-greedy crowds is noisy, and faster propagation than one-step targets.
 
     Returns states (m, D) float32, values (m,) float32 and, per pair, whether its agent's
-    trajectory ended in a collision.
+    trajectory ended in a collision. ``ValueError`` for an ``n_step`` that is not an
+    integer >= 1 (or None).
     """
+    if n_step is not None and (
+        isinstance(n_step, bool) or not isinstance(n_step, (int, np.integer)) or n_step < 1
+    ):
+        # 0 or less would bootstrap every label from the state itself, not n steps on.
+        raise ValueError(f"find_values n_step {n_step!r}; allowed: None or an integer >= 1")
     states = rollout.states
     if mirror:
         states = mirror_joint_states(states)

@@ -319,3 +319,33 @@ else:
         "SACADRLPolicy",
         "Lookahead",
     ]
+
+
+# -- Algorithm 1's experience sets, given pairs that do not pair up ---------------------
+def test_an_experience_set_refuses_states_and_values_that_do_not_pair_up():
+    from agents.sb3.experience import ExperienceSet
+
+    e = ExperienceSet(10, 4)
+    with pytest.raises(ValueError, match=r"states \(3, 4\) and values \(\); allowed: \(m, 4\)"):
+        e.add(np.zeros((3, 4)), np.float32(1.0))  # one value, which numpy would broadcast
+    with pytest.raises(ValueError, match=r"states \(3, 5\) and values \(3,\)"):
+        e.add(np.zeros((3, 5)), np.zeros(3))
+    with pytest.raises(ValueError, match=r"states \(3, 4\) and values \(2,\)"):
+        e.add(np.zeros((3, 4)), np.zeros(2))
+    assert len(e) == 0  # nothing half-stored
+    e.add(np.ones((3, 4)), np.arange(3.0))
+    assert len(e) == 3 and list(e.values[:3]) == [0.0, 1.0, 2.0]
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, True, "2"])
+def test_find_values_refuses_an_n_step_that_is_not_a_count_of_steps(bad):
+    from agents.rollout import simulate
+    from agents.sb3.experience import find_values
+    from crowdnav_gym import scenarios
+    from crowdnav_gym.config import CrowdNavConfig
+
+    cfg = CrowdNavConfig(num_agents=2, num_slots=1)
+    ro = simulate(scenarios.passing(), agents.load_policy("orca", cfg), cfg, record_states=True)
+    with pytest.raises(ValueError, match=rf"find_values n_step {bad!r}; allowed: None or an"):
+        find_values(ro, cfg, 0.9, lambda x: np.zeros(len(x)), n_step=bad)
+    assert len(find_values(ro, cfg, 0.9, lambda x: np.zeros(len(x)), n_step=1)[0]) > 0
