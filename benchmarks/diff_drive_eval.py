@@ -123,13 +123,18 @@ def main() -> None:
     import torch
 
     torch.set_num_threads(1)
-    # Every scenario's and vehicle's policy is loaded before the first episode, so that a
-    # weight file it cannot use (missing, corrupt, or for another norm or network) is a
-    # usage error now rather than a traceback after the rows before it.
+    # Every scenario's and vehicle's policy is loaded, and every scenario's cases drawn,
+    # before the first episode, so that a weight file it cannot use (missing, corrupt, or
+    # for another norm or network) or a crowd the scenario's area cannot place is a usage
+    # error now rather than a traceback after the rows before it.
     what = "--weights" if args.weights else "sa-cadrl-right's shipped weights"
-    configs, policies = {}, {}
+    configs, policies, cases = {}, {}, {}
     for scenario in args.scenarios:
         base = CrowdNavConfig(num_agents=args.agents, scenario=scenario, norm="right")
+        draw = partial(draw_cases, base, args.cases, args.seed, base.max_linear_speed)
+        cases[scenario] = cases_or_usage_error(
+            ap, f"--agents {args.agents} (scenario {scenario!r})", draw
+        )
         for vehicle in VEHICLES:
             configs[scenario, vehicle] = config = base.replace(vehicle=vehicle)
             policies[scenario, vehicle] = load_policy_or_usage_error(
@@ -142,14 +147,6 @@ def main() -> None:
                 # An untrained network's weights come from --seed too: one table per seed.
                 seed=args.seed if args.untrained else None,
             )
-    # Drawn before the first row too: a crowd the scenario's area cannot place is a usage
-    # error now, not a traceback after the rows before it.
-    cases = {}
-    for scenario in args.scenarios:
-        base = CrowdNavConfig(num_agents=args.agents, scenario=scenario, norm="right")
-        draw = partial(draw_cases, base, args.cases, args.seed, base.max_linear_speed)
-        what = f"--agents {args.agents} (scenario {scenario!r})"
-        cases[scenario] = cases_or_usage_error(ap, what, draw)
     print(
         f"sa-cadrl-right ({'untrained' if args.untrained else args.weights or 'shipped weights'}), "
         f"{args.agents} agents, {args.cases} cases per scenario, ORCA crowd"
